@@ -1,0 +1,20 @@
+//! Generates the bin-edge tables of `src/grid.rs` (SPEC.md §2): e_k = 0.02 · 3200^(k/64),
+//! computed in f64 and written as f32 literals, so every target reads the same bits.
+use std::{env, fs, path::Path};
+
+fn main() {
+    let out = env::var("OUT_DIR").expect("cargo sets OUT_DIR");
+    let bins = 64;
+    let mut edges = String::from("[");
+    let mut ln_edges = String::from("[");
+    for k in 0..=bins {
+        let e = 0.02f64 * 3200f64.powf(k as f64 / bins as f64);
+        edges.push_str(&format!("{:?}f32,", e as f32));
+        ln_edges.push_str(&format!("{:?}f32,", e.ln() as f32));
+    }
+    edges.push(']');
+    ln_edges.push(']');
+    fs::write(Path::new(&out).join("edges.rs"), edges).expect("write edges");
+    fs::write(Path::new(&out).join("ln_edges.rs"), ln_edges).expect("write ln_edges");
+    println!("cargo:rerun-if-changed=build.rs");
+}

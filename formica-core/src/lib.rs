@@ -1,0 +1,44 @@
+//! # formica-core: what runs on the robot
+//!
+//! FORMICA (Field-Oriented Regret-Minimizing Implicit Coordination Algorithm) lets every robot
+//! of a swarm pick its own tasks without exchanging a single message. Each robot
+//!
+//! 1. computes its bids `b_kj = R_j / (‖p_k − p_j‖ + ε)` for all tasks ([`bids`]),
+//! 2. asks a [`CompetitionModel`] how strongly the rest of the swarm competes for each task,
+//!    as a competing-bid estimate `ĥ_j` (the analytic mean field of [`density`] through the
+//!    quantile rule of [`quantile`], or the learned model),
+//! 3. solves its own knapsack `max Σ x_j (b_kj − ĥ_j)⁺  s.t. Σ b_kj x_j ≤ C_k` greedily
+//!    ([`knapsack`]).
+//!
+//! [`decide`] runs the three steps. Everything here is `no_std`, allocation-free and
+//! panic-free; sizes are const generics; input is validated once at the border
+//! ([`Scenario::new`], [`Robot::check`]) and the inner loops cannot fail.
+//!
+//! Formulas follow `SPEC.md` (shared with the paper reproduction) section by section; module
+//! headers cite the section.
+#![no_std]
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
+
+pub mod bids;
+pub mod decide;
+pub mod density;
+pub mod error;
+pub mod grid;
+pub mod knapsack;
+pub mod problem;
+pub mod quantile;
+
+pub use decide::{
+    decide, decide_prepared, Choice, CompetitionModel, DensityCompetition, Greedy, Scratch,
+};
+pub use error::{Error, Result};
+pub use problem::{Robot, Scenario, Task, World};

@@ -1,0 +1,1 @@
+//! formica-host library (skeleton).

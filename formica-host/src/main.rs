@@ -1,0 +1,2 @@
+//! formica-host CLI (skeleton).
+fn main() {}
