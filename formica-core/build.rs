@@ -1,5 +1,7 @@
 //! Generates the bin-edge tables of `src/grid.rs` (SPEC.md §2): e_k = 0.02 · 3200^(k/64),
-//! computed in f64 and written as f32 literals, so every target reads the same bits.
+//! computed in f64 and rounded once to f32; `ln_edges` holds ln of those f32 edges (computed in
+//! f64, rounded once), so `LN_EDGES[k]` is the correctly rounded logarithm of `EDGES[k]` and
+//! every target reads the same bits.
 use std::{env, fs, path::Path};
 
 fn main() {
@@ -8,9 +10,9 @@ fn main() {
     let mut edges = String::from("[");
     let mut ln_edges = String::from("[");
     for k in 0..=bins {
-        let e = 0.02f64 * 3200f64.powf(k as f64 / bins as f64);
-        edges.push_str(&format!("{:?}f32,", e as f32));
-        ln_edges.push_str(&format!("{:?}f32,", e.ln() as f32));
+        let e = (0.02f64 * 3200f64.powf(k as f64 / bins as f64)) as f32;
+        edges.push_str(&format!("{e:?}f32,"));
+        ln_edges.push_str(&format!("{:?}f32,", f64::from(e).ln() as f32));
     }
     edges.push(']');
     ln_edges.push(']');

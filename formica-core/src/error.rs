@@ -1,7 +1,8 @@
 //! Typed errors of the core: one flat, `Copy` enum, so a robot can log or forward it cheaply.
 //!
-//! Every way the core's border checks can refuse input has its own variant; nothing in the
-//! core panics on bad input.
+//! Every way the core's border checks ([`crate::Scenario::new`], [`crate::Robot::check`],
+//! [`crate::decide`]) can refuse input has its own variant; nothing in the core panics on bad
+//! input, and after the border nothing fails.
 
 use core::fmt;
 
@@ -83,6 +84,10 @@ pub enum Error {
     },
     /// A model parameter (quantile level, temperature, …) is out of its range.
     InvalidParameter,
+    /// The fields are valid one by one, but the derived constants are not usable in f32: the
+    /// area |Ω| = W·H, the characteristic length ℓ = sqrt(|Ω| / N), or the normalisation
+    /// factor ℓ / R̄ or its inverse overflows to ∞ or underflows to 0 (extreme magnitudes).
+    DegenerateScale,
 }
 
 /// The core's result type.
@@ -131,6 +136,9 @@ impl fmt::Display for Error {
             } => write!(f, "task {index}: {field} {reason}"),
             Error::InvalidRobot { field, reason } => write!(f, "{field} {reason}"),
             Error::InvalidParameter => f.write_str("a model parameter is out of range"),
+            Error::DegenerateScale => f.write_str(
+                "workspace area, swarm size and rewards give a zero or infinite bid scale",
+            ),
         }
     }
 }

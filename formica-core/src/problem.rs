@@ -2,7 +2,11 @@
 //! the swarm size, and its own position and capacity.
 //!
 //! [`Scenario::new`] is the border: it checks every field once and derives the scenario-wide
-//! constants (mean reward R̄, characteristic length ℓ); after it, nothing in the core fails.
+//! constants (mean reward R̄, characteristic length ℓ = sqrt(|Ω| / N)); after it, nothing in
+//! the core fails. Checks, in this order: the world ([`World::check`]), an empty or too long
+//! task list, each task in index order (x, y, reward), then the derived constants
+//! ([`Error::DegenerateScale`]). R̄ is accumulated in f64 (exact to 2⁻²⁹ relative for up to
+//! 65 535 tasks); ℓ in f32. Cost O(T).
 
 use crate::error::{Error, Field, Reason, Result};
 
@@ -126,8 +130,10 @@ impl<'a> Scenario<'a> {
     /// Validates the tasks and the world and derives R̄ and ℓ = sqrt(|Ω| / N).
     ///
     /// # Errors
-    /// [`Error::NoTasks`], [`Error::TooManyTasks`] beyond [`Scenario::MAX_TASKS`],
-    /// [`Error::InvalidTask`] for the first bad task field, and the errors of [`World::check`].
+    /// The errors of [`World::check`], [`Error::NoTasks`], [`Error::TooManyTasks`] beyond
+    /// [`Scenario::MAX_TASKS`], [`Error::InvalidTask`] for the first bad task field (a
+    /// coordinate that is not finite, negative or beyond W or H; a reward that is not finite
+    /// and positive), and [`Error::DegenerateScale`] when |Ω|, ℓ, ℓ/R̄ or R̄/ℓ is 0 or ∞ in f32.
     ///
     /// # Examples
     /// ```
@@ -166,7 +172,13 @@ impl<'a> Scenario<'a> {
         }
         // f64 accumulation keeps R̄ independent of summation order artefacts at T = 4096.
         let mean_reward = (sum / tasks.len() as f64) as f32;
-        let ell = libm::sqrtf(world.area() / world.robots as f32);
+        let area = world.area();
+        let ell = libm::sqrtf(area / world.robots as f32);
+        let usable = |v: f32| v.is_finite() && v > 0.0;
+        if !(usable(area) && usable(ell) && usable(ell / mean_reward) && usable(mean_reward / ell))
+        {
+            return Err(Error::DegenerateScale);
+        }
         Ok(Self {
             tasks,
             world,
@@ -205,8 +217,112 @@ impl<'a> Scenario<'a> {
         self.ell
     }
 
-    /// Factor from bid units to normalised units: `b' = b · ℓ / R̄`.
+    /// Factor from bid units to normalised units: `b' = b · ℓ / R̄` (finite and positive).
     pub fn to_normalised(&self) -> f32 {
         self.ell / self.mean_reward
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const WORLD: World = World {
+        width: 300.0,
+        height: 200.0,
+        robots: 16,
+        eps: 0.5,
+    };
+
+    #[test]
+    fn derived_constants_by_hand() {
+        // R̄ = (6 + 24 + 12) / 3 = 14; ℓ = sqrt(300·200 / 16) = sqrt(3750) = 61.237244
+        let tasks = [
+            Task {
+                x: 0.0,
+                y: 0.0,
+                reward: 6.0,
+            },
+            Task {
+                x: 300.0,
+                y: 200.0,
+                reward: 24.0,
+            },
+            Task {
+                x: 150.0,
+                y: 100.0,
+                reward: 12.0,
+            },
+        ];
+        let s = Scenario::new(&tasks, WORLD).unwrap();
+        assert_eq!(s.len(), 3);
+        assert!(!s.is_empty());
+        assert_eq!(s.mean_reward(), 14.0);
+        assert!((s.ell() - 61.237_244).abs() < 1e-4);
+        // ℓ / R̄ = 61.237244 / 14 = 4.374089
+        assert!((s.to_normalised() - 4.374_089).abs() < 1e-5);
+        assert_eq!(s.world().area(), 60_000.0);
+        assert_eq!(s.tasks(), &tasks);
+    }
+
+    #[test]
+    fn workspace_corners_are_inside() {
+        let tasks = [
+            Task {
+                x: 300.0,
+                y: 200.0,
+                reward: 1.0,
+            },
+            Task {
+                x: -0.0,
+                y: 0.0,
+                reward: 1.0,
+            },
+        ];
+        assert!(Scenario::new(&tasks, WORLD).is_ok());
+        let r = Robot {
+            x: 300.0,
+            y: 0.0,
+            capacity: 0.5,
+        };
+        assert_eq!(r.check(&WORLD), Ok(()));
+    }
+
+    #[test]
+    fn degenerate_scale() {
+        let t = [Task {
+            x: 0.0,
+            y: 0.0,
+            reward: 1.0,
+        }];
+        // W·H = 1e40 overflows f32
+        let huge = World {
+            width: 1e20,
+            height: 1e20,
+            robots: 1,
+            eps: 0.5,
+        };
+        assert_eq!(Scenario::new(&t, huge).unwrap_err(), Error::DegenerateScale);
+        // W·H = 1e-60 underflows to 0
+        let tiny = World {
+            width: 1e-30,
+            height: 1e-30,
+            robots: 1,
+            eps: 0.5,
+        };
+        assert_eq!(Scenario::new(&t, tiny).unwrap_err(), Error::DegenerateScale);
+        // ℓ / R̄ = 1e19 / 1e-30 overflows
+        let wide = World {
+            width: 1e19,
+            height: 1e19,
+            robots: 1,
+            eps: 0.5,
+        };
+        let t = [Task {
+            x: 0.0,
+            y: 0.0,
+            reward: 1e-30,
+        }];
+        assert_eq!(Scenario::new(&t, wide).unwrap_err(), Error::DegenerateScale);
     }
 }
