@@ -34,6 +34,7 @@ pub mod density;
 pub mod error;
 pub mod grid;
 pub mod knapsack;
+pub mod model;
 pub mod problem;
 pub mod quantile;
 
