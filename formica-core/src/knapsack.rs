@@ -1,27 +1,56 @@
 //! Greedy knapsack for the robot's local problem (paper eq. LOCOBJ, SPEC.md §4).
 //!
+//! # Method
 //! maximise Σ_j x_j v_j  s.t.  Σ_j w_j x_j ≤ C,  x_j ∈ {0, 1},  with v_j = (b_kj − ĥ_j)⁺ and
-//! w_j = b_kj. Candidates are the tasks with `v_j > 0` and `w_j ≤ C`; they are ordered by
-//! `v_j / w_j` descending, ties by larger `v_j`, then by lower index (a total order, so the
-//! unstable sort of `core` is deterministic), and each is taken if it still fits; the rest are
-//! skipped and the scan goes on.
+//! w_j = b_kj. Candidates are the tasks with a finite `v_j > 0` and a finite `w_j > 0` with
+//! `w_j ≤ C` (NaN, ±∞, zero and negative entries are never candidates). They are ordered by
+//! `v_j / w_j` descending, ties by larger `v_j`, then by lower index, and each is taken if it
+//! still fits; the rest are skipped and the scan goes on (SPEC.md §4).
 //!
-//! Cost: O(T) to filter, O(K log K) to sort the K candidates, O(K) to fill; no allocation
-//! (the order lives in caller-provided scratch). The result never exceeds the capacity: the
-//! running load is compared in f32 exactly as it is accumulated.
+//! The ratio order is exact: `v_a/w_a > v_b/w_b ⇔ v_a·w_b > v_b·w_a`, and the products of two
+//! f32 are exact in f64 (48-bit significands, no overflow or underflow), so ties are ties of
+//! the real ratios, not of their f32 roundings, and the comparison is a total order (the sort
+//! cannot meet an inconsistent comparator).
+//!
+//! # Capacity guarantee
+//! The chosen weights never exceed C **in exact arithmetic**. The running load is kept in f64
+//! with every weight rounded *up* to a multiple of `u = 2^(e−52)`, where `C < 2^e`: all such
+//! sums up to 2C are exact in f64, and they bound the true sum from above. This differs from
+//! an exact-arithmetic fill only when a weight has bits below u (weights under `2^-29·C`) and
+//! the remaining slack is below `K·u ≈ K·2⁻⁵¹·C`; for every weight ≥ 2⁻²⁹·C it is the exact
+//! rule. (A plain f32 running sum is not enough: 0.3f32 + 0.2f32 rounds to 0.5 but exceeds
+//! 0.5f32 by 1.5·10⁻⁸.)
+//!
+//! # Complexity
+//! O(T) to filter, O(K log K) to sort the K candidates (`sort_unstable_by`, in place, no
+//! allocation), O(K) to fill. The order lives in caller-provided scratch.
+//!
+//! # Quality
+//! Every candidate fits on its own, so the classic argument applies: the greedy order is the
+//! LP order, the LP optimum is at least the integer optimum OPT, and the greedy keeps the LP's
+//! integral prefix, so `greedy ≥ OPT − max_j v_j` (and `max(greedy, max v) ≥ OPT / 2`). With
+//! equal ratios and divisible (e.g. power-of-two) or super-increasing weights the greedy is
+//! optimal. The tests check all three against brute force.
 
 use core::cmp::Ordering;
 
-/// Orders candidate `a` before `b` (SPEC.md §4): ratio descending, then value descending,
-/// then index ascending.
+/// Whether (value, weight) makes a candidate under capacity `capacity`.
+#[inline]
+fn candidate(v: f32, w: f32, capacity: f32) -> bool {
+    v.is_finite() && v > 0.0 && w.is_finite() && w > 0.0 && w <= capacity
+}
+
+/// Orders candidate `a` before `b` (SPEC.md §4): ratio descending (exact, by f64 cross
+/// products), then value descending, then index ascending.
 #[inline]
 fn before(values: &[f32], weights: &[f32], a: u16, b: u16) -> Ordering {
-    let (va, wa) = (get(values, a), get(weights, a));
-    let (vb, wb) = (get(values, b), get(weights, b));
-    // v_a / w_a > v_b / w_b  ⇔  v_a · w_b > v_b · w_a for positive weights; the division form
-    // is used so that the order is exactly the SPEC's, including f32 rounding of the ratio.
-    let (ra, rb) = (va / wa, vb / wb);
-    rb.total_cmp(&ra).then(vb.total_cmp(&va)).then(a.cmp(&b))
+    let (va, wa) = (f64::from(get(values, a)), f64::from(get(weights, a)));
+    let (vb, wb) = (f64::from(get(values, b)), f64::from(get(weights, b)));
+    // ratio_a > ratio_b ⇔ va·wb > vb·wa (all positive and finite, products exact).
+    (vb * wa)
+        .total_cmp(&(va * wb))
+        .then(vb.total_cmp(&va))
+        .then(a.cmp(&b))
 }
 
 #[inline]
@@ -29,25 +58,33 @@ fn get(s: &[f32], i: u16) -> f32 {
     s.get(usize::from(i)).copied().unwrap_or(0.0)
 }
 
-/// Greedy fill. `values[j]`, `weights[j]` for every task; `order` is scratch of at least
-/// `values.len()` entries; the chosen indices are pushed to `out` (cleared first), in the
-/// order they were taken. Returns the load `Σ w_j` of the chosen tasks.
+/// `w` rounded up to a multiple of `unit` (a power of two); exact in f64.
+#[inline]
+fn round_up(w: f64, unit: f64) -> f64 {
+    libm::ceil(w / unit) * unit
+}
+
+/// Greedy fill (module header). `values[j]`, `weights[j]` for every task; `order` is scratch
+/// of at least `values.len()` entries; the chosen indices are pushed to `out` (cleared first),
+/// in the order they were taken. Returns the load `Σ w_j` of the chosen tasks (≤ `capacity`).
 ///
-/// Tasks beyond `order.len()` or beyond `out`'s capacity are never considered, so the
-/// function cannot fail; [`crate::decide`] guarantees both are large enough.
+/// Only the first `min(values.len(), weights.len(), order.len(), 65535)` tasks are
+/// considered, and a candidate that fits but finds `out` full is skipped, so the function
+/// cannot fail; [`crate::decide`] passes buffers large enough for all tasks. A `capacity` that
+/// is NaN, zero or negative admits no candidate.
 ///
 /// # Examples
 /// ```
 /// use formica_core::knapsack::greedy_fill;
-/// let values = [0.3, 0.2, 0.25, 0.0];
-/// let weights = [0.3, 0.2, 0.25, 0.1];
+/// let values = [0.25, 0.125, 0.1875, 0.0];
+/// let weights = [0.25, 0.125, 0.1875, 0.0625];
 /// let mut order = [0u16; 4];
 /// let mut out = heapless::Vec::<u16, 4>::new();
-/// // all ratios are 1, so the larger value goes first: 0 (0.3), then 2 (0.25 > 0.2 left? no,
-/// // 0.3 + 0.25 = 0.55 > 0.5), then 1 (0.3 + 0.2 = 0.5 fits); 3 has no value.
+/// // all ratios are 1, so the larger value goes first: 0 (load 0.25), then 2 (0.4375), then
+/// // 1 (0.5625 > 0.5, skipped); 3 has no value.
 /// let load = greedy_fill(&values, &weights, 0.5, &mut order, &mut out);
-/// assert_eq!(out.as_slice(), &[0, 1]);
-/// assert!(load <= 0.5);
+/// assert_eq!(out.as_slice(), &[0, 2]);
+/// assert_eq!(load, 0.4375);
 /// ```
 pub fn greedy_fill<const K: usize>(
     values: &[f32],
@@ -63,11 +100,10 @@ pub fn greedy_fill<const K: usize>(
         .min(order.len())
         .min(usize::from(u16::MAX));
     let mut k = 0usize;
-    for j in 0..n {
-        let (v, w) = (get(values, j as u16), get(weights, j as u16));
-        // `v > 0` and `w > 0` also reject NaN.
-        if v > 0.0 && w > 0.0 && w <= capacity {
+    for (j, (&v, &w)) in values.iter().zip(weights.iter()).take(n).enumerate() {
+        if candidate(v, w, capacity) {
             if let Some(slot) = order.get_mut(k) {
+                // j < n ≤ 65535
                 *slot = j as u16;
                 k += 1;
             }
@@ -75,13 +111,128 @@ pub fn greedy_fill<const K: usize>(
     }
     let cands = order.get_mut(..k).unwrap_or_default();
     cands.sort_unstable_by(|&a, &b| before(values, weights, a, b));
-    let mut load = 0.0f32;
+
+    let cap = f64::from(capacity);
+    // unit = 2^(e − 52) with cap < 2^e (frexp: cap = f · 2^e, f ∈ [0.5, 1)); an infinite
+    // capacity needs no rounding (every finite candidate fits).
+    let unit = if cap.is_finite() {
+        let (_, e) = libm::frexp(cap);
+        libm::ldexp(1.0, e - 52)
+    } else {
+        0.0
+    };
+    let mut bound = 0.0f64; // Σ of rounded-up weights: exact, ≥ the true load
+    let mut load = 0.0f64; // Σ of the weights, ≤ bound
     for &j in cands.iter() {
-        let w = get(weights, j);
-        let next = load + w;
-        if next <= capacity && out.push(j).is_ok() {
-            load = next;
+        let w = f64::from(get(weights, j));
+        let up = if unit > 0.0 { round_up(w, unit) } else { w };
+        let next = bound + up;
+        if next <= cap && out.push(j).is_ok() {
+            bound = next;
+            load += w;
         }
     }
-    load
+    // load ≤ bound ≤ cap and cap is an f32, so the rounding to f32 stays ≤ capacity.
+    load as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fill(values: &[f32], weights: &[f32], c: f32) -> (heapless::Vec<u16, 16>, f32) {
+        let mut order = [0u16; 16];
+        let mut out = heapless::Vec::new();
+        let load = greedy_fill(values, weights, c, &mut order, &mut out);
+        (out, load)
+    }
+
+    #[test]
+    fn order_and_ties_by_hand() {
+        // ratios: 0 → 0.5, 1 → 0.8, 2 → 0.8, 3 → 0.8 (v 0.08 / w 0.1), 4 → 1.0
+        // order: 4 (ratio 1), then ratio 0.8: 1 and 2 have v = 0.16, 3 has v = 0.08 →
+        // 1, 2 (lower index first), 3; then 0.
+        let values = [0.05, 0.16, 0.16, 0.08, 0.1];
+        let weights = [0.1, 0.2, 0.2, 0.1, 0.1];
+        // capacity 0.55: take 4 (0.1), 1 (0.3), 2 (0.5); 3 and 0 (0.6 > 0.55) are skipped.
+        let (out, load) = fill(&values, &weights, 0.55);
+        assert_eq!(out.as_slice(), &[4, 1, 2]);
+        assert!((load - 0.5).abs() < 1e-6);
+        // capacity 1: everything, in that order
+        let (out, _) = fill(&values, &weights, 1.0);
+        assert_eq!(out.as_slice(), &[4, 1, 2, 3, 0]);
+    }
+
+    #[test]
+    fn skips_and_goes_on() {
+        // 0 goes first (ratio 2), then 1 (ratio 1, w 0.4) does not fit (0.3 + 0.4 > 0.5) and
+        // is skipped, then 2 (ratio 0.5, w 0.2) still fits: 0.3 + 0.2 ≤ 0.5 needs exact
+        // arithmetic, and 0.3f32 + 0.2f32 > 0.5f32, so use 0.25 + 0.25 instead.
+        let values = [0.5, 0.4, 0.125];
+        let weights = [0.25, 0.4, 0.25];
+        let (out, load) = fill(&values, &weights, 0.5);
+        assert_eq!(out.as_slice(), &[0, 2]);
+        assert_eq!(load, 0.5);
+    }
+
+    #[test]
+    fn exact_capacity() {
+        // 0.3f32 + 0.2f32 = 0.50000001490116… > 0.5f32 in exact arithmetic: only one fits.
+        let (out, load) = fill(&[0.3, 0.2], &[0.3, 0.2], 0.5);
+        assert_eq!(out.as_slice(), &[0]);
+        assert!(load <= 0.5);
+        // 0.25 + 0.25 = 0.5 exactly: both fit
+        let (out, load) = fill(&[0.25, 0.25], &[0.25, 0.25], 0.5);
+        assert_eq!(out.as_slice(), &[0, 1]);
+        assert_eq!(load, 0.5);
+    }
+
+    #[test]
+    fn ratio_ties_are_exact() {
+        // v0/w0 = t (t = 1/3 in f32); v1 = t + 2^-25 (one ulp more), w1 = 1 + 2^-23.
+        // Exactly, v1/w1 = (t + 2^-25)/(1 + 2^-23) < t because v1·w0 = t + 2^-25 is below
+        // v0·w1 = t + t·2^-23 = t + 1.33·2^-25; but in f32 the division v1/w1 rounds to t, a
+        // false tie that "larger value first" would break the other way.
+        let t = 1.0f32 / 3.0;
+        let v = [t, f32::from_bits(t.to_bits() + 1)];
+        let w = [1.0f32, 1.0 + f32::EPSILON];
+        assert_eq!(v[1] / w[1], v[0] / w[0], "premise: the f32 ratios tie");
+        assert!(f64::from(v[1]) * f64::from(w[0]) < f64::from(v[0]) * f64::from(w[1]));
+        let (out, _) = fill(&v, &w, 10.0);
+        assert_eq!(out.as_slice(), &[0, 1]);
+    }
+
+    #[test]
+    fn bad_entries_and_capacities() {
+        let values = [f32::NAN, 0.5, f32::INFINITY, 0.2, -0.1, 0.0, 0.3];
+        let weights = [0.1, f32::NAN, 0.1, f32::INFINITY, 0.1, 0.1, 0.0];
+        for c in [1.0f32, f32::INFINITY] {
+            let (out, load) = fill(&values, &weights, c);
+            assert!(out.is_empty(), "{out:?}");
+            assert_eq!(load, 0.0);
+        }
+        for c in [0.0f32, -1.0, f32::NAN, f32::NEG_INFINITY] {
+            let (out, _) = fill(&[0.1], &[0.1], c);
+            assert!(out.is_empty());
+        }
+        // a weight above capacity is never taken, the scan goes on
+        let (out, _) = fill(&[0.9, 0.1], &[0.9, 0.1], 0.5);
+        assert_eq!(out.as_slice(), &[1]);
+        // infinite capacity takes every finite candidate
+        let (out, _) = fill(&[1e30, 0.1], &[1e30, 3e38], f32::INFINITY);
+        assert_eq!(out.as_slice(), &[0, 1]);
+    }
+
+    #[test]
+    fn short_buffers_never_fail() {
+        let values = [0.1f32; 8];
+        let weights = [0.1f32; 8];
+        let mut order = [0u16; 3];
+        let mut out = heapless::Vec::<u16, 2>::new();
+        let load = greedy_fill(&values, &weights, 10.0, &mut order, &mut out);
+        assert_eq!(out.as_slice(), &[0, 1]);
+        assert!((load - 0.2).abs() < 1e-7);
+        let load = greedy_fill(&values[..0], &weights, 10.0, &mut order, &mut out);
+        assert!(out.is_empty() && load == 0.0);
+    }
 }
