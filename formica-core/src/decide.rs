@@ -4,9 +4,19 @@
 //! world (shared knowledge), its own position and capacity, and a [`CompetitionModel`]
 //! evaluated locally. Nothing is exchanged between robots.
 //!
-//! Memory: [`Scratch`] holds two f32 and one u16 per task (10 bytes × T); the result is a
-//! fixed-capacity list of task indices. Both are sized by the const `T`, the largest task
-//! count this core is built for.
+//! Method (SPEC.md §4): for every task j the robot computes its bid `b_kj` ([`crate::bids`]),
+//! asks the model for the competing-bid estimate `ĥ_kj`, and sets the knapsack value
+//! `v_j = b_kj − ĥ_kj` if positive, else 0, weight `w_j = b_kj`; [`greedy_fill`] then picks
+//! the tasks under the capacity `C_k`. A model's ĥ is read as `max(0, ĥ)` (SPEC.md §3 clamps
+//! it at 0), and a NaN ĥ drops the task, so a misbehaving model cannot produce NaN values.
+//!
+//! Complexity: O(T) bids plus T model queries (for [`DensityCompetition`] with [`Amf`]:
+//! 65 evaluations of G and two O(B) passes per task, so O(T·B)), then O(K log K) for the
+//! knapsack. Memory: [`Scratch`] holds two f32 and one u16 per task (10 bytes × T); the result
+//! is a fixed-capacity list of task indices. Both are sized by the const `T`, the largest task
+//! count this core is built for; more tasks give [`Error::TooManyTasks`]. Error bound: the
+//! decision is exact given the f32 bids and estimates (the knapsack's order and capacity test
+//! are exact, see [`crate::knapsack`]).
 
 use crate::bids::robot_bid;
 use crate::density::Amf;
@@ -32,7 +42,8 @@ pub trait CompetitionModel {
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()>;
 
     /// The competing-bid estimate ĥ_kj ≥ 0 in bid units for task `j`, given this robot and
-    /// its bid `bid` on the task. Infallible after [`CompetitionModel::prepare`].
+    /// its bid `bid` on the task. Infallible after [`CompetitionModel::prepare`]. [`decide`]
+    /// reads a negative value as 0 and a NaN as "drop the task".
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32;
 }
 
@@ -82,7 +93,10 @@ impl DensityCompetition<Amf> {
 }
 
 impl<D: DensitySource> CompetitionModel for DensityCompetition<D> {
+    /// Checks the rule ([`QuantileRule::check`], [`Error::InvalidParameter`]), then prepares
+    /// the source.
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        self.rule.check()?;
         self.source.prepare(scn)
     }
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, _robot: &Robot, _bid: f32) -> f32 {
@@ -165,6 +179,20 @@ pub fn decide<M: CompetitionModel, const T: usize>(
     decide_prepared(scn, robot, model, scratch, out)
 }
 
+/// Knapsack value `(b − max(0, h))⁺`; 0 for a NaN `h`.
+#[inline]
+fn value(b: f32, h: f32) -> f32 {
+    if h.is_nan() {
+        return 0.0;
+    }
+    let h = if h > 0.0 { h } else { 0.0 };
+    if b > h {
+        b - h
+    } else {
+        0.0
+    }
+}
+
 fn check_fits<const T: usize>(scn: &Scenario<'_>) -> Result<()> {
     if scn.len() > T {
         Err(Error::TooManyTasks {
@@ -177,7 +205,9 @@ fn check_fits<const T: usize>(scn: &Scenario<'_>) -> Result<()> {
 }
 
 /// [`decide`] for a model already prepared on this scenario: the host evaluates a swarm
-/// with one prepared model, since every robot would compute the same set-level pass.
+/// with one prepared model, since every robot would compute the same set-level pass. After
+/// the call, [`Scratch::bids`] and [`Scratch::values`] hold this robot's `b_kj` and `v_j` for
+/// the scenario's tasks.
 ///
 /// # Errors
 /// [`Error::TooManyTasks`] and the errors of [`Robot::check`].
@@ -201,7 +231,7 @@ pub fn decide_prepared<M: CompetitionModel, const T: usize>(
         let b = robot_bid(scn, robot, task);
         let h = model.competing_bid(scn, j, robot, b);
         *w = b;
-        *v = if b > h { b - h } else { 0.0 };
+        *v = value(b, h);
     }
     let (values, weights, order) = (&scratch.values, &scratch.weights, &mut scratch.order);
     let (values, weights) = (
@@ -210,4 +240,145 @@ pub fn decide_prepared<M: CompetitionModel, const T: usize>(
     );
     greedy_fill(values, weights, robot.capacity, order, out);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::{Field, Reason};
+    use crate::problem::{Task, World};
+
+    // Hand-made scenario: 300 × 200, N = 2, ε = 0.5, four tasks of reward 10 (R̄ = 10), the
+    // robot at the origin with C = 0.5.
+    //   bids: 10/30.5 = 0.327869, 10/40.5 = 0.246914, 10/120.5 = 0.082988,
+    //         10/(hypot(300, 200) + 0.5) = 10/361.055 = 0.027697.
+    const TASKS: [Task; 4] = [
+        Task {
+            x: 30.0,
+            y: 0.0,
+            reward: 10.0,
+        },
+        Task {
+            x: 0.0,
+            y: 40.0,
+            reward: 10.0,
+        },
+        Task {
+            x: 120.0,
+            y: 0.0,
+            reward: 10.0,
+        },
+        Task {
+            x: 300.0,
+            y: 200.0,
+            reward: 10.0,
+        },
+    ];
+    const WORLD: World = World {
+        width: 300.0,
+        height: 200.0,
+        robots: 2,
+        eps: 0.5,
+    };
+    const ME: Robot = Robot {
+        x: 0.0,
+        y: 0.0,
+        capacity: 0.5,
+    };
+    const BIDS: [f32; 4] = [0.327_869, 0.246_914, 0.082_988, 0.027_697];
+
+    #[test]
+    fn greedy_by_hand() {
+        let scn = Scenario::new(&TASKS, WORLD).unwrap();
+        let (mut scratch, mut out) = (Scratch::<4>::new(), Choice::<4>::new());
+        decide(&scn, &ME, &mut Greedy, &mut scratch, &mut out).unwrap();
+        for (j, (&b, &v)) in scratch.bids().iter().zip(scratch.values()).enumerate() {
+            assert!((b - BIDS[j]).abs() < 1e-6, "bid {j}");
+            assert_eq!(v, b);
+        }
+        // ĥ = 0: all ratios 1, larger value first: 0 (load 0.3279), 1 would make 0.5748 > 0.5
+        // (skipped), 2 (0.4109), 3 (0.4385).
+        assert_eq!(out.as_slice(), &[0, 2, 3]);
+    }
+
+    #[test]
+    fn amf_paper_by_hand() {
+        // AMF ĥ: the 0.7-quantile of one competitor's bid is the bid at the radius r where
+        // G = π r²/|Ω| = 0.3, r = sqrt(0.3 · 60000/π) = 75.694; b = 10/76.194 = 0.131244, in
+        // normalised units (ℓ = sqrt(30000) = 173.205, ℓ/R̄ = 17.3205) Q' = 2.27321;
+        // ĥ' = 2.27321 − 1.6 = 0.67321, ĥ = 0.67321/17.3205 = 0.038868 for every task.
+        // The binned, log-linear quantile is within 1% of Q' (interpolation error
+        // ≈ Δ²/8 · |F''|/F' ≈ 0.4% for this G), i.e. ĥ within 0.0013.
+        let scn = Scenario::new(&TASKS, WORLD).unwrap();
+        let (mut scratch, mut out) = (Scratch::<4>::new(), Choice::<4>::new());
+        let mut amf = DensityCompetition::amf_paper();
+        decide(&scn, &ME, &mut amf, &mut scratch, &mut out).unwrap();
+        let h = 0.038_868f32;
+        for (j, (&v, &b)) in scratch.values().iter().zip(&BIDS).take(3).enumerate() {
+            assert!((v - (b - h)).abs() < 0.0013, "value {j}: {v}");
+        }
+        // task 3's bid 0.0277 is below ĥ: no value
+        assert_eq!(scratch.values()[3], 0.0);
+        // ratios 0.881, 0.843, 0.532: take 0, skip 1 (0.5748 > 0.5), take 2; 3 is no candidate.
+        assert_eq!(out.as_slice(), &[0, 2]);
+    }
+
+    struct Fixed([f32; 4]);
+    impl CompetitionModel for Fixed {
+        fn prepare(&mut self, _scn: &Scenario<'_>) -> Result<()> {
+            Ok(())
+        }
+        fn competing_bid(&self, _s: &Scenario<'_>, j: usize, _r: &Robot, _b: f32) -> f32 {
+            self.0.get(j).copied().unwrap_or(0.0)
+        }
+    }
+
+    #[test]
+    fn misbehaving_model_is_contained() {
+        let scn = Scenario::new(&TASKS, WORLD).unwrap();
+        let (mut scratch, mut out) = (Scratch::<4>::new(), Choice::<4>::new());
+        let mut m = Fixed([f32::NAN, -1.0, f32::INFINITY, 0.01]);
+        decide(&scn, &ME, &mut m, &mut scratch, &mut out).unwrap();
+        let v = scratch.values();
+        assert_eq!(v[0], 0.0); // NaN: dropped
+        assert_eq!(v[1], scratch.bids()[1]); // negative: read as 0
+        assert_eq!(v[2], 0.0); // ∞: no value
+        assert!((v[3] - (BIDS[3] - 0.01)).abs() < 1e-6);
+        assert_eq!(out.as_slice(), &[1, 3]);
+    }
+
+    #[test]
+    fn errors() {
+        let scn = Scenario::new(&TASKS, WORLD).unwrap();
+        let (mut scratch, mut out) = (Scratch::<2>::new(), Choice::<2>::new());
+        assert_eq!(
+            decide(&scn, &ME, &mut Greedy, &mut scratch, &mut out),
+            Err(Error::TooManyTasks {
+                tasks: 4,
+                capacity: 2
+            })
+        );
+        assert_eq!(
+            decide_prepared(&scn, &ME, &Greedy, &mut scratch, &mut out),
+            Err(Error::TooManyTasks {
+                tasks: 4,
+                capacity: 2
+            })
+        );
+        let (mut scratch, mut out) = (Scratch::<4>::new(), Choice::<4>::new());
+        let outside = Robot { x: 301.0, ..ME };
+        assert_eq!(
+            decide(&scn, &outside, &mut Greedy, &mut scratch, &mut out),
+            Err(Error::InvalidRobot {
+                field: Field::RobotX,
+                reason: Reason::OutsideWorkspace
+            })
+        );
+        let mut bad = DensityCompetition::amf_paper();
+        bad.rule.level = 2.0;
+        assert_eq!(
+            decide(&scn, &ME, &mut bad, &mut scratch, &mut out),
+            Err(Error::InvalidParameter)
+        );
+    }
 }

@@ -15,7 +15,13 @@
 //! ([`Scenario::new`], [`Robot::check`]) and the inner loops cannot fail.
 //!
 //! Formulas follow `SPEC.md` (shared with the paper reproduction) section by section; module
-//! headers cite the section.
+//! headers cite the section and state each algorithm's method, complexity and error bound.
+//!
+//! Layers, bottom up: [`error`] (the one error enum), [`problem`] (types and the border
+//! checks), [`grid`] (the 64-bin log grid), [`bids`], [`density`] and [`quantile`] (the mean
+//! field and what is read off a density), [`knapsack`], and [`decide`] on top. Tests: unit
+//! tests beside each module, properties against references in `tests/` (knapsack vs a plain
+//! greedy and brute force, AMF vs Monte Carlo, quantile and CDF sweeps, every typed error).
 #![no_std]
 #![deny(missing_docs)]
 #![cfg_attr(
@@ -39,7 +45,10 @@ pub mod problem;
 pub mod quantile;
 
 pub use decide::{
-    decide, decide_prepared, Choice, CompetitionModel, DensityCompetition, Greedy, Scratch,
+    decide, decide_prepared, Choice, CompetitionModel, DensityCompetition, DensitySource, Greedy,
+    Scratch,
 };
+pub use density::Amf;
+pub use quantile::QuantileRule;
 pub use error::{Error, Result};
 pub use problem::{Robot, Scenario, Task, World};
