@@ -1,7 +1,7 @@
 //! Typed errors of the core: one flat, `Copy` enum, so a robot can log or forward it cheaply.
 //!
 //! Every way the core's border checks ([`crate::Scenario::new`], [`crate::Robot::check`],
-//! [`crate::decide`]) can refuse input has its own variant; nothing in the core panics on bad
+//! [`crate::decide()`]) can refuse input has its own variant; nothing in the core panics on bad
 //! input, and after the border nothing fails.
 
 use core::fmt;

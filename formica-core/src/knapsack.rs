@@ -70,7 +70,7 @@ fn round_up(w: f64, unit: f64) -> f64 {
 ///
 /// Only the first `min(values.len(), weights.len(), order.len(), 65535)` tasks are
 /// considered, and a candidate that fits but finds `out` full is skipped, so the function
-/// cannot fail; [`crate::decide`] passes buffers large enough for all tasks. A `capacity` that
+/// cannot fail; [`crate::decide()`] passes buffers large enough for all tasks. A `capacity` that
 /// is NaN, zero or negative admits no candidate.
 ///
 /// # Examples

@@ -10,7 +10,7 @@
 //! 3. solves its own knapsack `max Σ x_j (b_kj − ĥ_j)⁺  s.t. Σ b_kj x_j ≤ C_k` greedily
 //!    ([`knapsack`]).
 //!
-//! [`decide`] runs the three steps. Everything here is `no_std`, allocation-free and
+//! [`decide()`] runs the three steps. Everything here is `no_std`, allocation-free and
 //! panic-free; sizes are const generics; input is validated once at the border
 //! ([`Scenario::new`], [`Robot::check`]) and the inner loops cannot fail.
 //!
@@ -19,7 +19,7 @@
 //!
 //! Layers, bottom up: [`error`] (the one error enum), [`problem`] (types and the border
 //! checks), [`grid`] (the 64-bin log grid), [`bids`], [`density`] and [`quantile`] (the mean
-//! field and what is read off a density), [`knapsack`], and [`decide`] on top. Tests: unit
+//! field and what is read off a density), [`knapsack`], and [`mod@decide`] on top. Tests: unit
 //! tests beside each module, properties against references in `tests/` (knapsack vs a plain
 //! greedy and brute force, AMF vs Monte Carlo, quantile and CDF sweeps, every typed error).
 #![no_std]
@@ -49,6 +49,6 @@ pub use decide::{
     Scratch,
 };
 pub use density::Amf;
-pub use quantile::QuantileRule;
 pub use error::{Error, Result};
 pub use problem::{Robot, Scenario, Task, World};
+pub use quantile::QuantileRule;
