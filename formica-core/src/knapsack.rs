@@ -15,10 +15,10 @@
 //! # Capacity guarantee
 //! The chosen weights never exceed C **in exact arithmetic**. The running load is kept in f64
 //! with every weight rounded *up* to a multiple of `u = 2^(e−52)`, where `C < 2^e`: all such
-//! sums up to 2C are exact in f64, and they bound the true sum from above. This differs from
-//! an exact-arithmetic fill only when a weight has bits below u (weights under `2^-29·C`) and
-//! the remaining slack is below `K·u ≈ K·2⁻⁵¹·C`; for every weight ≥ 2⁻²⁹·C it is the exact
-//! rule. (A plain f32 running sum is not enough: 0.3f32 + 0.2f32 rounds to 0.5 but exceeds
+//! sums up to 2C are exact in f64, and they bound the true sum from above. A weight
+//! `w ≥ 2^(e−29)` (in particular every `w ≥ 2⁻²⁸·C`) is a multiple of u and is not changed, so
+//! for such weights this is the exact-arithmetic rule; smaller weights can make it refuse an
+//! item only when the remaining slack is below `K·u ≤ K·2⁻⁵¹·C`. (A plain f32 running sum is not enough: 0.3f32 + 0.2f32 rounds to 0.5 but exceeds
 //! 0.5f32 by 1.5·10⁻⁸.)
 //!
 //! # Complexity

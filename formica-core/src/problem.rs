@@ -5,8 +5,8 @@
 //! constants (mean reward R̄, characteristic length ℓ = sqrt(|Ω| / N)); after it, nothing in
 //! the core fails. Checks, in this order: the world ([`World::check`]), an empty or too long
 //! task list, each task in index order (x, y, reward), then the derived constants
-//! ([`Error::DegenerateScale`]). R̄ is accumulated in f64 (exact to 2⁻²⁹ relative for up to
-//! 65 535 tasks); ℓ in f32. Cost O(T).
+//! ([`Error::DegenerateScale`]). R̄ is accumulated in f64 (relative error ≤ T·2⁻⁵³ ≤ 2⁻³⁷
+//! before its one rounding to f32); ℓ in f32 (two roundings). Cost O(T).
 
 use crate::error::{Error, Field, Reason, Result};
 

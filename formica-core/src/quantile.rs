@@ -85,7 +85,8 @@ fn inv_total(d: &Density) -> Option<f32> {
 #[inline]
 fn ln_in_bin(k: usize, u: f32) -> f32 {
     let (lo, hi) = (ln_edge(k), ln_edge(k + 1));
-    (lo + (hi - lo) * u).clamp(lo, hi)
+    // max/min rather than clamp: no precondition on the bounds, so no panic path
+    (lo + (hi - lo) * u).max(lo).min(hi)
 }
 
 /// P(b' ≤ x) for one competitor (SPEC.md §3): cumulative sums at the edges, linear in ln b'
@@ -261,7 +262,9 @@ pub fn soft_quantile(d: &Density, q: f32, gamma: f32) -> f32 {
         }
         below += p;
     }
-    let ln = (ln_quantile(d, inv, q) + correction).clamp(ln_edge(a), ln_edge(z + 1));
+    let ln = (ln_quantile(d, inv, q) + correction)
+        .max(ln_edge(a))
+        .min(ln_edge(z + 1));
     libm::expf(ln)
 }
 
