@@ -13,9 +13,10 @@
 //! # Complexity and error bound
 //! 65 evaluations of G per task, O(B); no state, no allocation. Every mass is in [0, 1]
 //! (G is evaluated monotonically in f32, so the differences are never negative) and the
-//! masses sum to 1 within 64 f32 roundings (≤ 4·10⁻⁶, in practice ≤ 2·10⁻⁷). The tests
-//! compare it with a Monte Carlo histogram of a uniform swarm (total variation ≤ 0.02 at
-//! 2·10⁵ samples).
+//! masses sum to 1 within 64 f32 roundings (≤ 4·10⁻⁶, in practice ≤ 2·10⁻⁷). Against a
+//! Monte Carlo histogram of 2·10⁵ uniform robots, with the task far enough from the walls
+//! that G is exact, the total variation is 0.0024–0.0032 (sampling bound 0.0106;
+//! `tests/amf_monte_carlo.rs`).
 //!
 //! [`histogram`] counts normalised bids per bin (`u32` counts, saturating) and normalises
 //! them in f64: O(n + B).
