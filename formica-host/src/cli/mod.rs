@@ -3,6 +3,8 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod train;
+
 /// FORMICA: communication-free task allocation for robot swarms.
 #[derive(Debug, Parser)]
 #[command(name = "formica-host", version, about)]
@@ -14,12 +16,17 @@ pub struct Cli {
 
 /// Subcommands.
 #[derive(Debug, Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Train the density model (paper Algorithm 1): Phase 1 supervised, Phase 2 decision-focused.
+    Train(train::TrainArgs),
+}
 
 /// Runs a parsed command line.
 ///
 /// # Errors
 /// Whatever the subcommand reports.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {}
+    match cli.command {
+        Command::Train(args) => train::run_train(args),
+    }
 }

@@ -1,0 +1,288 @@
+//! `formica-host train`: the two-phase training of the density model (paper Algorithm 1,
+//! SPEC.md §5, docs/training.md). Every hyper-parameter is an option; `--preset` gives the
+//! starting values and any option given overrides them.
+
+use crate::checkpoint::Checkpoint;
+use crate::formica::DeployRule;
+use crate::loss::{BetaUnits, HClamp, LossWeight, Normalisation, TakeCap};
+use crate::train::{
+    bench, train, write_csv, write_svg, Phase2LossConfig, Progress, TrainConfig, TrainPreset,
+};
+use anyhow::Context;
+use formica_core::quantile::QuantileRule;
+use std::path::PathBuf;
+
+/// Arguments of `train`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainArgs {
+    /// Training seed (scenarios of the training domain, initial weights, robot draws).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Where to write the checkpoint (not needed with --bench).
+    #[arg(long, value_name = "PATH", required_unless_present = "bench")]
+    pub out: Option<PathBuf>,
+    /// Per-step losses as CSV (default: the checkpoint path with extension .csv).
+    #[arg(long, value_name = "PATH")]
+    pub csv: Option<PathBuf>,
+    /// Loss-curve SVG (default: the checkpoint path with extension .svg).
+    #[arg(long, value_name = "PATH")]
+    pub svg: Option<PathBuf>,
+    /// Starting values of every hyper-parameter.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub preset: TrainPreset,
+    /// Phase 1 steps p₁ [paper: 400].
+    #[arg(long)]
+    pub steps1: Option<u32>,
+    /// Phase 1 learning rate α [paper: 3e-3].
+    #[arg(long)]
+    pub lr1: Option<f32>,
+    /// Phase 2 steps p₂ [paper: 1200].
+    #[arg(long)]
+    pub steps2: Option<u32>,
+    /// Phase 2 learning rate [paper: α = 3e-3].
+    #[arg(long)]
+    pub lr2: Option<f32>,
+    /// Soft-knapsack steepness β [paper: 3.5].
+    #[arg(long)]
+    pub beta: Option<f32>,
+    /// Quantile level q_h, in training and at deployment [paper: 0.70].
+    #[arg(long)]
+    pub q_h: Option<f32>,
+    /// Subtractive tempering Δb', in training and at deployment [paper: 1.6].
+    #[arg(long)]
+    pub shift: Option<f32>,
+    /// Dual step η [paper: 1e-3].
+    #[arg(long)]
+    pub eta: Option<f32>,
+    /// Soft-quantile temperature γ, probability units [paper: 0.08].
+    #[arg(long)]
+    pub gamma: Option<f32>,
+    /// Soft-allocation normalisation [paper preset: capacity].
+    #[arg(long, value_enum)]
+    pub normalisation: Option<Normalisation>,
+    /// Units of β [paper preset: normalised].
+    #[arg(long, value_enum)]
+    pub beta_units: Option<BetaUnits>,
+    /// Per-task weight of the regret [paper preset: reward].
+    #[arg(long, value_enum)]
+    pub loss_weight: Option<LossWeight>,
+    /// Reading of x̃/C [paper preset: clip].
+    #[arg(long, value_enum)]
+    pub take_cap: Option<TakeCap>,
+    /// Clamp of ĥ' in training [paper preset: none].
+    #[arg(long, value_enum)]
+    pub h_clamp: Option<HClamp>,
+    /// Weight of the Phase 1 cross-entropy added to the Phase 2 loss [paper: 0].
+    #[arg(long)]
+    pub ce_anchor: Option<f32>,
+    /// Keep Adam's moments from Phase 1 into Phase 2 (default: fresh moments).
+    #[arg(long)]
+    pub keep_adam: bool,
+    /// Validation scenarios for the before/after losses [16].
+    #[arg(long)]
+    pub validation: Option<u32>,
+    /// Time training against a forward-only baseline instead of writing a checkpoint.
+    #[arg(long)]
+    pub bench: bool,
+    /// Repeats of the benchmark (the best is reported).
+    #[arg(long, default_value_t = 3)]
+    pub bench_repeats: u32,
+    /// After training, compare formica with greedy and amf on this many small evaluation
+    /// scenarios (Domain::Eval, seed 1; the full harness is `formica-host eval`).
+    #[arg(long, default_value_t = 0)]
+    pub quick_eval: u64,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl TrainArgs {
+    /// The configuration: the preset, then every option given.
+    pub fn config(&self) -> TrainConfig {
+        let mut c = TrainConfig::preset(self.preset, self.seed);
+        let set = |dst: &mut f32, v: Option<f32>| {
+            if let Some(v) = v {
+                *dst = v;
+            }
+        };
+        if let Some(v) = self.steps1 {
+            c.phase1.steps = v;
+        }
+        if let Some(v) = self.steps2 {
+            c.phase2.steps = v;
+        }
+        set(&mut c.phase1.lr, self.lr1);
+        set(&mut c.phase2.lr, self.lr2);
+        set(&mut c.phase2.ce_anchor, self.ce_anchor);
+        let Phase2LossConfig::Tar(t) = &mut c.phase2.loss;
+        set(&mut t.beta, self.beta);
+        set(&mut t.level, self.q_h);
+        set(&mut t.shift, self.shift);
+        set(&mut t.eta, self.eta);
+        set(&mut t.gamma, self.gamma);
+        if let Some(v) = self.normalisation {
+            t.normalisation = v;
+        }
+        if let Some(v) = self.beta_units {
+            t.beta_units = v;
+        }
+        if let Some(v) = self.loss_weight {
+            t.weight = v;
+        }
+        if let Some(v) = self.take_cap {
+            t.take_cap = v;
+        }
+        if let Some(v) = self.h_clamp {
+            t.h_clamp = v;
+        }
+        let DeployRule::Quantile(rule) = &mut c.deploy;
+        if self.q_h.is_some() || self.shift.is_some() {
+            *rule = QuantileRule {
+                level: t.level,
+                shift: t.shift,
+            };
+        }
+        if self.keep_adam {
+            c.adam.reset_between_phases = false;
+        }
+        if let Some(v) = self.validation {
+            c.validation = v;
+        }
+        c
+    }
+}
+
+/// Runs `train`.
+///
+/// # Errors
+/// Bad options, a diverging run, or outputs that cannot be written.
+pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
+    let cfg = args.config();
+    cfg.check()?;
+    if args.bench {
+        let r = bench(&cfg, args.bench_repeats)?;
+        println!(
+            "train {} steps ({} + {}): {:.3} s (phase 1 {:.3} s, phase 2 {:.3} s), {:.0} µs/step",
+            r.steps,
+            cfg.phase1.steps,
+            cfg.phase2.steps,
+            r.train_seconds,
+            r.phase1_seconds,
+            r.phase2_seconds,
+            1e6 * r.train_seconds / f64::from(r.steps.max(1))
+        );
+        println!(
+            "forward-only baseline, same scenarios: {:.3} s ({:.0} µs/step); train / forward = {:.2}",
+            r.forward_seconds,
+            1e6 * r.forward_seconds / f64::from(r.steps.max(1)),
+            r.ratio
+        );
+        if let (Some(a), Some(b)) = (r.train_cpu_seconds, r.forward_cpu_seconds) {
+            println!(
+                "CPU time of the thread: train {a:.3} s, forward-only {b:.3} s, ratio {:.2} \
+                 (wall minus CPU is time lost to other processes on the cores)",
+                a / b
+            );
+        }
+        return Ok(());
+    }
+    let out = args
+        .out
+        .clone()
+        .context("--out PATH is required unless --bench")?;
+    let csv = args
+        .csv
+        .clone()
+        .unwrap_or_else(|| out.with_extension("csv"));
+    let svg = args
+        .svg
+        .clone()
+        .unwrap_or_else(|| out.with_extension("svg"));
+    let bar = progress_bar(u64::from(cfg.phase1.steps + cfg.phase2.steps), !args.quiet);
+    let outcome = train(&cfg, &mut |p| match p {
+        Progress::Phase { phase, .. } => bar.set_message(format!("phase {phase}")),
+        Progress::Step(_) => bar.inc(1),
+    })?;
+    bar.finish_and_clear();
+    let ckpt: &Checkpoint = &outcome.checkpoint;
+    ckpt.save(&out)?;
+    write_csv(&csv, &outcome.steps)?;
+    write_svg(&svg, &outcome.steps)?;
+    let s = &ckpt.summary;
+    println!(
+        "validation cross-entropy: {:.4} (initial) → {:.4} (after phase 1) → {:.4} (after phase 2)",
+        s.cross_entropy[0], s.cross_entropy[1], s.cross_entropy[2]
+    );
+    println!(
+        "validation phase 2 loss:  {:.4} (initial) → {:.4} (after phase 1) → {:.4} (after phase 2); λ = {}",
+        s.phase2_loss[0], s.phase2_loss[1], s.phase2_loss[2], s.lambda
+    );
+    let t = &outcome.timing;
+    println!(
+        "wall time {:.3} s (phase 1 {:.3} s, phase 2 {:.3} s, validation {:.3} s)",
+        t.total, t.phase1, t.phase2, t.validation
+    );
+    println!(
+        "wrote {} ({} parameters), {}, {}",
+        out.display(),
+        ckpt.weights.len(),
+        csv.display(),
+        svg.display()
+    );
+    if args.quick_eval > 0 {
+        quick_report(ckpt, args.quick_eval)?;
+    }
+    Ok(())
+}
+
+fn quick_report(ckpt: &Checkpoint, n: u64) -> anyhow::Result<()> {
+    use crate::formica::{policy_from_checkpoint, quick_eval};
+    use crate::policy::{CorePolicy, Policy};
+    use formica_core::{DensityCompetition, Greedy};
+    let formica = policy_from_checkpoint(ckpt)?;
+    let greedy = CorePolicy::new("greedy", Greedy);
+    let amf = CorePolicy::new("amf", DensityCompetition::amf_paper());
+    let policies: [&dyn Policy; 3] = [formica.as_ref(), &greedy, &amf];
+    let res = quick_eval(&policies, &ckpt.config.scenario, n, 1)?;
+    let base = &res[1].objectives;
+    println!("quick evaluation, {n} small scenarios (Domain::Eval, seed 1):");
+    println!("method   objective (mean ± sd)  coverage  ratio to greedy  wins vs greedy");
+    for r in &res {
+        let m = r.objectives.iter().sum::<f64>() / n as f64;
+        let sd = (r.objectives.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n as f64).sqrt();
+        let ratio = r
+            .objectives
+            .iter()
+            .zip(base)
+            .map(|(a, b)| a / b)
+            .sum::<f64>()
+            / n as f64;
+        let wins = r.objectives.iter().zip(base).filter(|(a, b)| a > b).count();
+        println!(
+            "{:8} {:7.3} ± {:5.3}        {:5.1}%    {:6.4}           {}/{}",
+            r.method,
+            m,
+            sd,
+            100.0 * r.coverage,
+            ratio,
+            wins,
+            n
+        );
+    }
+    Ok(())
+}
+
+/// An indicatif bar on stderr, hidden unless `enabled` and stderr is a terminal.
+fn progress_bar(len: u64, enabled: bool) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !enabled || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{msg} [{elapsed_precise}] {wide_bar} {pos}/{len}")
+    {
+        bar.set_style(style);
+    }
+    bar
+}

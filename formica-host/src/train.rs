@@ -1,0 +1,795 @@
+//! The two-phase trainer of the density model (paper §3.4, Algorithm 1; SPEC.md §5;
+//! docs/training.md): Phase 1 supervised cross-entropy against empirical bid histograms,
+//! Phase 2 decision-focused through a pluggable [`Phase2Loss`] (the paper's TAR by default),
+//! both with Adam, one fresh training scenario per step.
+//!
+//! Scenarios: step i of Phase 1 is scenario i of `Domain::Train` and seed `seed`, step i of
+//! Phase 2 is scenario `steps1 + i`; the validation set is scenarios `VALIDATION_BASE + v`
+//! of the same domain and seed, never used for a step. Evaluation uses `Domain::Eval`, so
+//! training never sees an evaluation scenario. Everything is single-threaded with a fixed
+//! order of operations: the same config gives the same checkpoint bytes.
+//!
+//! Cost per step (paper shape, T = 64): ≈ 0.5 M multiply-adds forward and ≈ 1 M backward;
+//! measured figures are in docs/training.md (`formica-host train --bench`).
+
+use crate::checkpoint::Checkpoint;
+use crate::formica::DeployRule;
+use crate::loss::{cross_entropy, Phase2Context, Phase2Loss, Tar, TarConfig};
+use crate::nn::{features_into, Net, NnError, Workspace};
+use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
+use formica_core::density::histogram;
+use formica_core::grid::{Density, BINS};
+use formica_core::model::{Shape, PAPER_SHAPE};
+use formica_core::quantile::QuantileRule;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+/// First scenario index of the validation set (far beyond any step index).
+pub const VALIDATION_BASE: u64 = 1 << 40;
+
+/// Named hyper-parameter sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum TrainPreset {
+    /// The paper's Algorithm 1 with our readings of its open points (docs/training.md).
+    Paper,
+}
+
+/// Adam's constants.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AdamConfig {
+    /// First-moment decay β₁.
+    pub beta1: f32,
+    /// Second-moment decay β₂.
+    pub beta2: f32,
+    /// Denominator guard ε.
+    pub eps: f32,
+    /// Start Phase 2 with fresh moments (true) or keep Phase 1's.
+    pub reset_between_phases: bool,
+}
+
+impl AdamConfig {
+    /// Kingma & Ba's defaults (β₁ = 0.9, β₂ = 0.999, ε = 1e-8); moments reset per phase.
+    pub const DEFAULT: Self = Self {
+        beta1: 0.9,
+        beta2: 0.999,
+        eps: 1e-8,
+        reset_between_phases: true,
+    };
+}
+
+/// Phase 1: supervised cross-entropy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Phase1Config {
+    /// Steps p₁.
+    pub steps: u32,
+    /// Learning rate α.
+    pub lr: f32,
+}
+
+/// Which loss Phase 2 minimises. Add a variant (and its [`Phase2Loss`]) to plug in another.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Phase2LossConfig {
+    /// The paper's Task Allocation Regret of one random robot per step.
+    Tar(TarConfig),
+}
+
+impl Phase2LossConfig {
+    /// A fresh loss (state such as λ starts at its initial value).
+    pub fn build(&self) -> Box<dyn Phase2Loss> {
+        match self {
+            Phase2LossConfig::Tar(c) => Box::new(Tar::new(*c)),
+        }
+    }
+}
+
+/// Phase 2: decision-focused.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Phase2Config {
+    /// Steps p₂.
+    pub steps: u32,
+    /// Learning rate (Algorithm 1 uses the same α in both phases).
+    pub lr: f32,
+    /// The loss.
+    pub loss: Phase2LossConfig,
+    /// Weight of the Phase 1 cross-entropy added to the Phase 2 loss on the same scenario
+    /// (0 in the paper; a positive weight anchors the densities, docs/training.md).
+    pub ce_anchor: f32,
+}
+
+/// Everything that determines a training run (and so its checkpoint bytes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// The preset these values started from.
+    pub preset: TrainPreset,
+    /// Training seed: scenarios, initial weights and robot draws.
+    pub seed: u64,
+    /// Scenario generator parameters (the small preset).
+    pub scenario: ScenarioParams,
+    /// Model shape.
+    pub shape: Shape,
+    /// Phase 1.
+    pub phase1: Phase1Config,
+    /// Phase 2.
+    pub phase2: Phase2Config,
+    /// Adam.
+    pub adam: AdamConfig,
+    /// How the deployed policy turns a density into ĥ.
+    pub deploy: DeployRule,
+    /// Validation scenarios for the before/after losses.
+    pub validation: u32,
+}
+
+impl TrainConfig {
+    /// A preset's configuration for `seed`.
+    pub fn preset(preset: TrainPreset, seed: u64) -> Self {
+        match preset {
+            TrainPreset::Paper => Self {
+                preset,
+                seed,
+                scenario: ScenarioParams::preset(Preset::Small),
+                shape: PAPER_SHAPE,
+                phase1: Phase1Config {
+                    steps: 400,
+                    lr: 3e-3,
+                },
+                phase2: Phase2Config {
+                    steps: 1200,
+                    lr: 3e-3,
+                    loss: Phase2LossConfig::Tar(TarConfig::PAPER),
+                    ce_anchor: 0.0,
+                },
+                adam: AdamConfig::DEFAULT,
+                deploy: DeployRule::Quantile(QuantileRule {
+                    level: TarConfig::PAPER.level,
+                    shift: TarConfig::PAPER.shift,
+                }),
+                validation: 16,
+            },
+        }
+    }
+
+    /// Checks every value for range.
+    ///
+    /// # Errors
+    /// [`TrainError::InvalidConfig`] naming the first bad value.
+    pub fn check(&self) -> Result<(), TrainError> {
+        let bad = |what: &str| Err(TrainError::InvalidConfig(what.to_string()));
+        let pos = |v: f32| v.is_finite() && v > 0.0;
+        if !self.shape.is_supported() {
+            return bad("model shape");
+        }
+        if !(self.phase2.ce_anchor.is_finite() && self.phase2.ce_anchor >= 0.0) {
+            return bad("cross-entropy anchor must be finite and ≥ 0");
+        }
+        if !pos(self.phase1.lr) || !pos(self.phase2.lr) {
+            return bad("learning rates must be finite and > 0");
+        }
+        let a = &self.adam;
+        if !(0.0..1.0).contains(&a.beta1) || !(0.0..1.0).contains(&a.beta2) || !pos(a.eps) {
+            return bad("Adam constants (β₁, β₂ in [0, 1), ε > 0)");
+        }
+        if self.scenario.tasks == 0 || self.scenario.robots == 0 {
+            return bad("scenario needs tasks and robots");
+        }
+        if self.scenario.tasks > crate::policy::HOST_MAX_TASKS {
+            return bad("too many tasks");
+        }
+        match &self.phase2.loss {
+            Phase2LossConfig::Tar(c) => {
+                if !pos(c.beta) || !pos(c.gamma) || !c.eta.is_finite() || c.eta < 0.0 {
+                    return bad("TAR: β and γ must be > 0, η ≥ 0");
+                }
+                if !(0.0..=1.0).contains(&c.level) || !c.shift.is_finite() {
+                    return bad("TAR: q_h in [0, 1], Δb' finite");
+                }
+            }
+        }
+        match self.deploy {
+            DeployRule::Quantile(r) => {
+                if r.check().is_err() {
+                    return bad("deployment quantile rule");
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A hyper-parameter is out of range.
+    #[error("invalid training configuration: {0}")]
+    InvalidConfig(String),
+    /// The model shape is unsupported.
+    #[error(transparent)]
+    Nn(#[from] NnError),
+    /// A generated scenario was refused by the core.
+    #[error("scenario: {0}")]
+    Core(#[from] formica_core::Error),
+    /// The loss became NaN or infinite.
+    #[error("phase {phase} step {step}: loss is not finite ({loss})")]
+    Diverged {
+        /// 1 or 2.
+        phase: u8,
+        /// Step index.
+        step: u32,
+        /// The value.
+        loss: f64,
+    },
+    /// Writing an output failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Drawing the loss curve failed.
+    #[error("plot {path}: {reason}")]
+    Plot {
+        /// The file.
+        path: String,
+        /// The cause.
+        reason: String,
+    },
+}
+
+/// One step's record (a CSV row).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// 1 or 2.
+    pub phase: u8,
+    /// Step within the phase (0-based).
+    pub step: u32,
+    /// Loss of the step (Phase 1: cross-entropy; Phase 2: the Phase 2 loss).
+    pub loss: f64,
+    /// Dual variable after the step (Phase 2; 0 in Phase 1).
+    pub lambda: f64,
+    /// Capacity usage Σ b x̃ of the step (Phase 2; 0 in Phase 1).
+    pub usage: f64,
+}
+
+/// Validation losses at the three points of a run (mean over the validation scenarios;
+/// Phase 2 loss: mean over every robot, λ as at that point).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Cross-entropy: initial, after Phase 1, after Phase 2.
+    pub cross_entropy: [f64; 3],
+    /// Phase 2 loss: initial, after Phase 1, after Phase 2.
+    pub phase2_loss: [f64; 3],
+    /// λ at the end.
+    pub lambda: f64,
+}
+
+/// Wall times of a run (never stored in the checkpoint: they would break reproducibility).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Timing {
+    /// Phase 1 steps, seconds.
+    pub phase1: f64,
+    /// Phase 2 steps, seconds.
+    pub phase2: f64,
+    /// Validation passes, seconds.
+    pub validation: f64,
+    /// Everything, seconds.
+    pub total: f64,
+}
+
+/// The result of [`train`].
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// The trained model.
+    pub checkpoint: Checkpoint,
+    /// Every step.
+    pub steps: Vec<StepRecord>,
+    /// Wall times.
+    pub timing: Timing,
+}
+
+/// Adam (Kingma & Ba 2015) with bias correction, f32 state.
+#[derive(Debug, Clone)]
+pub struct Adam {
+    cfg: AdamConfig,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    t: u32,
+}
+
+impl Adam {
+    /// Zero moments for `n` parameters.
+    pub fn new(cfg: AdamConfig, n: usize) -> Self {
+        Self {
+            cfg,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
+    }
+
+    /// `θ ← θ − lr · m̂ / (√v̂ + ε)`.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32], lr: f32) {
+        self.t += 1;
+        let (b1, b2) = (self.cfg.beta1, self.cfg.beta2);
+        let c1 = 1.0 - f64::from(b1).powi(self.t as i32);
+        let c2 = 1.0 - f64::from(b2).powi(self.t as i32);
+        let step = (f64::from(lr) / c1) as f32;
+        let inv_c2 = (1.0 / c2) as f32;
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= step * *m / ((*v * inv_c2).sqrt() + self.cfg.eps);
+        }
+    }
+}
+
+/// What the trainer reports while it runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Progress {
+    /// A phase starts with this many steps.
+    Phase {
+        /// 1 or 2.
+        phase: u8,
+        /// Its steps.
+        steps: u32,
+    },
+    /// A step finished.
+    Step(StepRecord),
+}
+
+/// One training scenario with everything derived from it.
+struct Sample {
+    data: ScenarioData,
+    bids: Vec<f32>,
+    feats: Vec<f32>,
+}
+
+impl Sample {
+    fn new(params: &ScenarioParams, seed: u64, index: u64) -> Result<Self, TrainError> {
+        let data = generate(params, Domain::Train, seed, index);
+        let bids = data.bid_matrix();
+        let mut feats = Vec::new();
+        features_into(&data.core()?, &mut feats);
+        Ok(Self { data, bids, feats })
+    }
+
+    /// The Phase 1 targets: per task, the histogram of b'_ij over all N robots.
+    fn targets(&self, out: &mut Vec<f32>) -> Result<(), TrainError> {
+        let core = self.data.core()?;
+        let (n, t) = (self.data.robots.len(), self.data.tasks.len());
+        let k = core.to_normalised();
+        out.clear();
+        for j in 0..t {
+            let mut h: Density = [0.0; BINS];
+            histogram((0..n).map(|i| self.bids[i * t + j] * k), &mut h);
+            out.extend_from_slice(&h);
+        }
+        Ok(())
+    }
+}
+
+fn seeded(seed: u64, tag: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(crate::scenario::scenario_seed(Domain::Train, seed, tag))
+}
+
+/// Tags of the trainer's own random streams (distinct from every scenario index).
+const INIT_STREAM: u64 = u64::MAX;
+const ROBOT_STREAM: u64 = u64::MAX - 1;
+
+/// Mean validation losses of `params`.
+fn validate(
+    cfg: &TrainConfig,
+    net: &Net,
+    params: &[f32],
+    loss2: &mut dyn Phase2Loss,
+    ws: &mut Workspace<f32>,
+) -> Result<(f64, f64), TrainError> {
+    let (mut ce, mut l2) = (0.0, 0.0);
+    let mut targets = Vec::new();
+    for v in 0..cfg.validation {
+        let s = Sample::new(&cfg.scenario, cfg.seed, VALIDATION_BASE + u64::from(v))?;
+        net.forward(params, &s.feats, ws);
+        s.targets(&mut targets)?;
+        ce += f64::from(cross_entropy(ws.logits(), &targets, BINS, None));
+        let core = s.data.core()?;
+        let ctx = Phase2Context {
+            scenario: &s.data,
+            core: &core,
+            bids: &s.bids,
+            step: 0,
+        };
+        l2 += loss2.value(&ctx, ws.logits());
+    }
+    let n = f64::from(cfg.validation.max(1));
+    Ok((ce / n, l2 / n))
+}
+
+/// Trains a model. `progress` sees every phase start and step.
+///
+/// # Errors
+/// [`TrainError`] for a bad configuration or a diverging loss.
+pub fn train(
+    cfg: &TrainConfig,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<TrainOutcome, TrainError> {
+    cfg.check()?;
+    let start = Instant::now();
+    let net = Net::new(cfg.shape)?;
+    let mut params: Vec<f32> = net.init(&mut seeded(cfg.seed, INIT_STREAM));
+    let mut grads = vec![0.0f32; params.len()];
+    let mut ws = Workspace::new();
+    let mut loss2 = cfg.phase2.loss.build();
+    let mut robot_rng = seeded(cfg.seed, ROBOT_STREAM);
+    let mut steps = Vec::with_capacity((cfg.phase1.steps + cfg.phase2.steps) as usize);
+    let mut summary = TrainSummary::default();
+    let mut timing = Timing::default();
+
+    let t0 = Instant::now();
+    (summary.cross_entropy[0], summary.phase2_loss[0]) =
+        validate(cfg, &net, &params, &mut *loss2, &mut ws)?;
+    timing.validation += t0.elapsed().as_secs_f64();
+
+    // Phase 1
+    let t1 = Instant::now();
+    progress(Progress::Phase {
+        phase: 1,
+        steps: cfg.phase1.steps,
+    });
+    let mut adam = Adam::new(cfg.adam, params.len());
+    let mut targets = Vec::new();
+    let mut dlogits = Vec::new();
+    for step in 0..cfg.phase1.steps {
+        let s = Sample::new(&cfg.scenario, cfg.seed, u64::from(step))?;
+        s.targets(&mut targets)?;
+        net.forward(&params, &s.feats, &mut ws);
+        dlogits.resize(ws.logits().len(), 0.0);
+        let loss = cross_entropy(ws.logits(), &targets, BINS, Some(&mut dlogits));
+        let loss = f64::from(loss);
+        if !loss.is_finite() {
+            return Err(TrainError::Diverged {
+                phase: 1,
+                step,
+                loss,
+            });
+        }
+        grads.iter_mut().for_each(|g| *g = 0.0);
+        net.backward(&params, &mut ws, &dlogits, &mut grads);
+        adam.step(&mut params, &grads, cfg.phase1.lr);
+        let rec = StepRecord {
+            phase: 1,
+            step,
+            loss,
+            lambda: 0.0,
+            usage: 0.0,
+        };
+        steps.push(rec);
+        progress(Progress::Step(rec));
+    }
+    timing.phase1 = t1.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    (summary.cross_entropy[1], summary.phase2_loss[1]) =
+        validate(cfg, &net, &params, &mut *loss2, &mut ws)?;
+    timing.validation += t0.elapsed().as_secs_f64();
+
+    // Phase 2
+    let t2 = Instant::now();
+    progress(Progress::Phase {
+        phase: 2,
+        steps: cfg.phase2.steps,
+    });
+    if cfg.adam.reset_between_phases {
+        adam = Adam::new(cfg.adam, params.len());
+    }
+    let mut last_lambda = 0.0;
+    let mut danchor = Vec::new();
+    for step in 0..cfg.phase2.steps {
+        let index = u64::from(cfg.phase1.steps) + u64::from(step);
+        let s = Sample::new(&cfg.scenario, cfg.seed, index)?;
+        net.forward(&params, &s.feats, &mut ws);
+        let core = s.data.core()?;
+        let ctx = Phase2Context {
+            scenario: &s.data,
+            core: &core,
+            bids: &s.bids,
+            step: step as usize,
+        };
+        dlogits.resize(ws.logits().len(), 0.0);
+        let out = loss2.step(&ctx, ws.logits(), &mut dlogits, &mut robot_rng);
+        let anchor = cfg.phase2.ce_anchor;
+        if anchor > 0.0 {
+            s.targets(&mut targets)?;
+            danchor.resize(dlogits.len(), 0.0);
+            cross_entropy(ws.logits(), &targets, BINS, Some(&mut danchor));
+            for (d, a) in dlogits.iter_mut().zip(&danchor) {
+                *d += anchor * a;
+            }
+        }
+        if !out.loss.is_finite() {
+            return Err(TrainError::Diverged {
+                phase: 2,
+                step,
+                loss: out.loss,
+            });
+        }
+        grads.iter_mut().for_each(|g| *g = 0.0);
+        net.backward(&params, &mut ws, &dlogits, &mut grads);
+        adam.step(&mut params, &grads, cfg.phase2.lr);
+        last_lambda = out.lambda;
+        let rec = StepRecord {
+            phase: 2,
+            step,
+            loss: out.loss,
+            lambda: out.lambda,
+            usage: out.usage,
+        };
+        steps.push(rec);
+        progress(Progress::Step(rec));
+    }
+    timing.phase2 = t2.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    (summary.cross_entropy[2], summary.phase2_loss[2]) =
+        validate(cfg, &net, &params, &mut *loss2, &mut ws)?;
+    timing.validation += t0.elapsed().as_secs_f64();
+    summary.lambda = last_lambda;
+    timing.total = start.elapsed().as_secs_f64();
+
+    Ok(TrainOutcome {
+        checkpoint: Checkpoint {
+            shape: cfg.shape,
+            config: cfg.clone(),
+            seed: cfg.seed,
+            weights: params,
+            summary,
+        },
+        steps,
+        timing,
+    })
+}
+
+/// Writes the step records as CSV: `phase,step,loss,lambda,usage`.
+///
+/// # Errors
+/// [`TrainError::Io`].
+pub fn write_csv(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
+    let mut s = String::from("phase,step,loss,lambda,usage\n");
+    for r in steps {
+        s.push_str(&format!(
+            "{},{},{},{},{}\n",
+            r.phase, r.step, r.loss, r.lambda, r.usage
+        ));
+    }
+    std::fs::write(path, s).map_err(|source| TrainError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Trailing moving average over `w` steps.
+fn moving_average(v: &[f64], w: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(v.len());
+    let mut sum = 0.0;
+    for (i, x) in v.iter().enumerate() {
+        sum += x;
+        if i >= w {
+            sum -= v[i - w];
+        }
+        out.push(sum / (i + 1).min(w) as f64);
+    }
+    out
+}
+
+/// Draws the loss curves (one panel per phase: every step, and a 25-step moving average)
+/// as an SVG.
+///
+/// # Errors
+/// [`TrainError::Plot`].
+pub fn write_svg(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Display| TrainError::Plot {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let root = SVGBackend::new(path, (1100, 420)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let panels = root.split_evenly((1, 2));
+    for (panel, (phase, title)) in panels.iter().zip([
+        (1u8, "Phase 1: cross-entropy"),
+        (2u8, "Phase 2: decision-focused loss"),
+    ]) {
+        let v: Vec<f64> = steps
+            .iter()
+            .filter(|r| r.phase == phase)
+            .map(|r| r.loss)
+            .collect();
+        if v.is_empty() {
+            continue;
+        }
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        let pad = ((hi - lo) * 0.05).max(1e-9);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0f64..v.len() as f64, (lo - pad)..(hi + pad))
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("step")
+            .y_desc("loss")
+            .draw()
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(LineSeries::new(
+                v.iter().enumerate().map(|(i, &y)| (i as f64, y)),
+                RGBColor(170, 190, 230),
+            ))
+            .map_err(|e| err(&e))?
+            .label("per step")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(170, 190, 230)));
+        chart
+            .draw_series(LineSeries::new(
+                moving_average(&v, 25)
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, y)| (i as f64, y)),
+                BLUE.stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?
+            .label("25-step mean")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLUE));
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.8))
+            .draw()
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// CPU time of the calling thread in seconds (Linux `/proc/thread-self/schedstat`, whose
+/// first field is nanoseconds on the CPU); `None` elsewhere. Unlike wall time it does not
+/// grow when other processes share the cores.
+pub fn thread_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns as f64 * 1e-9)
+}
+
+/// Training time against a forward-only baseline over the same scenarios.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BenchReport {
+    /// Steps timed (p₁ + p₂).
+    pub steps: u32,
+    /// CPU seconds of the fastest full training run (validation included), if known.
+    pub train_cpu_seconds: Option<f64>,
+    /// CPU seconds of the fastest forward-only pass, if known.
+    pub forward_cpu_seconds: Option<f64>,
+    /// Full training (both phases, validation excluded), seconds: the best of the repeats.
+    pub train_seconds: f64,
+    /// Phase 1 part of it.
+    pub phase1_seconds: f64,
+    /// Phase 2 part of it.
+    pub phase2_seconds: f64,
+    /// Scenario generation + features + forward for the same scenarios, seconds (best).
+    pub forward_seconds: f64,
+    /// `train_seconds / forward_seconds`.
+    pub ratio: f64,
+}
+
+/// Times [`train`] (steps only) and the forward-only baseline, best of `repeats` each.
+///
+/// # Errors
+/// As [`train`].
+pub fn bench(cfg: &TrainConfig, repeats: u32) -> Result<BenchReport, TrainError> {
+    let cfg = TrainConfig {
+        validation: 0,
+        ..cfg.clone()
+    };
+    let net = Net::new(cfg.shape)?;
+    let params: Vec<f32> = net.init(&mut seeded(cfg.seed, INIT_STREAM));
+    let total = cfg.phase1.steps + cfg.phase2.steps;
+    let (mut best_train, mut best_fwd) = ((f64::INFINITY, 0.0, 0.0), f64::INFINITY);
+    let (mut cpu_train, mut cpu_fwd) = (None::<f64>, None::<f64>);
+    let min = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    for _ in 0..repeats.max(1) {
+        let c0 = thread_cpu_seconds();
+        let out = train(&cfg, &mut |_| {})?;
+        let c1 = thread_cpu_seconds();
+        cpu_train = min(cpu_train, c0.zip(c1).map(|(a, b)| b - a));
+        let t = out.timing.phase1 + out.timing.phase2;
+        if t < best_train.0 {
+            best_train = (t, out.timing.phase1, out.timing.phase2);
+        }
+        let mut ws = Workspace::new();
+        let c0 = thread_cpu_seconds();
+        let start = Instant::now();
+        let mut sink = 0.0f32;
+        for i in 0..total {
+            let s = Sample::new(&cfg.scenario, cfg.seed, u64::from(i))?;
+            net.forward(&params, &s.feats, &mut ws);
+            sink += ws.logits().first().copied().unwrap_or(0.0);
+        }
+        std::hint::black_box(sink);
+        best_fwd = best_fwd.min(start.elapsed().as_secs_f64());
+        let c1 = thread_cpu_seconds();
+        cpu_fwd = min(cpu_fwd, c0.zip(c1).map(|(a, b)| b - a));
+    }
+    Ok(BenchReport {
+        steps: total,
+        train_cpu_seconds: cpu_train,
+        forward_cpu_seconds: cpu_fwd,
+        train_seconds: best_train.0,
+        phase1_seconds: best_train.1,
+        phase2_seconds: best_train.2,
+        forward_seconds: best_fwd,
+        ratio: best_train.0 / best_fwd,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn short(seed: u64) -> TrainConfig {
+        let mut c = TrainConfig::preset(TrainPreset::Paper, seed);
+        c.phase1.steps = 40;
+        c.phase2.steps = 40;
+        c.validation = 6;
+        c
+    }
+
+    #[test]
+    fn short_run_lowers_both_losses_and_is_deterministic() {
+        let cfg = short(3);
+        let a = train(&cfg, &mut |_| {}).unwrap();
+        let s = a.checkpoint.summary;
+        println!("{s:?}");
+        assert!(
+            s.cross_entropy[1] < s.cross_entropy[0] - 0.3,
+            "Phase 1 must lower the cross-entropy: {:?}",
+            s.cross_entropy
+        );
+        assert!(
+            s.phase2_loss[2] < s.phase2_loss[1],
+            "Phase 2 must lower its loss: {:?}",
+            s.phase2_loss
+        );
+        assert_eq!(a.steps.len(), 80);
+        let b = train(&cfg, &mut |_| {}).unwrap();
+        assert_eq!(a.checkpoint.to_bytes(), b.checkpoint.to_bytes());
+        let c = train(&short(4), &mut |_| {}).unwrap();
+        assert_ne!(a.checkpoint.weights, c.checkpoint.weights);
+    }
+
+    #[test]
+    fn bad_configs_are_refused() {
+        let mut c = short(1);
+        c.phase1.lr = -1.0;
+        assert!(matches!(
+            train(&c, &mut |_| {}),
+            Err(TrainError::InvalidConfig(_))
+        ));
+        let mut c = short(1);
+        c.shape.heads = 3;
+        assert!(matches!(c.check(), Err(TrainError::InvalidConfig(_))));
+    }
+}
