@@ -35,13 +35,17 @@
 )]
 
 pub mod bids;
+pub mod blob;
+pub mod crc;
 pub mod decide;
 pub mod density;
 pub mod error;
+pub mod fixed;
 pub mod grid;
 pub mod knapsack;
 pub mod model;
 pub mod problem;
+pub mod quant;
 pub mod quantile;
 
 pub use decide::{

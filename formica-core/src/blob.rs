@@ -1,0 +1,873 @@
+//! The quantised weight blob (`weights.fmw`): its wire structs, the one check that turns bytes
+//! into a validated [`Blob`] view, and the [`BlobError`] for every way that check can refuse
+//! them. docs/weights-format.md is the normative description of the format.
+//!
+//! # Wire format (postcard)
+//! The file is the postcard encoding of a [`Frame`]: the magic `FMWQ` (4 raw bytes), the format
+//! version (varint u16, [`VERSION`]), the payload (varint length + bytes) and the CRC-32
+//! ([`crate::crc`]) of the payload bytes (4 bytes, little-endian). The payload is the postcard
+//! encoding of a [`Payload`]: the model shape, the activation width, the quantile rule, the
+//! input and activation scales, then per linear map its int8 weights and its per-channel i32
+//! biases, requantisation multipliers, shifts and residual multipliers, then per ISAB block its
+//! inducing queries and the scalar requantisations of its attentions, then the provenance.
+//! Per-channel arrays are byte strings of little-endian words, so the view borrows them from
+//! the blob without copying (no allocation, no alignment requirement). The same structs carry
+//! serde derives (feature `serde`) with which the host writes the file; the core reads it with
+//! its own strict postcard reader (canonical varints only, nothing left over) so that it needs
+//! neither serde nor an allocator.
+//!
+//! # The check ([`Blob::parse`]), in this order
+//! 1. framing: magic, version, payload length, CRC presence, nothing after the CRC;
+//! 2. CRC-32 of the payload (so every single-bit error is refused here at the latest);
+//! 3. payload decoding (canonical, complete);
+//! 4. content: a shape the model supports and within the core's limits ([`MAX_DIM`] …), an
+//!    activation width of 8 or 16 bits, a valid quantile rule, finite positive scales, every
+//!    section of the exact length its shape calls for, every multiplier below 2^24 with a
+//!    shift in 1..=62 ([`crate::fixed`]), and every accumulator bounded:
+//!    `Σ_i |w_oi| · A_max + |b_o| ≤ i32::MAX` for each output channel, so the integer path
+//!    cannot overflow whatever the inputs are.
+//!
+//! After that, accessors cannot fail. [`crate::quant::QuantWeights::new`] adds the check
+//! against the const-generic shape and activation type of the model that will run it.
+//! Cost: one pass over the blob (CRC) and one over the weights (row bounds), no allocation.
+
+use core::fmt;
+
+use crate::crc::crc32;
+use crate::fixed::{Requant, Requant2};
+use crate::model::{Shape, INPUTS, LAYERS};
+use crate::quant::layout::{linear_spec, tensor_name, ACT_TENSORS, LINEARS};
+use crate::quantile::QuantileRule;
+
+/// The file magic.
+pub const MAGIC: [u8; 4] = *b"FMWQ";
+/// The format version this core reads.
+pub const VERSION: u16 = 1;
+
+/// Largest model width D a blob may declare.
+pub const MAX_DIM: u32 = 64;
+/// Largest inducing-point count M.
+pub const MAX_INDUCING: u32 = 64;
+/// Largest feed-forward width F.
+pub const MAX_FF: u32 = 256;
+/// Largest head width G.
+pub const MAX_HEAD_HIDDEN: u32 = 256;
+
+/// The outer structure of the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Frame<'a> {
+    /// [`MAGIC`].
+    pub magic: [u8; 4],
+    /// [`VERSION`].
+    pub version: u16,
+    /// The postcard encoding of a [`Payload`].
+    pub payload: &'a [u8],
+    /// CRC-32 of `payload`, little-endian.
+    pub crc: [u8; 4],
+}
+
+/// One quantised linear map `y = W x + b` with its requantisation (see
+/// [`crate::quant::layout`] for what each id is).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct QLinear<'a> {
+    /// `O × I` int8 weights, row-major (one row per output channel).
+    pub weight: &'a [u8],
+    /// `O` i32 biases (little-endian), in units of input scale × channel weight scale.
+    pub bias: &'a [u8],
+    /// `O` u32 requantisation multipliers (< 2^24) of the accumulator.
+    pub mult: &'a [u8],
+    /// `O` shifts (1..=62).
+    pub shift: &'a [u8],
+    /// `O` u32 multipliers of the residual term (residual layers only, else empty).
+    pub residual: &'a [u8],
+}
+
+/// The per-block constants and scalar requantisations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct QBlock<'a> {
+    /// `M × D` inducing queries `W_q I + b_q` as activations (little-endian, 1 or 2 bytes
+    /// each), scale `isab{l}.a.q`.
+    pub inducing_q: &'a [u8],
+    /// `MAB_a` scores: `q_I · k` (per head) → Q.12 log2 units.
+    pub score_a: Requant,
+    /// `MAB_a` output: `q_I` (term a) + attention average with 8 extra fractional bits
+    /// (term b) → `a.h`.
+    pub attn_a: Requant2,
+    /// `MAB_b` scores: `q · K` (per head) → Q.12 log2 units.
+    pub score_b: Requant,
+    /// `MAB_b` output: `q` (term a) + attention average (term b) → `b.h`.
+    pub attn_b: Requant2,
+}
+
+/// Where the blob came from (recorded, never used by the core).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Provenance {
+    /// CRC-32 of the float checkpoint file the blob was exported from.
+    pub checkpoint_crc: u32,
+    /// Seed of the calibration scenarios (`Domain::Calib`).
+    pub calib_seed: u64,
+    /// Calibration scenarios per preset.
+    pub calib_scenarios: u32,
+}
+
+/// Everything the CRC protects.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Payload<'a> {
+    /// The model shape.
+    pub shape: Shape,
+    /// Activation width: 8 (i8) or 16 (i16) bits.
+    pub act_bits: u8,
+    /// Quantile level q_h of the deployment rule.
+    pub rule_level: f32,
+    /// Shift Δb' of the deployment rule.
+    pub rule_shift: f32,
+    /// `1 / s_i` of each input feature: `φ_q = round(φ · inv)` (the one float step before
+    /// the integer path, docs/quantization.md).
+    pub input_inv_scale: [f32; INPUTS],
+    /// Real value of one LSB of each activation tensor ([`crate::quant::layout`]; used
+    /// only to dequantise for reports).
+    pub act_scale: [f32; ACT_TENSORS],
+    /// The linear maps, by id.
+    #[cfg_attr(feature = "serde", serde(borrow))]
+    pub linears: [QLinear<'a>; LINEARS],
+    /// The ISAB blocks.
+    #[cfg_attr(feature = "serde", serde(borrow))]
+    pub blocks: [QBlock<'a>; LAYERS],
+    /// Provenance.
+    pub provenance: Provenance,
+}
+
+/// Which per-channel section of a linear map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Part {
+    /// The int8 weights.
+    Weight,
+    /// The i32 biases.
+    Bias,
+    /// The multipliers.
+    Multiplier,
+    /// The shifts.
+    Shift,
+    /// The residual multipliers.
+    Residual,
+}
+
+/// Every way [`Blob::parse`] and [`crate::quant::QuantWeights::new`] can refuse a blob.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum BlobError {
+    /// The file ends inside its framing (offset where more bytes were needed).
+    Truncated {
+        /// Byte offset.
+        offset: u32,
+    },
+    /// The first four bytes are not [`MAGIC`].
+    BadMagic,
+    /// A format version this core does not read.
+    UnsupportedVersion {
+        /// Version found.
+        found: u16,
+    },
+    /// A varint that is overlong, too large for its type or unterminated.
+    BadVarint {
+        /// Byte offset of its first byte (in the file, or in the payload for payload fields).
+        offset: u32,
+    },
+    /// Bytes after the CRC.
+    TrailingBytes {
+        /// How many.
+        count: u32,
+    },
+    /// The payload's CRC-32 differs from the stored one.
+    CrcMismatch {
+        /// Stored CRC.
+        stored: u32,
+        /// CRC of the payload bytes.
+        computed: u32,
+    },
+    /// The payload ends inside a field.
+    PayloadTruncated {
+        /// Offset in the payload.
+        offset: u32,
+    },
+    /// Bytes left in the payload after its last field.
+    PayloadTrailing {
+        /// How many.
+        count: u32,
+    },
+    /// A shape the model does not support or beyond the core's limits.
+    UnsupportedShape,
+    /// An activation width other than 8 or 16 bits.
+    UnsupportedActivation {
+        /// Bits found.
+        bits: u8,
+    },
+    /// The quantile rule is out of range.
+    InvalidRule,
+    /// An input scale that is not finite and positive.
+    InvalidInputScale {
+        /// Feature index.
+        input: u8,
+    },
+    /// An activation scale that is not finite and positive.
+    InvalidActScale {
+        /// Tensor index ([`crate::quant::layout::TENSOR_NAMES`]).
+        tensor: u8,
+    },
+    /// A linear map's section has the wrong length.
+    SectionLength {
+        /// Linear id ([`crate::quant::layout::LINEAR_NAMES`]).
+        linear: u8,
+        /// Which section.
+        part: Part,
+        /// Bytes found.
+        found: u32,
+        /// Bytes the shape calls for.
+        expected: u32,
+    },
+    /// A multiplier ≥ 2^24 or a shift outside 1..=62.
+    InvalidRequant {
+        /// Linear id.
+        linear: u8,
+        /// Output channel.
+        channel: u16,
+    },
+    /// An output channel whose accumulator could leave the i32 range.
+    AccumulatorBound {
+        /// Linear id.
+        linear: u8,
+        /// Output channel.
+        channel: u16,
+    },
+    /// A block's inducing queries have the wrong length.
+    InducingLength {
+        /// Block.
+        layer: u8,
+        /// Bytes found.
+        found: u32,
+        /// Bytes the shape calls for.
+        expected: u32,
+    },
+    /// A block's scalar requantisation is out of range.
+    InvalidBlockRequant {
+        /// Block.
+        layer: u8,
+    },
+    /// A valid blob of another shape than the model built to run it.
+    ShapeMismatch {
+        /// Shape in the blob.
+        found: Shape,
+        /// Shape of the model.
+        expected: Shape,
+    },
+    /// A valid blob of another activation width than the model built to run it.
+    ActivationMismatch {
+        /// Bits in the blob.
+        found: u8,
+        /// Bits of the model.
+        expected: u8,
+    },
+}
+
+impl fmt::Display for Part {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Part::Weight => "weights",
+            Part::Bias => "biases",
+            Part::Multiplier => "multipliers",
+            Part::Shift => "shifts",
+            Part::Residual => "residual multipliers",
+        })
+    }
+}
+
+impl fmt::Display for BlobError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use crate::quant::layout::linear_name;
+        match *self {
+            BlobError::Truncated { offset } => write!(f, "blob truncated at byte {offset}"),
+            BlobError::BadMagic => f.write_str("not a weight blob (bad magic)"),
+            BlobError::UnsupportedVersion { found } => {
+                write!(f, "blob format version {found}, this core reads {VERSION}")
+            }
+            BlobError::BadVarint { offset } => write!(f, "malformed varint at byte {offset}"),
+            BlobError::TrailingBytes { count } => {
+                write!(f, "{count} bytes after the blob's CRC")
+            }
+            BlobError::CrcMismatch { stored, computed } => write!(
+                f,
+                "blob CRC-32 mismatch (stored {stored:#010x}, computed {computed:#010x})"
+            ),
+            BlobError::PayloadTruncated { offset } => {
+                write!(f, "blob payload ends inside a field at byte {offset}")
+            }
+            BlobError::PayloadTrailing { count } => {
+                write!(f, "{count} bytes left in the blob payload")
+            }
+            BlobError::UnsupportedShape => {
+                f.write_str("blob model shape is unsupported or beyond this core's limits")
+            }
+            BlobError::UnsupportedActivation { bits } => {
+                write!(f, "blob activation width {bits} bits (8 or 16 supported)")
+            }
+            BlobError::InvalidRule => f.write_str("blob quantile rule is out of range"),
+            BlobError::InvalidInputScale { input } => {
+                write!(f, "blob input scale {input} is not finite and positive")
+            }
+            BlobError::InvalidActScale { tensor } => write!(
+                f,
+                "blob scale of {} is not finite and positive",
+                tensor_name(tensor as usize)
+            ),
+            BlobError::SectionLength {
+                linear,
+                part,
+                found,
+                expected,
+            } => write!(
+                f,
+                "{} {part}: {found} bytes, the shape needs {expected}",
+                linear_name(linear as usize)
+            ),
+            BlobError::InvalidRequant { linear, channel } => write!(
+                f,
+                "{} channel {channel}: requantisation out of range",
+                linear_name(linear as usize)
+            ),
+            BlobError::AccumulatorBound { linear, channel } => write!(
+                f,
+                "{} channel {channel}: accumulator may overflow i32",
+                linear_name(linear as usize)
+            ),
+            BlobError::InducingLength {
+                layer,
+                found,
+                expected,
+            } => write!(
+                f,
+                "isab{layer} inducing queries: {found} bytes, the shape needs {expected}"
+            ),
+            BlobError::InvalidBlockRequant { layer } => {
+                write!(f, "isab{layer}: attention requantisation out of range")
+            }
+            BlobError::ShapeMismatch { found, expected } => write!(
+                f,
+                "blob shape D={} M={} H={} F={} G={}, this model runs D={} M={} H={} F={} G={}",
+                found.dim,
+                found.inducing,
+                found.heads,
+                found.ff,
+                found.head_hidden,
+                expected.dim,
+                expected.inducing,
+                expected.heads,
+                expected.ff,
+                expected.head_hidden
+            ),
+            BlobError::ActivationMismatch { found, expected } => write!(
+                f,
+                "blob has {found}-bit activations, this model runs {expected}-bit ones"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for BlobError {}
+
+/// What can go wrong inside the reader (mapped to frame or payload errors by the caller).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ReadError {
+    Eof(usize),
+    Varint(usize),
+}
+
+/// A strict postcard reader over borrowed bytes.
+struct Reader<'a> {
+    buf: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        Self { buf, pos: 0 }
+    }
+
+    fn take(&mut self, n: usize) -> Result<&'a [u8], ReadError> {
+        let end = self.pos.checked_add(n).ok_or(ReadError::Eof(self.pos))?;
+        let s = self
+            .buf
+            .get(self.pos..end)
+            .ok_or(ReadError::Eof(self.pos))?;
+        self.pos = end;
+        Ok(s)
+    }
+
+    fn byte(&mut self) -> Result<u8, ReadError> {
+        let b = self
+            .buf
+            .get(self.pos)
+            .copied()
+            .ok_or(ReadError::Eof(self.pos))?;
+        self.pos += 1;
+        Ok(b)
+    }
+
+    fn array<const N: usize>(&mut self) -> Result<[u8; N], ReadError> {
+        let mut a = [0u8; N];
+        a.copy_from_slice(self.take(N)?);
+        Ok(a)
+    }
+
+    /// An unsigned LEB128 varint of at most `bits` bits, canonical (no overlong encoding).
+    fn varint(&mut self, bits: u32) -> Result<u64, ReadError> {
+        let start = self.pos;
+        let max_bytes = bits.div_ceil(7);
+        let mut v = 0u64;
+        for i in 0..max_bytes {
+            let b = self.byte()?;
+            let low = u64::from(b & 0x7F);
+            let shift = 7 * i;
+            // bits of this byte beyond the type's width
+            if shift + 7 > bits && low >> (bits - shift) != 0 {
+                return Err(ReadError::Varint(start));
+            }
+            v |= low << shift;
+            if b & 0x80 == 0 {
+                // overlong: a zero final byte after the first
+                if i > 0 && b == 0 {
+                    return Err(ReadError::Varint(start));
+                }
+                return Ok(v);
+            }
+        }
+        Err(ReadError::Varint(start))
+    }
+
+    fn u8(&mut self) -> Result<u8, ReadError> {
+        self.byte()
+    }
+    fn u16(&mut self) -> Result<u16, ReadError> {
+        Ok(self.varint(16)? as u16)
+    }
+    fn u32(&mut self) -> Result<u32, ReadError> {
+        Ok(self.varint(32)? as u32)
+    }
+    fn u64(&mut self) -> Result<u64, ReadError> {
+        self.varint(64)
+    }
+    fn f32(&mut self) -> Result<f32, ReadError> {
+        Ok(f32::from_le_bytes(self.array::<4>()?))
+    }
+    fn bytes(&mut self) -> Result<&'a [u8], ReadError> {
+        let start = self.pos;
+        let n = self.varint(32)?;
+        let n = usize::try_from(n).map_err(|_| ReadError::Varint(start))?;
+        self.take(n)
+    }
+
+    fn rest(&self) -> usize {
+        self.buf.len().saturating_sub(self.pos)
+    }
+}
+
+fn read_frame<'a>(r: &mut Reader<'a>) -> Result<Frame<'a>, ReadError> {
+    Ok(Frame {
+        magic: r.array::<4>()?,
+        version: r.u16()?,
+        payload: r.bytes()?,
+        crc: r.array::<4>()?,
+    })
+}
+
+fn read_shape(r: &mut Reader<'_>) -> Result<Shape, ReadError> {
+    Ok(Shape {
+        inputs: r.u32()?,
+        dim: r.u32()?,
+        inducing: r.u32()?,
+        heads: r.u32()?,
+        ff: r.u32()?,
+        head_hidden: r.u32()?,
+        bins: r.u32()?,
+        layers: r.u32()?,
+    })
+}
+
+fn read_requant(r: &mut Reader<'_>) -> Result<Requant, ReadError> {
+    Ok(Requant {
+        mult: r.u32()?,
+        shift: r.u8()?,
+    })
+}
+
+fn read_requant2(r: &mut Reader<'_>) -> Result<Requant2, ReadError> {
+    Ok(Requant2 {
+        mult_a: r.u32()?,
+        mult_b: r.u32()?,
+        shift: r.u8()?,
+    })
+}
+
+fn read_payload<'a>(r: &mut Reader<'a>) -> Result<Payload<'a>, ReadError> {
+    let shape = read_shape(r)?;
+    let act_bits = r.u8()?;
+    let rule_level = r.f32()?;
+    let rule_shift = r.f32()?;
+    let mut input_inv_scale = [0.0f32; INPUTS];
+    for v in &mut input_inv_scale {
+        *v = r.f32()?;
+    }
+    let mut act_scale = [0.0f32; ACT_TENSORS];
+    for v in &mut act_scale {
+        *v = r.f32()?;
+    }
+    let mut linears = [QLinear::default(); LINEARS];
+    for l in &mut linears {
+        *l = QLinear {
+            weight: r.bytes()?,
+            bias: r.bytes()?,
+            mult: r.bytes()?,
+            shift: r.bytes()?,
+            residual: r.bytes()?,
+        };
+    }
+    let mut blocks = [QBlock::default(); LAYERS];
+    for b in &mut blocks {
+        *b = QBlock {
+            inducing_q: r.bytes()?,
+            score_a: read_requant(r)?,
+            attn_a: read_requant2(r)?,
+            score_b: read_requant(r)?,
+            attn_b: read_requant2(r)?,
+        };
+    }
+    let provenance = Provenance {
+        checkpoint_crc: r.u32()?,
+        calib_seed: r.u64()?,
+        calib_scenarios: r.u32()?,
+    };
+    Ok(Payload {
+        shape,
+        act_bits,
+        rule_level,
+        rule_shift,
+        input_inv_scale,
+        act_scale,
+        linears,
+        blocks,
+        provenance,
+    })
+}
+
+/// A little-endian word of a per-channel section.
+#[inline]
+pub(crate) fn le_u32(b: &[u8]) -> u32 {
+    let mut w = [0u8; 4];
+    if let Some(s) = b.get(..4) {
+        w.copy_from_slice(s);
+    }
+    u32::from_le_bytes(w)
+}
+
+fn sat_u32(v: usize) -> u32 {
+    u32::try_from(v).unwrap_or(u32::MAX)
+}
+
+/// The shape checks: supported by the model and within the core's limits.
+pub fn shape_within_limits(s: &Shape) -> bool {
+    s.is_supported()
+        && s.dim <= MAX_DIM
+        && s.heads <= s.dim
+        && s.inducing <= MAX_INDUCING
+        && s.ff <= MAX_FF
+        && s.head_hidden <= MAX_HEAD_HIDDEN
+}
+
+/// Largest activation magnitude of a width.
+const fn act_max(bits: u8) -> i64 {
+    if bits == 8 {
+        i8::MAX as i64
+    } else {
+        i16::MAX as i64
+    }
+}
+
+fn check_linear(p: &Payload<'_>, id: usize) -> Result<(), BlobError> {
+    let (Some(spec), Some(l)) = (linear_spec(&p.shape, id), p.linears.get(id)) else {
+        return Err(BlobError::UnsupportedShape);
+    };
+    let linear = id as u8;
+    let len = |part, found: &[u8], expected: usize| {
+        if found.len() == expected {
+            Ok(())
+        } else {
+            Err(BlobError::SectionLength {
+                linear,
+                part,
+                found: sat_u32(found.len()),
+                expected: sat_u32(expected),
+            })
+        }
+    };
+    len(Part::Weight, l.weight, spec.weight_bytes())?;
+    len(Part::Bias, l.bias, spec.word_bytes())?;
+    len(Part::Multiplier, l.mult, spec.word_bytes())?;
+    len(Part::Shift, l.shift, spec.outputs)?;
+    len(Part::Residual, l.residual, spec.residual_bytes())?;
+    let amax = act_max(p.act_bits);
+    let rows = l
+        .weight
+        .chunks_exact(spec.inputs.max(1))
+        .zip(l.bias.chunks_exact(4))
+        .zip(l.mult.chunks_exact(4))
+        .zip(l.shift.iter())
+        .enumerate();
+    for (channel, (((w, b), m), &shift)) in rows {
+        let channel = u16::try_from(channel).unwrap_or(u16::MAX);
+        let res = l.residual.get(4 * channel as usize..).map_or(0, le_u32);
+        let r = Requant2 {
+            mult_a: le_u32(m),
+            mult_b: res,
+            shift,
+        };
+        if !r.is_valid() {
+            return Err(BlobError::InvalidRequant { linear, channel });
+        }
+        let bias = i64::from(le_u32(b) as i32);
+        let wsum: i64 = w.iter().map(|&v| i64::from((v as i8).unsigned_abs())).sum();
+        if wsum * amax + bias.abs() > i64::from(i32::MAX) {
+            return Err(BlobError::AccumulatorBound { linear, channel });
+        }
+    }
+    Ok(())
+}
+
+fn check_payload(p: &Payload<'_>) -> Result<(), BlobError> {
+    if !shape_within_limits(&p.shape) {
+        return Err(BlobError::UnsupportedShape);
+    }
+    if p.act_bits != 8 && p.act_bits != 16 {
+        return Err(BlobError::UnsupportedActivation { bits: p.act_bits });
+    }
+    let rule = QuantileRule {
+        level: p.rule_level,
+        shift: p.rule_shift,
+    };
+    if rule.check().is_err() {
+        return Err(BlobError::InvalidRule);
+    }
+    let usable = |v: f32| v.is_finite() && v > 0.0;
+    for (i, v) in p.input_inv_scale.iter().enumerate() {
+        if !usable(*v) {
+            return Err(BlobError::InvalidInputScale { input: i as u8 });
+        }
+    }
+    for (i, v) in p.act_scale.iter().enumerate() {
+        if !usable(*v) {
+            return Err(BlobError::InvalidActScale { tensor: i as u8 });
+        }
+    }
+    for id in 0..LINEARS {
+        check_linear(p, id)?;
+    }
+    let expected = p.shape.inducing as usize * p.shape.dim as usize * (p.act_bits as usize / 8);
+    for (layer, b) in p.blocks.iter().enumerate() {
+        let layer = layer as u8;
+        if b.inducing_q.len() != expected {
+            return Err(BlobError::InducingLength {
+                layer,
+                found: sat_u32(b.inducing_q.len()),
+                expected: sat_u32(expected),
+            });
+        }
+        if !(b.score_a.is_valid()
+            && b.attn_a.is_valid()
+            && b.score_b.is_valid()
+            && b.attn_b.is_valid())
+        {
+            return Err(BlobError::InvalidBlockRequant { layer });
+        }
+    }
+    Ok(())
+}
+
+/// A validated blob (see the module header): accessors cannot fail.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Blob<'a> {
+    payload: Payload<'a>,
+    crc: u32,
+}
+
+impl<'a> Blob<'a> {
+    /// Checks `bytes` (module header, in that order) and returns the validated view.
+    ///
+    /// # Errors
+    /// The first [`BlobError`] that applies.
+    ///
+    /// # Examples
+    /// ```
+    /// use formica_core::blob::{Blob, BlobError};
+    /// assert_eq!(Blob::parse(b"FMW"), Err(BlobError::Truncated { offset: 0 }));
+    /// assert_eq!(Blob::parse(b"PNG\x89...."), Err(BlobError::BadMagic));
+    /// ```
+    pub fn parse(bytes: &'a [u8]) -> Result<Self, BlobError> {
+        if bytes.len() < MAGIC.len() {
+            return Err(if MAGIC.starts_with(bytes) {
+                BlobError::Truncated { offset: 0 }
+            } else {
+                BlobError::BadMagic
+            });
+        }
+        let mut r = Reader::new(bytes);
+        let frame_err = |e| match e {
+            ReadError::Eof(at) => BlobError::Truncated {
+                offset: sat_u32(at),
+            },
+            ReadError::Varint(at) => BlobError::BadVarint {
+                offset: sat_u32(at),
+            },
+        };
+        let magic = r.array::<4>().map_err(frame_err)?;
+        if magic != MAGIC {
+            return Err(BlobError::BadMagic);
+        }
+        let version = r.u16().map_err(frame_err)?;
+        if version != VERSION {
+            return Err(BlobError::UnsupportedVersion { found: version });
+        }
+        let mut r = Reader::new(bytes);
+        let frame = read_frame(&mut r).map_err(frame_err)?;
+        if r.rest() > 0 {
+            return Err(BlobError::TrailingBytes {
+                count: sat_u32(r.rest()),
+            });
+        }
+        let stored = u32::from_le_bytes(frame.crc);
+        let computed = crc32(frame.payload);
+        if stored != computed {
+            return Err(BlobError::CrcMismatch { stored, computed });
+        }
+        let mut pr = Reader::new(frame.payload);
+        let payload = read_payload(&mut pr).map_err(|e| match e {
+            ReadError::Eof(at) => BlobError::PayloadTruncated {
+                offset: sat_u32(at),
+            },
+            ReadError::Varint(at) => BlobError::BadVarint {
+                offset: sat_u32(at),
+            },
+        })?;
+        if pr.rest() > 0 {
+            return Err(BlobError::PayloadTrailing {
+                count: sat_u32(pr.rest()),
+            });
+        }
+        check_payload(&payload)?;
+        Ok(Self {
+            payload,
+            crc: computed,
+        })
+    }
+
+    /// The decoded payload.
+    pub fn payload(&self) -> &Payload<'a> {
+        &self.payload
+    }
+
+    /// The model shape.
+    pub fn shape(&self) -> Shape {
+        self.payload.shape
+    }
+
+    /// Activation width in bits (8 or 16).
+    pub fn act_bits(&self) -> u8 {
+        self.payload.act_bits
+    }
+
+    /// The deployment rule (validated).
+    pub fn rule(&self) -> QuantileRule {
+        QuantileRule {
+            level: self.payload.rule_level,
+            shift: self.payload.rule_shift,
+        }
+    }
+
+    /// The payload's CRC-32 (identifies the blob).
+    pub fn crc(&self) -> u32 {
+        self.crc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn varints_are_strict() {
+        let mut r = Reader::new(&[0x96, 0x01]);
+        assert_eq!(r.u32(), Ok(150));
+        // overlong 0 (0x80 0x00)
+        assert_eq!(Reader::new(&[0x80, 0x00]).u32(), Err(ReadError::Varint(0)));
+        // u16 with bits beyond 16: 0xFF 0xFF 0x07 is 2^17 − 1
+        assert_eq!(
+            Reader::new(&[0xFF, 0xFF, 0x07]).u16(),
+            Err(ReadError::Varint(0))
+        );
+        assert_eq!(Reader::new(&[0xFF, 0xFF, 0x03]).u16(), Ok(u16::MAX));
+        // unterminated
+        assert_eq!(
+            Reader::new(&[0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0x01]).u32(),
+            Err(ReadError::Varint(0))
+        );
+        assert_eq!(
+            Reader::new(&[0xFF, 0xFF, 0xFF, 0xFF, 0x0F]).u32(),
+            Ok(u32::MAX)
+        );
+        assert_eq!(Reader::new(&[0xFF]).u32(), Err(ReadError::Eof(1)));
+        let max = [0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0x01];
+        assert_eq!(Reader::new(&max).u64(), Ok(u64::MAX));
+        let over = [0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0x02];
+        assert_eq!(Reader::new(&over).u64(), Err(ReadError::Varint(0)));
+        // byte strings borrow
+        let mut r = Reader::new(&[3, 7, 8, 9, 1]);
+        assert_eq!(r.bytes(), Ok(&[7u8, 8, 9][..]));
+        assert_eq!(r.rest(), 1);
+    }
+
+    #[test]
+    fn framing_errors() {
+        assert_eq!(Blob::parse(b""), Err(BlobError::Truncated { offset: 0 }));
+        assert_eq!(
+            Blob::parse(b"FMWQ"),
+            Err(BlobError::Truncated { offset: 4 })
+        );
+        assert_eq!(
+            Blob::parse(b"FMWQ\x02"),
+            Err(BlobError::UnsupportedVersion { found: 2 })
+        );
+        assert_eq!(
+            Blob::parse(b"FMWQ\x01\x05ab"),
+            Err(BlobError::Truncated { offset: 6 })
+        );
+        // empty payload with a correct CRC (CRC of nothing is 0): decoding fails
+        assert_eq!(
+            Blob::parse(b"FMWQ\x01\x00\x00\x00\x00\x00"),
+            Err(BlobError::PayloadTruncated { offset: 0 })
+        );
+        assert_eq!(
+            Blob::parse(b"FMWQ\x01\x00\x00\x00\x00\x00!"),
+            Err(BlobError::TrailingBytes { count: 1 })
+        );
+        assert_eq!(
+            Blob::parse(b"FMWQ\x01\x00\x01\x00\x00\x00"),
+            Err(BlobError::CrcMismatch {
+                stored: 1,
+                computed: 0
+            })
+        );
+    }
+}

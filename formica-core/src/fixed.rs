@@ -1,0 +1,316 @@
+//! Fixed-point arithmetic of the quantised model ([`crate::quant`]; docs/quantization.md):
+//! Q-format values that carry their fractional bits as a const generic, the one rounding rule,
+//! integer requantisation (multiplier + shift), and a table-driven `2^−y`.
+//!
+//! # The rounding rule (one, everywhere)
+//! Every narrowing step of the integer path is [`round_shift`]: `(v + 2^(n−1)) >> n` on i64
+//! with an arithmetic shift, i.e. **round half up** (ties toward +∞), applied **once** per
+//! requantisation. A requantisation `y = round(x · m)` with a real multiplier `m ≈ M · 2^−n`
+//! is a single 64-bit product followed by a single [`round_shift`] ([`Requant::apply`]); a
+//! two-term one (`y = round(a · m_a + b · m_b)`, residual connections) sums both products at
+//! the common shift before that one rounding ([`Requant2::apply`]). This deliberately avoids
+//! the gemmlowp/TFLM/CMSIS-NN scheme (`SaturatingRoundingDoublingHighMul`, which rounds the
+//! high half of a doubled product, then `RoundingDivideByPOT`, which rounds again): two
+//! roundings in a row differ from one at about one value in 2^(shift) and are exactly where
+//! independent implementations stop agreeing bit for bit. Where an operation has two integer
+//! steps of its own (a reciprocal, then a product), each step uses this same rule and the
+//! documentation of the step says so.
+//!
+//! # Multipliers
+//! A multiplier is a 24-bit unsigned integer `M < 2^24` with a shift `1 ≤ n ≤ 62`
+//! ([`MULT_BITS`], [`SHIFT_MIN`], [`SHIFT_MAX`]): relative precision 2^−23 (as f32), and any
+//! input below 2^37 in magnitude keeps `|x · M| + 2^(n−1) < 2^62`, so no product or sum here
+//! can overflow i64 (the blob check enforces these bounds, [`crate::blob`]).
+//!
+//! # `2^−y`
+//! [`exp2_neg`] maps `y ≥ 0` in Q.12 (log2 units) to `2^15 · 2^(−y/4096)` in Q0.15 from two
+//! 64-entry tables of Q1.30 values (`2^(−i/64)` and `2^(−i/4096)`; 512 bytes of flash) and a
+//! single rounding: error ≤ 0.5 LSB + 2^−14 LSB against the exact value (tested over every
+//! fractional part). Cost: two loads, one 64-bit multiply, one shift.
+
+/// Bits of a requantisation multiplier: `M < 2^MULT_BITS`.
+pub const MULT_BITS: u32 = 24;
+/// Smallest requantisation shift.
+pub const SHIFT_MIN: u8 = 1;
+/// Largest requantisation shift.
+pub const SHIFT_MAX: u8 = 62;
+
+/// Fractional bits of scores and logits: Q.12 in log2 units (LSB = 2^−12 bits of e^x).
+pub const LOG2_FRAC: u32 = 12;
+/// Fractional bits of softmax weights: Q0.15 (1.0 = 32768).
+pub const PROB_FRAC: u32 = 15;
+/// Fractional bits of density masses handed to the float quantile: Q0.16 (1.0 = 65536).
+pub const MASS_FRAC: u32 = 16;
+/// Extra fractional bits of an attention average before it is requantised.
+pub const ATT_FRAC: u32 = 8;
+
+/// A value in Q-format with `F` fractional bits in an `i32`: real value `raw · 2^−F`.
+///
+/// ```
+/// use formica_core::fixed::Q;
+/// let half = Q::<12>::from_raw(2048);
+/// assert_eq!(half.to_f64(), 0.5);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub struct Q<const F: u32>(i32);
+
+impl<const F: u32> Q<F> {
+    /// One LSB, as a real number.
+    pub const DELTA: f64 = {
+        assert!(F < 31, "an i32 Q-format keeps at least the sign bit");
+        1.0 / (1u64 << F) as f64
+    };
+    /// The value with this raw representation.
+    pub const fn from_raw(raw: i32) -> Self {
+        Self(raw)
+    }
+    /// The raw representation.
+    pub const fn raw(self) -> i32 {
+        self.0
+    }
+    /// The real value (exact in f64).
+    pub fn to_f64(self) -> f64 {
+        f64::from(self.0) * Self::DELTA
+    }
+}
+
+/// `round(v · 2^−n)`, ties toward +∞ (the one rounding rule, module header); `n = 0` is `v`.
+/// Exact for every `v` with `|v| < 2^62`; `n` is taken modulo 64 by the shifts, so callers
+/// keep `n ≤ 62` (the blob check does).
+///
+/// ```
+/// use formica_core::fixed::round_shift;
+/// assert_eq!(round_shift(5, 1), 3);   // 2.5 → 3
+/// assert_eq!(round_shift(-5, 1), -2); // −2.5 → −2 (half up)
+/// assert_eq!(round_shift(-6, 2), -1); // −1.5 → −1
+/// assert_eq!(round_shift(7, 0), 7);
+/// ```
+#[inline(always)]
+pub const fn round_shift(v: i64, n: u32) -> i64 {
+    if n == 0 {
+        v
+    } else {
+        v.wrapping_add(1i64 << ((n - 1) & 63)) >> (n & 63)
+    }
+}
+
+/// Saturates to the i32 range.
+#[inline(always)]
+pub const fn sat_i32(v: i64) -> i32 {
+    if v > i32::MAX as i64 {
+        i32::MAX
+    } else if v < i32::MIN as i64 {
+        i32::MIN
+    } else {
+        v as i32
+    }
+}
+
+/// A single-term requantisation `y = round(x · M · 2^−n)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Requant {
+    /// Multiplier M < 2^24.
+    pub mult: u32,
+    /// Shift n in 1..=62.
+    pub shift: u8,
+}
+
+impl Requant {
+    /// Whether `mult` and `shift` are in range ([`MULT_BITS`], [`SHIFT_MIN`]..=[`SHIFT_MAX`]).
+    pub const fn is_valid(&self) -> bool {
+        self.mult < (1 << MULT_BITS) && self.shift >= SHIFT_MIN && self.shift <= SHIFT_MAX
+    }
+    /// `round(x · M · 2^−n)`; exact for `|x| < 2^37`.
+    #[inline(always)]
+    pub const fn apply(&self, x: i64) -> i64 {
+        round_shift(x.wrapping_mul(self.mult as i64), self.shift as u32)
+    }
+}
+
+/// A two-term requantisation `y = round((a · M_a + b · M_b) · 2^−n)`: both products summed at
+/// the common shift, then one rounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Requant2 {
+    /// Multiplier of the first term, < 2^24.
+    pub mult_a: u32,
+    /// Multiplier of the second term, < 2^24.
+    pub mult_b: u32,
+    /// Common shift, 1..=62.
+    pub shift: u8,
+}
+
+impl Requant2 {
+    /// Whether both multipliers and the shift are in range.
+    pub const fn is_valid(&self) -> bool {
+        self.mult_a < (1 << MULT_BITS)
+            && self.mult_b < (1 << MULT_BITS)
+            && self.shift >= SHIFT_MIN
+            && self.shift <= SHIFT_MAX
+    }
+    /// `round((a · M_a + b · M_b) · 2^−n)`; exact for `|a|, |b| < 2^37`.
+    #[inline(always)]
+    pub const fn apply(&self, a: i64, b: i64) -> i64 {
+        let s = a
+            .wrapping_mul(self.mult_a as i64)
+            .wrapping_add(b.wrapping_mul(self.mult_b as i64));
+        round_shift(s, self.shift as u32)
+    }
+}
+
+/// `round(2^30 · 2^(−i/64))`, i = 0‥63 (Q1.30).
+pub const EXP2_COARSE: [u32; 64] = [
+    0x40000000, 0x3F4F8303, 0x3EA0ECB7, 0x3DF437DD, 0x3D495F45, 0x3CA05DCF, 0x3BF92E67, 0x3B53CC08,
+    0x3AB031BA, 0x3A0E5A94, 0x396E41BA, 0x38CFE25D, 0x383337BB, 0x37983D21, 0x36FEEDE6, 0x36674571,
+    0x35D13F33, 0x353CD6AB, 0x34AA0764, 0x3418CCF7, 0x33892305, 0x32FB0540, 0x326E6F62, 0x31E35D32,
+    0x3159CA84, 0x30D1B337, 0x304B1333, 0x2FC5E66E, 0x2F4228E8, 0x2EBFD6AD, 0x2E3EEBD2, 0x2DBF6479,
+    0x2D413CCD, 0x2CC47105, 0x2C48FD60, 0x2BCEDE2B, 0x2B560FBB, 0x2ADE8E6D, 0x2A6856AD, 0x29F364ED,
+    0x297FB5AA, 0x290D456C, 0x289C10C1, 0x282C1444, 0x27BD4C98, 0x274FB66A, 0x26E34E6E, 0x26781165,
+    0x260DFC14, 0x25A50B4E, 0x253D3BEA, 0x24D68ACC, 0x2470F4DD, 0x240C7711, 0x23A90E63, 0x2346B7D7,
+    0x22E57079, 0x2285355D, 0x222603A0, 0x21C7D866, 0x216AB0DA, 0x210E8A31, 0x20B361A6, 0x2059347D,
+];
+
+/// `round(2^30 · 2^(−i/4096))`, i = 0‥63 (Q1.30).
+pub const EXP2_FINE: [u32; 64] = [
+    0x40000000, 0x3FFD3A47, 0x3FFA74AD, 0x3FF7AF31, 0x3FF4E9D4, 0x3FF22496, 0x3FEF5F77, 0x3FEC9A76,
+    0x3FE9D595, 0x3FE710D1, 0x3FE44C2D, 0x3FE187A7, 0x3FDEC340, 0x3FDBFEF8, 0x3FD93ACE, 0x3FD676C3,
+    0x3FD3B2D6, 0x3FD0EF09, 0x3FCE2B5A, 0x3FCB67C9, 0x3FC8A457, 0x3FC5E104, 0x3FC31DD0, 0x3FC05ABA,
+    0x3FBD97C3, 0x3FBAD4EA, 0x3FB81230, 0x3FB54F95, 0x3FB28D18, 0x3FAFCABA, 0x3FAD087A, 0x3FAA4659,
+    0x3FA78457, 0x3FA4C273, 0x3FA200AE, 0x3F9F3F08, 0x3F9C7D7F, 0x3F99BC16, 0x3F96FACB, 0x3F94399F,
+    0x3F917891, 0x3F8EB7A2, 0x3F8BF6D1, 0x3F89361F, 0x3F86758B, 0x3F83B516, 0x3F80F4BF, 0x3F7E3487,
+    0x3F7B746D, 0x3F78B472, 0x3F75F495, 0x3F7334D7, 0x3F707537, 0x3F6DB5B6, 0x3F6AF654, 0x3F68370F,
+    0x3F6577EA, 0x3F62B8E2, 0x3F5FF9F9, 0x3F5D3B2F, 0x3F5A7C83, 0x3F57BDF5, 0x3F54FF86, 0x3F524136,
+];
+
+/// `2^15 · 2^(−y / 2^12)` rounded once (Q0.15, in 0..=32768), for `y ≥ 0` in Q.12 log2 units;
+/// 0 once the result rounds to 0 (`y ≥ 16 · 2^12`). Negative `y` is read as 0.
+///
+/// ```
+/// use formica_core::fixed::exp2_neg;
+/// assert_eq!(exp2_neg(0), 32768);
+/// assert_eq!(exp2_neg(4096), 16384); // 2^−1
+/// assert_eq!(exp2_neg(2048), 23170); // 2^15/√2 = 23170.48
+/// assert_eq!(exp2_neg(16 * 4096), 0);
+/// ```
+#[inline]
+pub fn exp2_neg(y: i64) -> u32 {
+    if y <= 0 {
+        return 1 << PROB_FRAC;
+    }
+    let n = (y >> LOG2_FRAC) as u32; // integer part
+    if n >= 16 {
+        return 0;
+    }
+    let f = (y & ((1 << LOG2_FRAC) - 1)) as usize;
+    let coarse = EXP2_COARSE.get(f >> 6).copied().unwrap_or(0);
+    let fine = EXP2_FINE.get(f & 63).copied().unwrap_or(0);
+    // Q1.30 · Q1.30 = Q2.60 → Q0.15 needs a shift of 45, plus n for 2^−n: one rounding.
+    let p = u64::from(coarse) * u64::from(fine);
+    round_shift(p as i64, 45 + n) as u32
+}
+
+/// `floor(2^k / d)` for `d > 0` (0 for `d ≤ 0`); the reciprocal step of a normalisation
+/// (floor, then the product that uses it is rounded by [`round_shift`]).
+#[inline]
+pub fn recip(k: u32, d: i64) -> i64 {
+    if d <= 0 || k > 62 {
+        0
+    } else {
+        (1i64 << k) / d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+
+    #[test]
+    fn tables_are_the_rounded_exact_values() {
+        for i in 0..64 {
+            let c = (2f64.powf(-(i as f64) / 64.0) * (1u64 << 30) as f64).round() as u32;
+            let f = (2f64.powf(-(i as f64) / 4096.0) * (1u64 << 30) as f64).round() as u32;
+            assert_eq!(EXP2_COARSE[i], c, "coarse {i}");
+            assert_eq!(EXP2_FINE[i], f, "fine {i}");
+        }
+    }
+
+    #[test]
+    fn exp2_within_half_an_lsb_over_every_fraction() {
+        // every y in [0, 17) bits at Q.12, compared with the exact value in f64
+        let mut worst = 0.0f64;
+        for y in 0..(17 << 12) {
+            let exact = 32768.0 * 2f64.powf(-(y as f64) / 4096.0);
+            let got = f64::from(exp2_neg(y));
+            let err = (got - exact).abs();
+            worst = worst.max(err);
+            assert!(err <= 0.5 + 1.0 / 16384.0, "y {y}: {got} vs {exact}");
+        }
+        assert!(worst > 0.4, "the bound is tight ({worst})");
+        assert_eq!(exp2_neg(-5), 32768);
+        assert_eq!(exp2_neg(i64::MAX), 0);
+        // monotone non-increasing
+        let mut last = u32::MAX;
+        for y in 0..(17 << 12) {
+            let v = exp2_neg(y);
+            assert!(v <= last, "y {y}");
+            last = v;
+        }
+    }
+
+    #[test]
+    fn round_shift_is_round_half_up() {
+        for v in -1000i64..1000 {
+            for n in 1..8u32 {
+                let exact = v as f64 / (1u64 << n) as f64;
+                let want = (exact + 0.5).floor() as i64;
+                assert_eq!(round_shift(v, n), want, "{v} >> {n}");
+            }
+        }
+        // extremes: |v| < 2^62 at the largest shift
+        assert_eq!(round_shift((1i64 << 62) - 1, 62), 1);
+        assert_eq!(round_shift(-(1i64 << 62), 62), -1);
+    }
+
+    #[test]
+    fn requant_is_one_rounding_of_the_exact_product() {
+        let r = Requant {
+            mult: 0xB5_04F3, // ≈ 0.7071 · 2^24
+            shift: 24,
+        };
+        assert!(r.is_valid());
+        for x in [-100_000i64, -3, -1, 0, 1, 2, 3, 77, 1 << 36] {
+            let exact = x as f64 * f64::from(r.mult) / (1u64 << 24) as f64;
+            assert_eq!(r.apply(x), (exact + 0.5).floor() as i64, "{x}");
+        }
+        let r2 = Requant2 {
+            mult_a: 1 << 23,
+            mult_b: 3 << 21,
+            shift: 24,
+        };
+        // 0.5·3 + 0.375·1 = 1.875 → 2. 0.5·(−1) + 0.375·(−1) = −0.875 → −1 with one rounding,
+        // where rounding each term first (−0.5 → 0, −0.375 → 0) would give 0.
+        assert_eq!(r2.apply(3, 1), 2);
+        assert_eq!(r2.apply(-1, -1), -1);
+        assert!(!Requant {
+            mult: 1 << 24,
+            shift: 3
+        }
+        .is_valid());
+        assert!(!Requant { mult: 1, shift: 0 }.is_valid());
+        assert!(!Requant2 {
+            mult_a: 1,
+            mult_b: 1,
+            shift: 63
+        }
+        .is_valid());
+    }
+
+    #[test]
+    fn recip_floors() {
+        assert_eq!(recip(10, 3), 341);
+        assert_eq!(recip(10, 0), 0);
+        assert_eq!(recip(63, 1), 0);
+    }
+}

@@ -1,0 +1,753 @@
+//! The quantised density model: the float Set Transformer of [`crate::model`] run with int8
+//! weights, int8 or int16 activations and integer arithmetic, from a validated weight blob
+//! ([`crate::blob`]). docs/quantization.md derives every step and its error budget.
+//!
+//! # Arithmetic (docs/quantization.md, "Integer path")
+//! - Weights: int8, symmetric, one scale per output channel. Activations: `A` = i8 or i16
+//!   ([`Activation`]), symmetric (zero point 0, range ±`A::MAX`), one scale per tensor,
+//!   calibrated by the exporter. Accumulators: i32 for weight × activation sums (bounded by
+//!   the blob check), i64 for activation × activation and attention sums.
+//! - Every narrowing step is one requantisation with a 24-bit multiplier and a shift, rounded
+//!   once, half up ([`crate::fixed`]); residual connections add both terms before that
+//!   rounding.
+//! - Scores and logits are Q.12 in log2 units (the exporter folds log2 e and 1/√(D/H) into
+//!   the multiplier), softmax weights `2^(s − max)` come from the table-driven
+//!   [`exp2_neg`] in Q0.15, and averages are normalised by one integer reciprocal (per task)
+//!   or an exact integer division (per set).
+//! - Float appears in exactly two documented places: the input features (computed by
+//!   [`crate::model::features`] in f32 and quantised with `round(φ · inv_scale)`, `libm`), and
+//!   the conversion of the Q0.16 density masses to f32 (exact) for the quantile rule that
+//!   follows ([`crate::DensityCompetition`]). Everything in between is integer, so the
+//!   result is the same bit for bit on every target.
+//!
+//! # Streaming, memory independent of T
+//! As the float model: [`QuantWeights::prepare`] passes over the task list once per block;
+//! block l's summary is an online (running-max) softmax of the M inducing queries over the T
+//! tasks, kept as a running max (Q.12), a running denominator and a running weighted sum per
+//! (inducing point, head) — O(M·D) integers — and rescaled by `2^(old − new max)` when the
+//! max grows. Block 2's pass recomputes each task through block 1 on the fly. [`QState`]
+//! keeps only the keys and values of the two summaries (2 · 2 · M · D activations).
+//! [`QuantWeights::masses`] then recomputes task j through both blocks and the head.
+//! Per task nothing is stored: O(1) scalars, and O(M·D + D·F + D·G + G·B) time.
+
+pub mod layout;
+
+use core::fmt;
+use core::marker::PhantomData;
+
+use crate::blob::{le_u32, Blob, BlobError, QBlock, QLinear};
+use crate::decide::DensitySource;
+use crate::error::Result;
+use crate::fixed::{
+    exp2_neg, recip, round_shift, Requant, Requant2, ATT_FRAC, MASS_FRAC, PROB_FRAC,
+};
+use crate::grid::{Density, BINS};
+use crate::model::{features, Shape, INPUTS, LAYERS};
+use crate::problem::{Scenario, Task};
+use crate::quantile::QuantileRule;
+use layout::{block_linear, op, EMBED, HEAD1, HEAD2};
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for i8 {}
+    impl Sealed for i16 {}
+}
+
+/// An activation type: i8 or i16, symmetric (range `−MAX ..= MAX`).
+pub trait Activation:
+    Copy + Default + PartialEq + Eq + fmt::Debug + Send + Sync + 'static + sealed::Sealed
+{
+    /// Width in bits (the blob's `act_bits`).
+    const BITS: u8;
+    /// Bytes per value in the blob.
+    const BYTES: usize;
+    /// Largest magnitude.
+    const MAX: i32;
+    /// Saturates to `−MAX ..= MAX`.
+    fn sat(v: i64) -> Self;
+    /// The value.
+    fn get(self) -> i32;
+    /// Reads a little-endian value (0 if `b` is too short).
+    fn read_le(b: &[u8]) -> Self;
+}
+
+impl Activation for i8 {
+    const BITS: u8 = 8;
+    const BYTES: usize = 1;
+    const MAX: i32 = i8::MAX as i32;
+    #[inline(always)]
+    fn sat(v: i64) -> Self {
+        v.clamp(-(Self::MAX as i64), Self::MAX as i64) as i8
+    }
+    #[inline(always)]
+    fn get(self) -> i32 {
+        i32::from(self)
+    }
+    #[inline]
+    fn read_le(b: &[u8]) -> Self {
+        b.first().map_or(0, |&v| v as i8)
+    }
+}
+
+impl Activation for i16 {
+    const BITS: u8 = 16;
+    const BYTES: usize = 2;
+    const MAX: i32 = i16::MAX as i32;
+    #[inline(always)]
+    fn sat(v: i64) -> Self {
+        v.clamp(-(Self::MAX as i64), Self::MAX as i64) as i16
+    }
+    #[inline(always)]
+    fn get(self) -> i32 {
+        i32::from(self)
+    }
+    #[inline]
+    fn read_le(b: &[u8]) -> Self {
+        match b.get(..2) {
+            Some(&[lo, hi]) => i16::from_le_bytes([lo, hi]),
+            _ => 0,
+        }
+    }
+}
+
+/// Scores and logits are clamped to ±2^30 in Q.12 (±2^18 bits: far beyond any softmax that
+/// matters), so differences of two of them fit i32.
+const SCORE_LIMIT: i64 = 1 << 30;
+
+#[inline(always)]
+fn dot<A: Activation>(w: &[u8], x: &[A]) -> i32 {
+    w.iter().zip(x).fold(0i32, |s, (&w, x)| {
+        s.wrapping_add(i32::from(w as i8).wrapping_mul(x.get()))
+    })
+}
+
+#[inline(always)]
+fn dot_act<A: Activation>(a: &[A], b: &[A]) -> i64 {
+    a.iter().zip(b).fold(0i64, |s, (x, y)| {
+        s.wrapping_add(i64::from(x.get() * y.get()))
+    })
+}
+
+#[inline(always)]
+fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i64 {
+    r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT)
+}
+
+/// `y = requant(W x + b)` (optionally clamped at 0).
+#[inline]
+fn linear<A: Activation, const I: usize, const O: usize>(
+    l: &QLinear<'_>,
+    x: &[A; I],
+    relu: bool,
+) -> [A; O] {
+    let mut y = [A::default(); O];
+    let rows = l
+        .weight
+        .chunks_exact(I)
+        .zip(l.bias.chunks_exact(4))
+        .zip(l.mult.chunks_exact(4))
+        .zip(l.shift);
+    for (yo, (((w, b), m), &shift)) in y.iter_mut().zip(rows) {
+        let acc = dot(w, x).wrapping_add(le_u32(b) as i32);
+        let r = Requant {
+            mult: le_u32(m),
+            shift,
+        };
+        let v = r.apply(i64::from(acc));
+        *yo = A::sat(if relu { v.max(0) } else { v });
+    }
+    y
+}
+
+/// `y = requant(W u + b, residual h)`: both terms, one rounding.
+#[inline]
+fn linear_res<A: Activation, const I: usize, const O: usize>(
+    l: &QLinear<'_>,
+    u: &[A; I],
+    h: &[A; O],
+) -> [A; O] {
+    let mut y = [A::default(); O];
+    let rows = l
+        .weight
+        .chunks_exact(I)
+        .zip(l.bias.chunks_exact(4))
+        .zip(l.mult.chunks_exact(4))
+        .zip(l.residual.chunks_exact(4))
+        .zip(l.shift);
+    for ((yo, hv), ((((w, b), m), res), &shift)) in y.iter_mut().zip(h).zip(rows) {
+        let acc = dot(w, u).wrapping_add(le_u32(b) as i32);
+        let r = Requant2 {
+            mult_a: le_u32(m),
+            mult_b: le_u32(res),
+            shift,
+        };
+        *yo = A::sat(r.apply(i64::from(acc), i64::from(hv.get())));
+    }
+    y
+}
+
+/// The logits in Q.12 log2 units.
+#[inline]
+fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i32; BINS] {
+    let mut y = [0i32; BINS];
+    let rows = l
+        .weight
+        .chunks_exact(I)
+        .zip(l.bias.chunks_exact(4))
+        .zip(l.mult.chunks_exact(4))
+        .zip(l.shift);
+    for (yo, (((w, b), m), &shift)) in y.iter_mut().zip(rows) {
+        let acc = dot(w, x).wrapping_add(le_u32(b) as i32);
+        let r = Requant {
+            mult: le_u32(m),
+            shift,
+        };
+        *yo = r.apply(i64::from(acc)).clamp(-SCORE_LIMIT, SCORE_LIMIT) as i32;
+    }
+    y
+}
+
+/// Softmax of Q.12 log2 logits into Q0.16 masses: `w_k = 2^(l_k − max)` in Q0.15
+/// ([`exp2_neg`]), `S = Σ w_k`, `p_k = round(w_k · floor(2^46 / S) · 2^−30)` (one reciprocal,
+/// then one rounding per mass). The masses sum to 2^16 within ±B.
+pub fn softmax_q16(logits: &[i32; BINS]) -> [u32; BINS] {
+    let mx = logits.iter().copied().max().unwrap_or(0);
+    let mut w = [0u32; BINS];
+    let mut total = 0i64;
+    for (wk, &l) in w.iter_mut().zip(logits) {
+        *wk = exp2_neg(i64::from(mx) - i64::from(l));
+        total += i64::from(*wk);
+    }
+    let r = recip(PROB_FRAC + MASS_FRAC + 15, total);
+    let mut p = [0u32; BINS];
+    for (pk, wk) in p.iter_mut().zip(&w) {
+        *pk = round_shift(i64::from(*wk) * r, 30) as u32;
+    }
+    p
+}
+
+/// Per-core state left by [`QuantWeights::prepare`]: keys and values of both summaries.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct QState<A, const D: usize, const M: usize> {
+    keys: [[[A; D]; M]; LAYERS],
+    values: [[[A; D]; M]; LAYERS],
+}
+
+impl<A: Activation, const D: usize, const M: usize> QState<A, D, M> {
+    /// Zeroed state.
+    pub fn new() -> Self {
+        Self {
+            keys: [[[A::default(); D]; M]; LAYERS],
+            values: [[[A::default(); D]; M]; LAYERS],
+        }
+    }
+    /// Summary keys of block `layer` (scale `isab{l}.b.k`).
+    pub fn keys(&self, layer: usize) -> Option<&[[A; D]; M]> {
+        self.keys.get(layer)
+    }
+    /// Summary values of block `layer` (scale `isab{l}.b.v`).
+    pub fn values(&self, layer: usize) -> Option<&[[A; D]; M]> {
+        self.values.get(layer)
+    }
+}
+
+impl<A: Activation, const D: usize, const M: usize> Default for QState<A, D, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// One task's intermediates (for the parity tests and firmware-sim's reports).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TaskTrace<A, const D: usize, const G: usize> {
+    /// `x0`, `x1`, `x2` (the embedding and each block's output).
+    pub x: [[A; D]; LAYERS + 1],
+    /// `head.u`.
+    pub head_u: [A; G],
+    /// Logits, Q.12 log2 units.
+    pub logits: [i32; BINS],
+    /// Masses, Q0.16.
+    pub masses: [u32; BINS],
+}
+
+/// Validated quantised weights of shape `<D, M, H, F, G>` with activations `A`: a view into
+/// the blob's bytes (flash on a robot), `Copy`, checked once in [`QuantWeights::new`].
+#[derive(Debug, Clone, Copy)]
+pub struct QuantWeights<
+    'a,
+    A,
+    const D: usize,
+    const M: usize,
+    const H: usize,
+    const F: usize,
+    const G: usize,
+> {
+    blob: Blob<'a>,
+    _act: PhantomData<fn() -> A>,
+}
+
+impl<
+        'a,
+        A: Activation,
+        const D: usize,
+        const M: usize,
+        const H: usize,
+        const F: usize,
+        const G: usize,
+    > QuantWeights<'a, A, D, M, H, F, G>
+{
+    /// The shape these const generics describe.
+    pub const SHAPE: Shape = Shape {
+        inputs: INPUTS as u32,
+        dim: D as u32,
+        inducing: M as u32,
+        heads: H as u32,
+        ff: F as u32,
+        head_hidden: G as u32,
+        bins: BINS as u32,
+        layers: LAYERS as u32,
+    };
+
+    /// Takes a validated blob for this shape and activation type.
+    ///
+    /// ```compile_fail
+    /// // H must divide D.
+    /// let _ = formica_core::quant::QuantWeights::<i8, 15, 8, 2, 32, 32>::from_bytes(&[]);
+    /// ```
+    ///
+    /// # Errors
+    /// [`BlobError::ShapeMismatch`] and [`BlobError::ActivationMismatch`].
+    pub fn new(blob: Blob<'a>) -> core::result::Result<Self, BlobError> {
+        const {
+            assert!(
+                D > 0 && M > 0 && H > 0 && F > 0 && G > 0 && D % H == 0,
+                "widths must be positive and H must divide D"
+            );
+            assert!(
+                D as u32 <= crate::blob::MAX_DIM
+                    && M as u32 <= crate::blob::MAX_INDUCING
+                    && F as u32 <= crate::blob::MAX_FF
+                    && G as u32 <= crate::blob::MAX_HEAD_HIDDEN,
+                "beyond the core's limits"
+            );
+        };
+        if blob.shape() != Self::SHAPE {
+            return Err(BlobError::ShapeMismatch {
+                found: blob.shape(),
+                expected: Self::SHAPE,
+            });
+        }
+        if blob.act_bits() != A::BITS {
+            return Err(BlobError::ActivationMismatch {
+                found: blob.act_bits(),
+                expected: A::BITS,
+            });
+        }
+        Ok(Self {
+            blob,
+            _act: PhantomData,
+        })
+    }
+
+    /// [`Blob::parse`] then [`Self::new`].
+    ///
+    /// # Errors
+    /// Every [`BlobError`].
+    pub fn from_bytes(bytes: &'a [u8]) -> core::result::Result<Self, BlobError> {
+        Self::new(Blob::parse(bytes)?)
+    }
+
+    /// The validated blob.
+    pub fn blob(&self) -> &Blob<'a> {
+        &self.blob
+    }
+
+    /// The blob's deployment rule.
+    pub fn rule(&self) -> QuantileRule {
+        self.blob.rule()
+    }
+
+    #[inline(always)]
+    fn lin(&self, id: usize) -> &QLinear<'a> {
+        const EMPTY: QLinear<'static> = QLinear {
+            weight: &[],
+            bias: &[],
+            mult: &[],
+            shift: &[],
+            residual: &[],
+        };
+        self.blob.payload().linears.get(id).unwrap_or(&EMPTY)
+    }
+
+    #[inline(always)]
+    fn block(&self, layer: usize) -> QBlock<'a> {
+        self.blob
+            .payload()
+            .blocks
+            .get(layer)
+            .copied()
+            .unwrap_or_default()
+    }
+
+    /// The quantised features of a task: `round(φ_i · inv_i)` saturated (float, then integer).
+    pub fn input(&self, scn: &Scenario<'_>, task: &Task) -> [A; INPUTS] {
+        let phi = features(scn, task);
+        let mut q = [A::default(); INPUTS];
+        for ((qi, f), inv) in q
+            .iter_mut()
+            .zip(&phi)
+            .zip(&self.blob.payload().input_inv_scale)
+        {
+            // `as i64` saturates (NaN → 0); the blob check keeps `inv` finite and positive
+            *qi = A::sat(libm::roundf(f * inv) as i64);
+        }
+        q
+    }
+
+    fn embed(&self, scn: &Scenario<'_>, task: &Task) -> [A; D] {
+        linear::<A, INPUTS, D>(self.lin(EMBED), &self.input(scn, task), false)
+    }
+
+    /// `MAB_b(x, summary)` of block `layer` for one task.
+    fn mab_task(
+        &self,
+        layer: usize,
+        x: &[A; D],
+        keys: &[[A; D]; M],
+        values: &[[A; D]; M],
+    ) -> [A; D] {
+        let dh = D / H;
+        let blk = self.block(layer);
+        let q: [A; D] = linear(self.lin(block_linear(layer, op::B_QUERY)), x, false);
+        let mut h = [A::default(); D];
+        for (head, (qh, hh)) in q.chunks_exact(dh).zip(h.chunks_exact_mut(dh)).enumerate() {
+            let lo = head * dh;
+            let mut s = [0i64; M];
+            for (sm, k) in s.iter_mut().zip(keys) {
+                *sm = score(&blk.score_b, qh, k.get(lo..lo + dh).unwrap_or_default());
+            }
+            let mx = s.iter().copied().max().unwrap_or(0);
+            let mut w = [0i64; M];
+            let mut total = 0i64;
+            for (wm, sm) in w.iter_mut().zip(&s) {
+                *wm = i64::from(exp2_neg(mx - sm));
+                total += *wm;
+            }
+            // 2^40 / S with S in [2^15, M · 2^15]: the average gets ATT_FRAC = 8 extra bits
+            let r = recip(PROB_FRAC + 17 + ATT_FRAC, total);
+            for (i, (hv, qv)) in hh.iter_mut().zip(qh).enumerate() {
+                let acc = w.iter().zip(values).fold(0i64, |a, (wm, v)| {
+                    a + wm * i64::from(v.get(lo + i).map_or(0, |x| x.get()))
+                });
+                let att = round_shift(acc.wrapping_mul(r), PROB_FRAC + 17);
+                *hv = A::sat(blk.attn_b.apply(i64::from(qv.get()), att));
+            }
+        }
+        let u: [A; F] = linear(self.lin(block_linear(layer, op::B_FF1)), &h, true);
+        linear_res(self.lin(block_linear(layer, op::B_FF2)), &u, &h)
+    }
+
+    /// Task `task` through the first `layers` blocks (0: the embedding only).
+    fn through(
+        &self,
+        state: &QState<A, D, M>,
+        layers: usize,
+        scn: &Scenario<'_>,
+        task: &Task,
+    ) -> [A; D] {
+        let mut x = self.embed(scn, task);
+        for (layer, (keys, values)) in state
+            .keys
+            .iter()
+            .zip(&state.values)
+            .take(layers)
+            .enumerate()
+        {
+            x = self.mab_task(layer, &x, keys, values);
+        }
+        x
+    }
+
+    /// The set-level pass (module header): streams the tasks through each block's
+    /// inducing-point attention and stores the summaries' keys and values in `state`.
+    /// O(T · (D² + M·D + D·F)) time, O(M·D) memory whatever T is.
+    pub fn prepare(&self, scn: &Scenario<'_>, state: &mut QState<A, D, M>) {
+        let dh = D / H;
+        for layer in 0..LAYERS {
+            let blk = self.block(layer);
+            let mut qi = [[A::default(); D]; M];
+            for (row, bytes) in qi.iter_mut().zip(blk.inducing_q.chunks_exact(D * A::BYTES)) {
+                for (v, b) in row.iter_mut().zip(bytes.chunks_exact(A::BYTES)) {
+                    *v = A::read_le(b);
+                }
+            }
+            let (key_l, value_l) = (
+                self.lin(block_linear(layer, op::A_KEY)),
+                self.lin(block_linear(layer, op::A_VALUE)),
+            );
+            // running max (Q.12), denominator (Q0.15 sum) and weighted value sums per
+            // (inducing point, head); i64::MIN/2 as "no task yet" makes the first rescale 0
+            let mut mx = [[i64::MIN / 2; H]; M];
+            let mut den = [[0i64; H]; M];
+            let mut acc = [[0i64; D]; M];
+            for task in scn.tasks() {
+                let x = self.through(state, layer, scn, task);
+                let k: [A; D] = linear(key_l, &x, false);
+                let v: [A; D] = linear(value_l, &x, false);
+                for (((q, mxm), denm), accm) in qi.iter().zip(&mut mx).zip(&mut den).zip(&mut acc) {
+                    let heads = q
+                        .chunks_exact(dh)
+                        .zip(k.chunks_exact(dh))
+                        .zip(v.chunks_exact(dh))
+                        .zip(accm.chunks_exact_mut(dh))
+                        .zip(mxm.iter_mut().zip(denm.iter_mut()));
+                    for ((((qh, kh), vh), ah), (m, dn)) in heads {
+                        let s = score(&blk.score_a, qh, kh);
+                        if s > *m {
+                            // new max: rescale what was summed by 2^(old − new), then add 1
+                            let c = i64::from(exp2_neg(s - *m));
+                            *dn = round_shift(*dn * c, PROB_FRAC) + (1 << PROB_FRAC);
+                            for (a, vv) in ah.iter_mut().zip(vh) {
+                                *a = round_shift(a.wrapping_mul(c), PROB_FRAC)
+                                    + (i64::from(vv.get()) << PROB_FRAC);
+                            }
+                            *m = s;
+                        } else {
+                            let w = i64::from(exp2_neg(*m - s));
+                            *dn += w;
+                            for (a, vv) in ah.iter_mut().zip(vh) {
+                                *a += w * i64::from(vv.get());
+                            }
+                        }
+                    }
+                }
+            }
+            let (ff1, ff2, bk, bv) = (
+                self.lin(block_linear(layer, op::A_FF1)),
+                self.lin(block_linear(layer, op::A_FF2)),
+                self.lin(block_linear(layer, op::B_KEY)),
+                self.lin(block_linear(layer, op::B_VALUE)),
+            );
+            let (Some(keys), Some(values)) =
+                (state.keys.get_mut(layer), state.values.get_mut(layer))
+            else {
+                continue;
+            };
+            let rows = qi
+                .iter()
+                .zip(&acc)
+                .zip(&den)
+                .zip(keys.iter_mut().zip(values.iter_mut()));
+            for (((q, accm), denm), (key, value)) in rows {
+                let mut h = [A::default(); D];
+                let heads = h
+                    .chunks_exact_mut(dh)
+                    .zip(q.chunks_exact(dh))
+                    .zip(accm.chunks_exact(dh))
+                    .zip(denm);
+                for (((hh, qh), ah), &dn) in heads {
+                    for ((hv, qv), &a) in hh.iter_mut().zip(qh).zip(ah) {
+                        // round(a · 2^8 / den), half up, exact integer division
+                        let att = if dn > 0 {
+                            ((a << (ATT_FRAC + 1)) + dn).div_euclid(2 * dn)
+                        } else {
+                            0
+                        };
+                        *hv = A::sat(blk.attn_a.apply(i64::from(qv.get()), att));
+                    }
+                }
+                let u: [A; F] = linear(ff1, &h, true);
+                let summary: [A; D] = linear_res(ff2, &u, &h);
+                *key = linear(bk, &summary, false);
+                *value = linear(bv, &summary, false);
+            }
+        }
+    }
+
+    /// Everything about task `j` after [`Self::prepare`] (`None` for `j` out of range).
+    pub fn trace(
+        &self,
+        state: &QState<A, D, M>,
+        scn: &Scenario<'_>,
+        j: usize,
+    ) -> Option<TaskTrace<A, D, G>> {
+        let task = scn.tasks().get(j)?;
+        let mut x = [[A::default(); D]; LAYERS + 1];
+        let mut cur = self.embed(scn, task);
+        if let Some(x0) = x.first_mut() {
+            *x0 = cur;
+        }
+        for (layer, (slot, (keys, values))) in x
+            .iter_mut()
+            .skip(1)
+            .zip(state.keys.iter().zip(&state.values))
+            .enumerate()
+        {
+            cur = self.mab_task(layer, &cur, keys, values);
+            *slot = cur;
+        }
+        let head_u: [A; G] = linear(self.lin(HEAD1), &cur, true);
+        let logits = logit_layer(self.lin(HEAD2), &head_u);
+        let masses = softmax_q16(&logits);
+        Some(TaskTrace {
+            x,
+            head_u,
+            logits,
+            masses,
+        })
+    }
+
+    /// The logits of task `j` in Q.12 log2 units (zeros for `j` out of range).
+    pub fn logits(&self, state: &QState<A, D, M>, scn: &Scenario<'_>, j: usize) -> [i32; BINS] {
+        let Some(task) = scn.tasks().get(j) else {
+            return [0; BINS];
+        };
+        let z = self.through(state, LAYERS, scn, task);
+        let u: [A; G] = linear(self.lin(HEAD1), &z, true);
+        logit_layer(self.lin(HEAD2), &u)
+    }
+
+    /// The Q0.16 density masses of task `j` (zeros for `j` out of range).
+    pub fn masses(&self, state: &QState<A, D, M>, scn: &Scenario<'_>, j: usize) -> [u32; BINS] {
+        if j >= scn.len() {
+            return [0; BINS];
+        }
+        softmax_q16(&self.logits(state, scn, j))
+    }
+
+    /// The density of task `j` as f32 (`mass · 2^−16`, exact).
+    pub fn density(
+        &self,
+        state: &QState<A, D, M>,
+        scn: &Scenario<'_>,
+        j: usize,
+        out: &mut Density,
+    ) {
+        let m = self.masses(state, scn, j);
+        for (o, v) in out.iter_mut().zip(&m) {
+            *o = *v as f32 * (1.0 / (1u32 << MASS_FRAC) as f32);
+        }
+    }
+}
+
+/// A per-core quantised model: validated weights plus this core's own [`QState`]. It is a
+/// [`DensitySource`], so `DensityCompetition { source: model, rule: model.rule() }` is the
+/// robot's `CompetitionModel`.
+#[derive(Debug, Clone)]
+pub struct QuantModel<
+    'a,
+    A,
+    const D: usize,
+    const M: usize,
+    const H: usize,
+    const F: usize,
+    const G: usize,
+> {
+    weights: QuantWeights<'a, A, D, M, H, F, G>,
+    state: QState<A, D, M>,
+}
+
+/// The paper-shape quantised model (D = 16, M = 8, H = 2, F = 32, G = 32).
+pub type PaperQuantModel<'a, A> = QuantModel<'a, A, 16, 8, 2, 32, 32>;
+/// Weights of the paper-shape quantised model.
+pub type PaperQuantWeights<'a, A> = QuantWeights<'a, A, 16, 8, 2, 32, 32>;
+
+impl<
+        'a,
+        A: Activation,
+        const D: usize,
+        const M: usize,
+        const H: usize,
+        const F: usize,
+        const G: usize,
+    > QuantModel<'a, A, D, M, H, F, G>
+{
+    /// A model with fresh (zeroed) state.
+    pub fn new(weights: QuantWeights<'a, A, D, M, H, F, G>) -> Self {
+        Self {
+            weights,
+            state: QState::new(),
+        }
+    }
+
+    /// Parses and validates `bytes`, then [`Self::new`].
+    ///
+    /// # Errors
+    /// Every [`BlobError`].
+    pub fn from_bytes(bytes: &'a [u8]) -> core::result::Result<Self, BlobError> {
+        Ok(Self::new(QuantWeights::from_bytes(bytes)?))
+    }
+
+    /// The weights.
+    pub fn weights(&self) -> &QuantWeights<'a, A, D, M, H, F, G> {
+        &self.weights
+    }
+
+    /// The state of the last prepare.
+    pub fn state(&self) -> &QState<A, D, M> {
+        &self.state
+    }
+
+    /// The blob's deployment rule.
+    pub fn rule(&self) -> QuantileRule {
+        self.weights.rule()
+    }
+
+    /// See [`QuantWeights::trace`].
+    pub fn trace(&self, scn: &Scenario<'_>, j: usize) -> Option<TaskTrace<A, D, G>> {
+        self.weights.trace(&self.state, scn, j)
+    }
+
+    /// See [`QuantWeights::masses`].
+    pub fn masses(&self, scn: &Scenario<'_>, j: usize) -> [u32; BINS] {
+        self.weights.masses(&self.state, scn, j)
+    }
+}
+
+impl<
+        A: Activation,
+        const D: usize,
+        const M: usize,
+        const H: usize,
+        const F: usize,
+        const G: usize,
+    > DensitySource for QuantModel<'_, A, D, M, H, F, G>
+{
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        self.weights.prepare(scn, &mut self.state);
+        Ok(())
+    }
+    fn density(&self, scn: &Scenario<'_>, j: usize, out: &mut Density) {
+        self.weights.density(&self.state, scn, j, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn softmax_q16_by_hand() {
+        // logits 0 and −1 bit (−4096 in Q.12), the rest far below: masses 2/3 and 1/3
+        let mut l = [-(1 << 20); BINS];
+        l[0] = 0;
+        l[1] = -4096;
+        let p = softmax_q16(&l);
+        // 32768 / 49152 · 65536 = 43690.67 → r = floor(2^46 / 49152) = 1431655765,
+        // 32768 · r / 2^30 = 43690.666… → 43691; 16384 · r / 2^30 = 21845.33 → 21845
+        assert_eq!((p[0], p[1]), (43691, 21845));
+        assert!(p[2..].iter().all(|&v| v == 0));
+        // all equal: 1024 each (2^16 / 64)
+        assert!(softmax_q16(&[7; BINS]).iter().all(|&v| v == 1024));
+    }
+
+    #[test]
+    fn activations_saturate_symmetrically() {
+        assert_eq!(i8::sat(1000), 127);
+        assert_eq!(i8::sat(-1000), -127);
+        assert_eq!(i16::sat(-40_000), -32767);
+        assert_eq!(i16::read_le(&[0x34, 0x12]), 0x1234);
+        assert_eq!(i16::read_le(&[0x34]), 0);
+        assert_eq!(i8::read_le(&[0xFF]), -1);
+    }
+}
