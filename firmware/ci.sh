@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# The firmware's CI (called by the root .ci/run; docs/firmware.md, "CI"):
+#   setup; fmt; clippy (image for thumbv7em-none-eabihf, host crates); host unit tests;
+#   for every case of inputs/cases.txt: the host report of the same core code equals
+#   expected/<case>.report (golden), and the image built for the case's profile and run on
+#   QEMU exits with the expected status and prints that report byte for byte; the measured
+#   cases meet the memory and instruction budgets of issue 5.
+# Ends with "firmware: N passed, M failed"; exits non-zero if anything failed.
+set -uo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}"
+cd "$here"
+passed=0 failed=0
+ok() { passed=$((passed + 1)); echo "ok   $*"; }
+bad() { failed=$((failed + 1)); echo "FAIL $*"; }
+check() { local what="$1"; shift; if "$@"; then ok "$what"; else bad "$what"; fi; }
+step() { echo "== firmware: $*"; }
+t0=$SECONDS
+
+step setup
+./setup.sh || { echo "FAIL setup"; echo "firmware: 0 passed, 1 failed"; exit 1; }
+host="$(rustc -vV | sed -n 's/^host: //p')"
+bin="$CARGO_TARGET_DIR/$host/release"
+
+step "fmt, clippy, host tests"
+check "cargo fmt --check" cargo fmt --all --check
+check "clippy image (thumbv7em-none-eabihf)" cargo clippy --release --quiet -- -D warnings
+check "clippy host crates" cargo clippy --release --quiet -p formica-fw-report \
+  -p formica-fw-tools --target "$host" --all-targets -- -D warnings
+check "cargo test (report, tools)" cargo test --release --quiet -p formica-fw-report \
+  -p formica-fw-tools --target "$host"
+check "build fw-input" cargo build --release --quiet -p formica-fw-tools --target "$host"
+
+# Budgets of issue 5 for the measured cases: key, limit.
+budgets() {
+  case "$1" in
+    small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
+    large-r0) echo "ram_total 65536" ;;
+  esac
+}
+
+mkdir -p "$CARGO_TARGET_DIR/fw-measure"
+step "cases (inputs/cases.txt)"
+while read -r case profile input status measure; do
+  case "$case" in ''|'#'*) continue ;; esac
+  want="expected/$case.report"
+  cap=4096; [ "$profile" = small ] && cap=64
+  hs=0
+  "$bin/fw-input" report --capacity "$cap" "inputs/$input.bin" >"$CARGO_TARGET_DIR/host.report" || hs=$?
+  if [ "$hs" = "$status" ] && cmp -s "$CARGO_TARGET_DIR/host.report" "$want"; then
+    ok "$case: host report = $want (status $hs)"
+  else
+    bad "$case: host report (status $hs, want $status) differs from $want: the core's decisions changed? (firmware/regen.sh regenerates, deliberately)"
+    diff "$want" "$CARGO_TARGET_DIR/host.report" | head -20
+  fi
+  out="$CARGO_TARGET_DIR/fw-measure/$case.out"
+  is=0
+  if [ "$measure" = 1 ]; then
+    ./measure.sh --profile "$profile" --input "inputs/$input.bin" >"$out" 2>"$out.err" || is=$?
+    sed -n 's/^report //p' "$out" >"$CARGO_TARGET_DIR/image.report"
+  else
+    ./run.sh --profile "$profile" --input "inputs/$input.bin" >"$out" 2>"$out.err" || is=$?
+    grep -v '^#' "$out" >"$CARGO_TARGET_DIR/image.report"
+  fi
+  if [ "$is" = "$status" ] && cmp -s "$CARGO_TARGET_DIR/image.report" "$CARGO_TARGET_DIR/host.report"; then
+    ok "$case: image ($profile) on QEMU = host report, byte for byte (status $is)"
+  else
+    bad "$case: image ($profile) exit status $is (want $status) or report differs from the host's"
+    diff "$CARGO_TARGET_DIR/host.report" "$CARGO_TARGET_DIR/image.report" | head -20
+    tail -20 "$out.err"
+  fi
+  if [ "$measure" = 1 ]; then
+    grep -v '^report ' "$out" | sed "s/^/  $case: /"
+    while read -r key limit; do
+      v="$(awk -v k="$key" '$1 == k { print $2 }' "$out")"
+      check "$case: $key = ${v:-?} <= $limit" test -n "$v" -a "${v:-0}" -le "$limit"
+    done < <(budgets "$case")
+  fi
+done <inputs/cases.txt
+
+echo "== firmware: done in $((SECONDS - t0)) s"
+echo "firmware: $passed passed, $failed failed"
+[ "$failed" = 0 ]

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Regenerates the firmware's expected reports (and, with --inputs, its inputs): a deliberate
+# command, never run by CI (docs/firmware.md, "Inputs").
+#
+#   firmware/regen.sh            expected/<case>.report for every case of inputs/cases.txt,
+#                                from a host run of the same core code (fw-input report)
+#   firmware/regen.sh --inputs   first inputs/*.bin: small-r{0,5,11} and large-r{0,128} from
+#                                formica-host's presets (builds formica-host, a few minutes),
+#                                bad-reward and bad-crc derived from small-r0
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}"
+host="$(rustc -vV | sed -n 's/^host: //p')"
+bin="$CARGO_TARGET_DIR/$host/release"
+cd "$here"
+if [ "${1:-}" = "--inputs" ]; then
+  cargo build --release --quiet -p formica-fw-tools --features gen --target "$host"
+  for k in 0 5 11; do
+    "$bin/fw-gen-inputs" --preset small --seed 0 --index 0 --robot "$k" --out "inputs/small-r$k.bin"
+  done
+  for k in 0 128; do
+    "$bin/fw-gen-inputs" --preset large --seed 0 --index 0 --robot "$k" --out "inputs/large-r$k.bin"
+  done
+else
+  cargo build --release --quiet -p formica-fw-tools --target "$host"
+fi
+"$bin/fw-input" set-reward inputs/small-r0.bin inputs/bad-reward.bin 7 -1
+"$bin/fw-input" flip-byte inputs/small-r0.bin inputs/bad-crc.bin 100
+mkdir -p expected
+grep -v '^#' inputs/cases.txt | while read -r case profile input status measure; do
+  [ -n "$case" ] || continue
+  cap=4096; [ "$profile" = small ] && cap=64
+  got=0
+  "$bin/fw-input" report --capacity "$cap" "inputs/$input.bin" >"expected/$case.report" || got=$?
+  [ "$got" = "$status" ] || { echo "regen: $case exits $got, cases.txt says $status" >&2; exit 1; }
+  echo "expected/$case.report"
+done

@@ -1,0 +1,42 @@
+//! The competition model this image decides with: the one place to swap (docs/firmware.md,
+//! "Swapping in the int8 model").
+//!
+//! Now: the analytic mean field `amf` with the paper's quantile rule (SPEC.md §3), or the
+//! `greedy` baseline (ĥ = 0, feature `greedy`). Neither reads [`WEIGHTS`]. The learned int8
+//! model replaces [`Model`], [`NAME`] and [`build`]: `build` then validates [`WEIGHTS`] with
+//! the core's blob check and returns its typed error for a bad blob.
+
+use formica_core::CompetitionModel;
+
+include!(concat!(env!("OUT_DIR"), "/weights.rs"));
+
+/// The model type.
+#[cfg(not(feature = "greedy"))]
+pub type Model = formica_core::DensityCompetition<formica_core::density::Amf>;
+/// The model type.
+#[cfg(feature = "greedy")]
+pub type Model = formica_core::Greedy;
+
+/// The model's name in the report (`model <NAME>`).
+#[cfg(not(feature = "greedy"))]
+pub const NAME: &str = "amf-paper";
+/// The model's name in the report (`model <NAME>`).
+#[cfg(feature = "greedy")]
+pub const NAME: &str = "greedy";
+
+/// Builds the model (for a learned model: from the validated [`WEIGHTS`]).
+///
+/// # Errors
+/// None for the analytic models; the learned model returns the core's blob error.
+pub fn build() -> formica_core::Result<Model> {
+    #[cfg(not(feature = "greedy"))]
+    let model = formica_core::DensityCompetition::amf_paper();
+    #[cfg(feature = "greedy")]
+    let model = formica_core::Greedy;
+    Ok(model)
+}
+
+const _: fn() = || {
+    fn is_model<M: CompetitionModel>() {}
+    is_model::<Model>();
+};

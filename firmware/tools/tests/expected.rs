@@ -1,0 +1,102 @@
+//! The committed expected reports (`firmware/expected/<case>.report`) are what the host run
+//! of the core prints for each case of `firmware/inputs/cases.txt`, with the exit status the
+//! case names; and the inputs are the scenarios `inputs/README.md` says they are.
+use std::path::PathBuf;
+
+use formica_fw_tools::{host_report, read_input, ModelName};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+struct Case {
+    name: String,
+    capacity: usize,
+    input: PathBuf,
+    status: i32,
+}
+
+fn cases() -> Vec<Case> {
+    let text = std::fs::read_to_string(root().join("inputs/cases.txt")).unwrap();
+    text.lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            assert_eq!(f.len(), 5, "cases.txt line {l:?}");
+            Case {
+                name: f[0].into(),
+                capacity: match f[1] {
+                    "small" => 64,
+                    "big" => 4096,
+                    p => panic!("profile {p}"),
+                },
+                input: root().join("inputs").join(format!("{}.bin", f[2])),
+                status: f[3].parse().unwrap(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn host_reports_equal_the_committed_ones() {
+    let cases = cases();
+    assert!(cases.len() >= 8);
+    for c in cases {
+        let bytes = std::fs::read(&c.input).unwrap();
+        let (text, ok) = host_report(&bytes, ModelName::AmfPaper, c.capacity).unwrap();
+        let want =
+            std::fs::read_to_string(root().join(format!("expected/{}.report", c.name))).unwrap();
+        assert_eq!(text, want, "case {}", c.name);
+        assert_eq!(ok, c.status == 0, "case {}: status", c.name);
+    }
+}
+
+#[test]
+fn inputs_are_the_documented_scenarios() {
+    for (name, robots, tasks, width, robot) in [
+        ("small-r0", 16, 64, 300.0, 0),
+        ("small-r5", 16, 64, 300.0, 5),
+        ("small-r11", 16, 64, 300.0, 11),
+        ("large-r0", 256, 4096, 3000.0, 0),
+        ("large-r128", 256, 4096, 3000.0, 128),
+    ] {
+        let (h, t) = read_input(&root().join(format!("inputs/{name}.bin"))).unwrap();
+        assert_eq!(
+            (h.world.robots, t.len(), h.world.width, h.robot_index),
+            (robots, tasks, width, robot),
+            "{name}"
+        );
+        assert_eq!(h.tasks as usize, t.len());
+    }
+    // The robots of one scenario share the task list and differ in position.
+    let (a, ta) = read_input(&root().join("inputs/small-r0.bin")).unwrap();
+    let (b, tb) = read_input(&root().join("inputs/small-r5.bin")).unwrap();
+    assert_eq!(ta, tb);
+    assert_ne!(a.robot, b.robot);
+}
+
+#[test]
+fn bad_inputs_are_refused_with_the_typed_errors() {
+    let report = |name: &str| {
+        let bytes = std::fs::read(root().join(format!("inputs/{name}.bin"))).unwrap();
+        host_report(&bytes, ModelName::AmfPaper, 64).unwrap()
+    };
+    let (text, ok) = report("bad-reward");
+    assert!(!ok);
+    assert!(
+        text.ends_with("error core: task 7: task reward is not positive\n"),
+        "{text}"
+    );
+    let (text, ok) = report("bad-crc");
+    assert!(!ok);
+    assert!(text.contains("\nerror input: CRC-32 mismatch"), "{text}");
+    assert!(
+        !text.contains("\nrobot "),
+        "no header facts from a refused framing: {text}"
+    );
+    // Greedy decides on the same valid input too, and says which model it is.
+    let bytes = std::fs::read(root().join("inputs/small-r0.bin")).unwrap();
+    let (text, ok) = host_report(&bytes, ModelName::Greedy, 64).unwrap();
+    assert!(ok);
+    assert!(text.starts_with("formica-fw report 1\nmodel greedy\nrobot 0\ntasks 64\n"));
+}
