@@ -263,6 +263,9 @@ pub struct TrainSummary {
     pub phase2_loss: [f64; 3],
     /// λ at the end.
     pub lambda: f64,
+    /// Reference: cross-entropy of the analytic mean-field density (AMF, masses floored at
+    /// 1e-9) against the same validation histograms.
+    pub amf_cross_entropy: f64,
 }
 
 /// Wall times of a run (never stored in the checkpoint: they would break reproducibility).
@@ -411,6 +414,29 @@ fn validate(
     Ok((ce / n, l2 / n))
 }
 
+/// Mean cross-entropy of the AMF density against the validation histograms.
+fn amf_cross_entropy(cfg: &TrainConfig) -> Result<f64, TrainError> {
+    let mut total = 0.0;
+    let mut targets = Vec::new();
+    for v in 0..cfg.validation {
+        let s = Sample::new(&cfg.scenario, cfg.seed, VALIDATION_BASE + u64::from(v))?;
+        s.targets(&mut targets)?;
+        let core = s.data.core()?;
+        let t = s.data.tasks.len();
+        for (task, rho) in s.data.tasks.iter().zip(targets.chunks_exact(BINS)) {
+            let mut d: Density = [0.0; BINS];
+            formica_core::density::amf_density(&core, task, &mut d);
+            let ce: f64 = rho
+                .iter()
+                .zip(&d)
+                .map(|(&r, &m)| -f64::from(r) * f64::from(m).max(1e-9).ln())
+                .sum();
+            total += ce / t as f64;
+        }
+    }
+    Ok(total / f64::from(cfg.validation.max(1)))
+}
+
 /// Trains a model. `progress` sees every phase start and step.
 ///
 /// # Errors
@@ -434,6 +460,7 @@ pub fn train(
     let t0 = Instant::now();
     (summary.cross_entropy[0], summary.phase2_loss[0]) =
         validate(cfg, &net, &params, &mut *loss2, &mut ws)?;
+    summary.amf_cross_entropy = amf_cross_entropy(cfg)?;
     timing.validation += t0.elapsed().as_secs_f64();
 
     // Phase 1

@@ -214,6 +214,10 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         s.cross_entropy[0], s.cross_entropy[1], s.cross_entropy[2]
     );
     println!(
+        "  (reference: the analytic mean-field density scores {:.4})",
+        s.amf_cross_entropy
+    );
+    println!(
         "validation phase 2 loss:  {:.4} (initial) → {:.4} (after phase 1) → {:.4} (after phase 2); λ = {}",
         s.phase2_loss[0], s.phase2_loss[1], s.phase2_loss[2], s.lambda
     );
@@ -246,7 +250,7 @@ fn quick_report(ckpt: &Checkpoint, n: u64) -> anyhow::Result<()> {
     let res = quick_eval(&policies, &ckpt.config.scenario, n, 1)?;
     let base = &res[1].objectives;
     println!("quick evaluation, {n} small scenarios (Domain::Eval, seed 1):");
-    println!("method   objective (mean ± sd)  coverage  ratio to greedy  wins vs greedy");
+    println!("method   objective (mean ± sd)  coverage  ratio to greedy  wins/ties vs greedy");
     for r in &res {
         let m = r.objectives.iter().sum::<f64>() / n as f64;
         let sd = (r.objectives.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n as f64).sqrt();
@@ -258,14 +262,21 @@ fn quick_report(ckpt: &Checkpoint, n: u64) -> anyhow::Result<()> {
             .sum::<f64>()
             / n as f64;
         let wins = r.objectives.iter().zip(base).filter(|(a, b)| a > b).count();
+        let ties = r
+            .objectives
+            .iter()
+            .zip(base)
+            .filter(|(a, b)| a == b)
+            .count();
         println!(
-            "{:8} {:7.3} ± {:5.3}        {:5.1}%    {:6.4}           {}/{}",
+            "{:8} {:7.3} ± {:5.3}        {:5.1}%    {:6.4}           {}/{} of {}",
             r.method,
             m,
             sd,
             100.0 * r.coverage,
             ratio,
             wins,
+            ties,
             n
         );
     }
