@@ -30,55 +30,55 @@ pub struct TrainArgs {
     /// Starting values of every hyper-parameter.
     #[arg(long, value_enum, default_value = "paper")]
     pub preset: TrainPreset,
-    /// Phase 1 steps p₁ [paper: 400].
+    /// Phase 1 steps p₁ (paper: 400).
     #[arg(long)]
     pub steps1: Option<u32>,
-    /// Phase 1 learning rate α [paper: 3e-3].
+    /// Phase 1 learning rate α (paper: 3e-3).
     #[arg(long)]
     pub lr1: Option<f32>,
-    /// Phase 2 steps p₂ [paper: 1200].
+    /// Phase 2 steps p₂ (paper: 1200).
     #[arg(long)]
     pub steps2: Option<u32>,
-    /// Phase 2 learning rate [paper: α = 3e-3].
+    /// Phase 2 learning rate (paper: α = 3e-3).
     #[arg(long)]
     pub lr2: Option<f32>,
-    /// Soft-knapsack steepness β [paper: 3.5].
+    /// Soft-knapsack steepness β (paper: 3.5).
     #[arg(long)]
     pub beta: Option<f32>,
-    /// Quantile level q_h, in training and at deployment [paper: 0.70].
+    /// Quantile level q_h, in training and at deployment (paper: 0.70).
     #[arg(long)]
     pub q_h: Option<f32>,
-    /// Subtractive tempering Δb', in training and at deployment [paper: 1.6].
+    /// Subtractive tempering Δb', in training and at deployment (paper: 1.6).
     #[arg(long)]
     pub shift: Option<f32>,
-    /// Dual step η [paper: 1e-3].
+    /// Dual step η (paper: 1e-3).
     #[arg(long)]
     pub eta: Option<f32>,
-    /// Soft-quantile temperature γ, probability units [paper: 0.08].
+    /// Soft-quantile temperature γ, probability units (paper: 0.08).
     #[arg(long)]
     pub gamma: Option<f32>,
-    /// Soft-allocation normalisation [paper preset: capacity].
+    /// Soft-allocation normalisation (paper preset: capacity).
     #[arg(long, value_enum)]
     pub normalisation: Option<Normalisation>,
-    /// Units of β [paper preset: normalised].
+    /// Units of β (paper preset: normalised).
     #[arg(long, value_enum)]
     pub beta_units: Option<BetaUnits>,
-    /// Per-task weight of the regret [paper preset: reward].
+    /// Per-task weight of the regret (paper preset: reward).
     #[arg(long, value_enum)]
     pub loss_weight: Option<LossWeight>,
-    /// Reading of x̃/C [paper preset: clip].
+    /// Reading of x̃/C (paper preset: clip).
     #[arg(long, value_enum)]
     pub take_cap: Option<TakeCap>,
-    /// Clamp of ĥ' in training [paper preset: none].
+    /// Clamp of ĥ' in training (paper preset: none).
     #[arg(long, value_enum)]
     pub h_clamp: Option<HClamp>,
-    /// Weight of the Phase 1 cross-entropy added to the Phase 2 loss [paper: 0].
+    /// Weight of the Phase 1 cross-entropy added to the Phase 2 loss (paper: 0).
     #[arg(long)]
     pub ce_anchor: Option<f32>,
     /// Keep Adam's moments from Phase 1 into Phase 2 (default: fresh moments).
     #[arg(long)]
     pub keep_adam: bool,
-    /// Validation scenarios for the before/after losses [16].
+    /// Validation scenarios for the before/after losses (default 16).
     #[arg(long)]
     pub validation: Option<u32>,
     /// Time training against a forward-only baseline instead of writing a checkpoint.
