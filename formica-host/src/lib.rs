@@ -5,12 +5,23 @@
 //! `milp` and sequential `auction`), metrics and statistics, the evaluation harness, the
 //! trainer, export to the robot's weight blob, figures, and the `formica-host` CLI ([`cli`]).
 
+pub mod auction;
+pub mod bench;
+pub mod calibrate;
 pub mod checkpoint;
 pub mod cli;
+pub mod eval;
+pub mod export;
 pub mod formica;
 pub mod gradcheck;
 pub mod loss;
+pub mod methods;
+pub mod metrics;
+#[cfg(feature = "milp")]
+pub mod milp;
 pub mod nn;
 pub mod policy;
+pub mod progress;
 pub mod scenario;
+pub mod stats;
 pub mod train;

@@ -26,6 +26,10 @@ pub enum PolicyError {
     /// The solver failed.
     #[error("solver: {0}")]
     Solver(String),
+    /// The method ran but has no allocation to offer (a time-limited solver that found no
+    /// incumbent); the harness reports the scenario as unsolved for this method.
+    #[error("no solution: {0}")]
+    NoSolution(String),
     /// Anything else, with its reason.
     #[error("{0}")]
     Other(String),
@@ -42,6 +46,12 @@ pub struct RunInfo {
     pub seconds: f64,
     /// Messages a communication-based protocol would need to reach this allocation.
     pub messages: Option<u64>,
+    /// Objective of the solver's incumbent as the solver reports it (MILP), if any.
+    #[serde(default)]
+    pub incumbent: Option<f64>,
+    /// Solver status in words (MILP: HiGHS model status, warm start used or not).
+    #[serde(default)]
+    pub status: Option<String>,
 }
 
 /// An allocation method.

@@ -3,6 +3,11 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod bench;
+pub mod eval;
+pub mod export;
+pub mod method_args;
+pub mod scenario_args;
 pub mod train;
 
 /// FORMICA: communication-free task allocation for robot swarms.
@@ -17,6 +22,12 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Evaluate methods on seeded scenarios (Table 1 / Table 2 of the paper).
+    Eval(eval::EvalArgs),
+    /// Time each method per scenario at both scales.
+    Bench(bench::BenchArgs),
+    /// Quantise a float checkpoint into the robot's int8 weight blob.
+    Export(export::ExportArgs),
     /// Train the density model (paper Algorithm 1): Phase 1 supervised, Phase 2 decision-focused.
     Train(train::TrainArgs),
 }
@@ -27,6 +38,9 @@ pub enum Command {
 /// Whatever the subcommand reports.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Eval(args) => eval::run_eval(args),
+        Command::Bench(args) => bench::run_bench(args),
+        Command::Export(args) => export::run_export(args),
         Command::Train(args) => train::run_train(args),
     }
 }

@@ -1,0 +1,160 @@
+//! The method registry: a name on the command line becomes a [`Policy`].
+//!
+//! | name      | what                                                              | talks? |
+//! |-----------|-------------------------------------------------------------------|--------|
+//! | `amf`     | core `decide` with the analytic mean field, paper rule (SPEC.md §3) | no   |
+//! | `greedy`  | core `decide` with ĥ = 0 (SPEC.md §4)                              | no     |
+//! | `formica` | core `decide` with a learned model loaded from `--model PATH`      | no     |
+//! | `milp`    | exact multiple-knapsack MILP with HiGHS ([`crate::milp`])          | central|
+//! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
+//!
+//! `formica` is not wired yet: it gives [`MethodError::NoModelSupport`] until a
+//! `crate::formica::load_policy(path, …)` exists (see [`policy_by_name`]).
+
+use crate::auction::AuctionPolicy;
+use crate::policy::{CorePolicy, Policy};
+use formica_core::{DensityCompetition, Greedy};
+use std::path::PathBuf;
+
+/// Every method name [`policy_by_name`] knows, in the order tables list them.
+pub const METHODS: &[&str] = &["formica", "amf", "greedy", "milp", "auction"];
+
+/// Settings of the MILP baseline (see [`crate::milp`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MilpOptions {
+    /// Wall-clock limit per scenario, seconds (HiGHS `time_limit`).
+    pub time_limit: f64,
+    /// Relative gap at which HiGHS stops (`mip_rel_gap`); `None` keeps HiGHS's 1e-4.
+    pub rel_gap: Option<f64>,
+    /// HiGHS threads per solve (1: scenarios run in parallel instead).
+    pub threads: u32,
+    /// Start HiGHS from the auction allocation.
+    pub warm_start: bool,
+    /// HiGHS `random_seed`.
+    pub random_seed: i32,
+}
+
+impl Default for MilpOptions {
+    /// 10 s, HiGHS's gap, one thread, warm start on, seed 0.
+    fn default() -> Self {
+        Self {
+            time_limit: 10.0,
+            rel_gap: None,
+            threads: 1,
+            warm_start: true,
+            random_seed: 0,
+        }
+    }
+}
+
+impl MilpOptions {
+    /// The CBC-like run: a 1 s limit and no warm start (the paper's MILP figure is a
+    /// time-limited incumbent, FINDINGS.md).
+    pub fn cbc_like() -> Self {
+        Self {
+            time_limit: 1.0,
+            warm_start: false,
+            ..Self::default()
+        }
+    }
+}
+
+/// Everything a method may need besides the scenario.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MethodOptions {
+    /// MILP settings.
+    pub milp: MilpOptions,
+    /// The learned model for `formica`.
+    pub model: Option<PathBuf>,
+}
+
+/// Why a method name does not give a policy.
+#[derive(Debug, thiserror::Error)]
+pub enum MethodError {
+    /// Not a method name.
+    #[error("unknown method `{0}` (known: {known})", known = METHODS.join(", "))]
+    Unknown(String),
+    /// `formica` asked for, but this build cannot load learned models yet.
+    #[error("method `formica`: no model support yet (this build cannot load `--model` files)")]
+    NoModelSupport,
+    /// `formica` asked for without `--model PATH`.
+    #[error("method `formica` needs `--model PATH`")]
+    ModelRequired,
+    /// `milp` asked for in a build without the `milp` feature.
+    #[error("method `milp`: this build has no HiGHS (enable the `milp` feature)")]
+    MilpDisabled,
+    /// The learned model could not be loaded.
+    #[error("method `formica`: cannot load model: {0}")]
+    Model(String),
+}
+
+/// The policy of method `name`.
+///
+/// # Errors
+/// [`MethodError`] for an unknown name, `formica` without model support or without
+/// `--model`, and `milp` without the `milp` feature.
+///
+/// # Examples
+/// ```
+/// use formica_host::methods::{policy_by_name, MethodError, MethodOptions};
+/// let p = policy_by_name("greedy", &MethodOptions::default())?;
+/// assert!(p.communication_free());
+/// assert!(matches!(policy_by_name("nope", &MethodOptions::default()), Err(MethodError::Unknown(_))));
+/// # Ok::<(), MethodError>(())
+/// ```
+pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy>, MethodError> {
+    match name {
+        "amf" => Ok(Box::new(CorePolicy::new(
+            "amf",
+            DensityCompetition::amf_paper(),
+        ))),
+        "greedy" => Ok(Box::new(CorePolicy::new("greedy", Greedy))),
+        "auction" => Ok(Box::new(AuctionPolicy)),
+        "milp" => milp(opts),
+        "formica" => {
+            // The learned method plugs in here, once `crate::formica` exists:
+            //     let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
+            //     crate::formica::load_policy(path, …).map_err(|e| MethodError::Model(e.to_string()))
+            let _ = &opts.model;
+            Err(MethodError::NoModelSupport)
+        }
+        other => Err(MethodError::Unknown(other.to_string())),
+    }
+}
+
+#[cfg(feature = "milp")]
+fn milp(opts: &MethodOptions) -> Result<Box<dyn Policy>, MethodError> {
+    Ok(Box::new(crate::milp::MilpPolicy { options: opts.milp }))
+}
+
+#[cfg(not(feature = "milp"))]
+fn milp(_opts: &MethodOptions) -> Result<Box<dyn Policy>, MethodError> {
+    Err(MethodError::MilpDisabled)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_name_resolves_or_says_why() {
+        let opts = MethodOptions::default();
+        for name in ["amf", "greedy", "auction"] {
+            assert_eq!(policy_by_name(name, &opts).expect("known").name(), name);
+        }
+        assert!(matches!(
+            policy_by_name("formica", &opts),
+            Err(MethodError::NoModelSupport)
+        ));
+        let with_model = MethodOptions {
+            model: Some("model.bin".into()),
+            ..opts.clone()
+        };
+        assert!(matches!(
+            policy_by_name("formica", &with_model),
+            Err(MethodError::NoModelSupport)
+        ));
+        #[cfg(feature = "milp")]
+        assert_eq!(policy_by_name("milp", &opts).expect("built").name(), "milp");
+    }
+}
