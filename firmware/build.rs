@@ -1,7 +1,8 @@
 //! Build script of the image (docs/firmware.md, "Build inputs"):
 //!
-//! - memory profile: `memory/small.x` with feature `small`, else `memory/big.x`, written to
-//!   `OUT_DIR/memory.x` (cortex-m-rt's link.x INCLUDEs it) beside `budget.x`;
+//! - memory profile: `memory/small.x` with feature `small`, else `memory/big.x` (or the file
+//!   named by `FW_MEMORY`, for another part), written to `OUT_DIR/memory.x` (cortex-m-rt's
+//!   link.x INCLUDEs it) beside `budget.x`;
 //! - scenario input: the file named by `FW_INPUT` (default `inputs/small-r0.bin`, relative to
 //!   this directory), framing-checked with `formica_fw_report::Input::parse` and turned into
 //!   `OUT_DIR/input.rs`: the header and a `static TASKS: [Task; T]` (so the task list lives in
@@ -98,7 +99,11 @@ fn main() {
     } else {
         "big"
     };
-    let memory = dir.join("memory").join(format!("{profile}.x"));
+    println!("cargo:rerun-if-env-changed=FW_MEMORY");
+    let memory = match env::var("FW_MEMORY") {
+        Ok(p) if !p.is_empty() => resolve(&dir, &p),
+        _ => dir.join("memory").join(format!("{profile}.x")),
+    };
     fs::copy(&memory, out.join("memory.x")).expect("copy memory.x");
     fs::copy(dir.join("budget.x"), out.join("budget.x")).expect("copy budget.x");
     println!("cargo:rustc-link-search={}", out.display());

@@ -4,7 +4,8 @@
 #   for every case of inputs/cases.txt: the host report of the same core code equals
 #   expected/<case>.report (golden), and the image built for the case's profile and run on
 #   QEMU exits with the expected status and prints that report byte for byte; the measured
-#   cases meet the memory and instruction budgets of issue 5.
+#   cases meet the memory and instruction budgets of issue 5; a panic and a fault exit 1;
+#   the linker refuses an image too big for its part.
 # Ends with "firmware: N passed, M failed"; exits non-zero if anything failed.
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -41,12 +42,13 @@ budgets() {
 
 mkdir -p "$CARGO_TARGET_DIR/fw-measure"
 step "cases (inputs/cases.txt)"
-while read -r case profile input status measure; do
+while read -r case profile model input status measure; do
   case "$case" in ''|'#'*) continue ;; esac
   want="expected/$case.report"
   cap=4096; [ "$profile" = small ] && cap=64
   hs=0
-  "$bin/fw-input" report --capacity "$cap" "inputs/$input.bin" >"$CARGO_TARGET_DIR/host.report" || hs=$?
+  "$bin/fw-input" report --model "$model" --capacity "$cap" "inputs/$input.bin" \
+    >"$CARGO_TARGET_DIR/host.report" || hs=$?
   if [ "$hs" = "$status" ] && cmp -s "$CARGO_TARGET_DIR/host.report" "$want"; then
     ok "$case: host report = $want (status $hs)"
   else
@@ -56,14 +58,16 @@ while read -r case profile input status measure; do
   out="$CARGO_TARGET_DIR/fw-measure/$case.out"
   is=0
   if [ "$measure" = 1 ]; then
-    ./measure.sh --profile "$profile" --input "inputs/$input.bin" >"$out" 2>"$out.err" || is=$?
+    ./measure.sh --profile "$profile" --model "$model" --input "inputs/$input.bin" \
+      >"$out" 2>"$out.err" || is=$?
     sed -n 's/^report //p' "$out" >"$CARGO_TARGET_DIR/image.report"
   else
-    ./run.sh --profile "$profile" --input "inputs/$input.bin" >"$out" 2>"$out.err" || is=$?
+    ./run.sh --profile "$profile" --model "$model" --input "inputs/$input.bin" \
+      >"$out" 2>"$out.err" || is=$?
     grep -v '^#' "$out" >"$CARGO_TARGET_DIR/image.report"
   fi
   if [ "$is" = "$status" ] && cmp -s "$CARGO_TARGET_DIR/image.report" "$CARGO_TARGET_DIR/host.report"; then
-    ok "$case: image ($profile) on QEMU = host report, byte for byte (status $is)"
+    ok "$case: image ($profile, $model) on QEMU = host report, byte for byte (status $is)"
   else
     bad "$case: image ($profile) exit status $is (want $status) or report differs from the host's"
     diff "$CARGO_TARGET_DIR/host.report" "$CARGO_TARGET_DIR/image.report" | head -20
@@ -77,6 +81,25 @@ while read -r case profile input status measure; do
     done < <(budgets "$case")
   fi
 done <inputs/cases.txt
+
+step "failure paths"
+for t in panic fault; do
+  st=0
+  ./run.sh --profile small --selftest "$t" >"$CARGO_TARGET_DIR/selftest.out" 2>&1 || st=$?
+  want="panic: panicked at"; [ "$t" = fault ] && want="hard fault at pc"
+  if [ "$st" = 1 ] && grep -q "^$want" "$CARGO_TARGET_DIR/selftest.out"; then
+    ok "selftest-$t: exit status 1 and \"$want …\""
+  else
+    bad "selftest-$t: exit status $st"; tail -5 "$CARGO_TARGET_DIR/selftest.out"
+  fi
+done
+if FW_MEMORY=memory/too-small.x cargo build --release --quiet >"$CARGO_TARGET_DIR/link.out" 2>&1; then
+  bad "the T = 4096 image linked into a 48 KiB-RAM part (memory/too-small.x)"
+elif grep -qE "will not fit in region 'RAM'|FW_MIN_STACK" "$CARGO_TARGET_DIR/link.out"; then
+  ok "the linker refuses the T = 4096 image in a 48 KiB-RAM part"
+else
+  bad "memory/too-small.x: build failed for another reason"; tail -10 "$CARGO_TARGET_DIR/link.out"
+fi
 
 echo "== firmware: done in $((SECONDS - t0)) s"
 echo "firmware: $passed passed, $failed failed"

@@ -27,11 +27,12 @@ fi
 "$bin/fw-input" set-reward inputs/small-r0.bin inputs/bad-reward.bin 7 -1
 "$bin/fw-input" flip-byte inputs/small-r0.bin inputs/bad-crc.bin 100
 mkdir -p expected
-grep -v '^#' inputs/cases.txt | while read -r case profile input status measure; do
+grep -v '^#' inputs/cases.txt | while read -r case profile model input status measure; do
   [ -n "$case" ] || continue
   cap=4096; [ "$profile" = small ] && cap=64
   got=0
-  "$bin/fw-input" report --capacity "$cap" "inputs/$input.bin" >"expected/$case.report" || got=$?
+  "$bin/fw-input" report --model "$model" --capacity "$cap" "inputs/$input.bin" \
+    >"expected/$case.report" || got=$?
   [ "$got" = "$status" ] || { echo "regen: $case exits $got, cases.txt says $status" >&2; exit 1; }
   echo "expected/$case.report"
 done

@@ -2,8 +2,9 @@
 # Builds the firmware image and runs it on QEMU's mps2-an386 (Cortex-M4F) with semihosting
 # (docs/firmware.md, "Running").
 #
-#   firmware/run.sh [--profile big|small] [--input FILE] [--model amf-paper|greedy]
+#   firmware/run.sh [--profile big|small] [--input FILE] [--model amf-paper|amf-noshift|greedy]
 #                   [--weights FILE] [--count] [--save FILE] [--timeout SECONDS]
+#                   [--selftest panic|fault]
 #
 # stdout: the image's output (the report, then its "# " measurement lines), then
 # "# elf PATH" (a copy of the image, kept per profile/model/input) and, with --count, the
@@ -15,8 +16,8 @@ set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 profile=big input="$here/inputs/small-r0.bin" model=amf-paper weights="" count=0 save=""
-timeout_s=60
-usage() { sed -n '2,15p' "${BASH_SOURCE[0]}" >&2; exit 2; }
+timeout_s=60 selftest=""
+usage() { sed -n '2,14p' "${BASH_SOURCE[0]}" >&2; exit 2; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --profile) profile="$2"; shift 2 ;;
@@ -26,12 +27,16 @@ while [ $# -gt 0 ]; do
     --count) count=1; shift ;;
     --save) save="$2"; shift 2 ;;
     --timeout) timeout_s="$2"; shift 2 ;;
+    --selftest) selftest="$2"; shift 2 ;;
     *) usage ;;
   esac
 done
 features=()
 case "$profile" in big) ;; small) features+=(small) ;; *) usage ;; esac
-case "$model" in amf-paper) ;; greedy) features+=(greedy) ;; *) usage ;; esac
+case "$model" in
+  amf-paper) ;; amf-noshift) features+=(amf-noshift) ;; greedy) features+=(greedy) ;; *) usage ;;
+esac
+case "$selftest" in '') ;; panic|fault) features+=("selftest-$selftest") ;; *) usage ;; esac
 [ -f "$input" ] || { echo "run.sh: no input $input" >&2; exit 2; }
 
 target_dir="${CARGO_TARGET_DIR:-$here/target}"
@@ -43,7 +48,7 @@ feat_arg=()
 
 elf_dir="$target_dir/fw-images"
 mkdir -p "$elf_dir"
-elf="$elf_dir/$profile-$model-$(basename "$input" .bin).elf"
+elf="$elf_dir/$profile-$model-$(basename "$input" .bin)${selftest:+-selftest-$selftest}.elf"
 cp "$target_dir/thumbv7em-none-eabihf/release/formica-firmware" "$elf"
 
 qemu=(qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic

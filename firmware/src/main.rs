@@ -68,12 +68,26 @@ struct Run {
     stack_decide: Option<usize>,
 }
 
+/// The failure self-tests of features `selftest-panic` and `selftest-fault` (ci.sh): a real
+/// bounds-check panic and an undefined instruction must both end in exit status 1.
+#[inline(always)]
+fn selftest() {
+    #[cfg(feature = "selftest-panic")]
+    {
+        let empty: [u32; 0] = [];
+        let _ = empty[black_box(3usize)];
+    }
+    #[cfg(feature = "selftest-fault")]
+    cortex_m::asm::udf();
+}
+
 /// Validates, decides and returns the report; `run` counts the intervals entered.
 fn robot<'a>(
     scratch: &mut Scratch<CAPACITY>,
     out: &'a mut Choice<CAPACITY>,
     run: &mut Run,
 ) -> Report<'a> {
+    selftest();
     markers::calibrate();
     run.intervals = 1;
     // Opaque to the optimiser: the image must not fold the embedded constants at build time.
@@ -98,7 +112,7 @@ fn robot<'a>(
     run.intervals += 1;
     let mut model = match markers::measure((), |()| model::build()) {
         Ok(m) => m,
-        Err(e) => return report(Outcome::Core(e)),
+        Err(e) => return report(Outcome::Blob(e)),
     };
     run.intervals += 1;
     let scn = match markers::measure((known.tasks, h.world), |(t, w)| Scenario::new(t, w)) {

@@ -1,11 +1,14 @@
 //! The competition model this image decides with: the one place to swap (docs/firmware.md,
 //! "Swapping in the int8 model").
 //!
-//! Now: the analytic mean field `amf` with the paper's quantile rule (SPEC.md §3), or the
-//! `greedy` baseline (ĥ = 0, feature `greedy`). Neither reads [`WEIGHTS`]. The learned int8
+//! Now: the analytic mean field `amf` with the paper's quantile rule (SPEC.md §3; report name
+//! `amf-paper`), the same without tempering (feature `amf-noshift`, the rule
+//! `formica_fw_report::NOSHIFT_RULE`: a test model whose ĥ is not 0), or the `greedy` baseline
+//! (ĥ = 0, feature `greedy`). Neither reads [`WEIGHTS`]. The learned int8
 //! model replaces [`Model`], [`NAME`] and [`build`]: `build` then validates [`WEIGHTS`] with
 //! the core's blob check and returns its typed error for a bad blob.
 
+use formica_core::blob::BlobError;
 use formica_core::CompetitionModel;
 
 include!(concat!(env!("OUT_DIR"), "/weights.rs"));
@@ -18,19 +21,29 @@ pub type Model = formica_core::DensityCompetition<formica_core::density::Amf>;
 pub type Model = formica_core::Greedy;
 
 /// The model's name in the report (`model <NAME>`).
-#[cfg(not(feature = "greedy"))]
-pub const NAME: &str = "amf-paper";
-/// The model's name in the report (`model <NAME>`).
-#[cfg(feature = "greedy")]
-pub const NAME: &str = "greedy";
+pub const NAME: &str = if cfg!(feature = "greedy") {
+    "greedy"
+} else if cfg!(feature = "amf-noshift") {
+    "amf-noshift"
+} else {
+    "amf-paper"
+};
 
 /// Builds the model (for a learned model: from the validated [`WEIGHTS`]).
 ///
 /// # Errors
-/// None for the analytic models; the learned model returns the core's blob error.
-pub fn build() -> formica_core::Result<Model> {
+/// None for the analytic models; the learned model returns the core's [`BlobError`], which
+/// the image reports as `error blob: …`.
+pub fn build() -> Result<Model, BlobError> {
     #[cfg(not(feature = "greedy"))]
-    let model = formica_core::DensityCompetition::amf_paper();
+    let model = formica_core::DensityCompetition {
+        source: formica_core::density::Amf,
+        rule: if cfg!(feature = "amf-noshift") {
+            formica_fw_report::NOSHIFT_RULE
+        } else {
+            formica_core::QuantileRule::PAPER
+        },
+    };
     #[cfg(feature = "greedy")]
     let model = formica_core::Greedy;
     Ok(model)

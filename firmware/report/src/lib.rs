@@ -33,6 +33,15 @@ pub mod report;
 pub use input::{Header, Input, InputError};
 pub use report::{bid_checksum, h_checksum, Outcome, Report};
 
+/// Quantile rule of the test model `amf-noshift`: the paper's level q_h = 0.70 without the
+/// tempering (Δb' = 0). With the paper's Δb' = 1.6 the mean field gives ĥ = 0 for every task
+/// of both presets (FINDINGS.md: AMF = greedy), so this model is the one whose ĥ values, and
+/// with them the AMF density and the quantile, reach the report's checksum non-trivially.
+pub const NOSHIFT_RULE: formica_core::QuantileRule = formica_core::QuantileRule {
+    level: 0.70,
+    shift: 0.0,
+};
+
 /// Task capacity `T` of the `small` memory profile (256 KiB flash, 64 KiB RAM).
 pub const SMALL_CAPACITY: usize = 64;
 /// Task capacity `T` of the default `big` memory profile (1 MiB flash, 192 KiB RAM).

@@ -22,14 +22,17 @@
 //!   ([`bid_checksum`]); it differs from robot to robot.
 //! - `h fnv1a64 <16 lowercase hex digits>`: the same over the competing-bid estimates ĥ_j
 //!   ([`h_checksum`]); for the analytic mean field it is the same for every robot.
-//! - `ok`, or instead of `chosen`/`h`/`ok` a single `error core: <text>` (the core's typed
-//!   [`formica_core::Error`], by its `Display`) or `error input: <text>` ([`InputError`]).
+//! - `ok`, or instead of `chosen`/`b`/`h`/`ok` a single `error core: <text>` (the core's
+//!   typed [`formica_core::Error`], by its `Display`), `error blob: <text>` (the core's
+//!   [`BlobError`], when the model's weight blob is refused) or `error input: <text>`
+//!   ([`InputError`]).
 //!
 //! An image may print measurement lines after the report; they start with `# ` and are not
 //! part of it (compare after dropping them).
 
 use core::fmt;
 
+use formica_core::blob::BlobError;
 use formica_core::{CompetitionModel, Robot, Scenario, Scratch};
 
 use crate::checksum::Fnv1a64;
@@ -52,6 +55,8 @@ pub enum Outcome<'a> {
     },
     /// The core refused the input.
     Core(formica_core::Error),
+    /// The core refused the model's weight blob.
+    Blob(BlobError),
     /// The input framing was refused.
     Input(InputError),
 }
@@ -118,6 +123,7 @@ impl Report<'_> {
                 writeln!(w, "ok")
             }
             Outcome::Core(e) => writeln!(w, "error core: {e}"),
+            Outcome::Blob(e) => writeln!(w, "error blob: {e}"),
             Outcome::Input(e) => writeln!(w, "error input: {e}"),
         }
     }
@@ -206,6 +212,17 @@ mod tests {
             "formica-fw report 1\nmodel greedy\n\
              error input: CRC-32 mismatch (stored 0xdeadbeef, computed 0x01234567)\n"
         );
+        let blob = Report {
+            model: "int8",
+            robot: Some(2),
+            tasks: Some(64),
+            outcome: Outcome::Blob(BlobError::BadMagic),
+        };
+        assert!(!blob.is_ok());
+        let text_blob = text(&blob);
+        assert!(text_blob
+            .starts_with("formica-fw report 1\nmodel int8\nrobot 2\ntasks 64\nerror blob: "));
+        assert_eq!(text_blob.lines().count(), 5);
         let none = Report {
             model: "greedy",
             robot: Some(0),

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use formica_core::{
-    decide, Choice, CompetitionModel, DensityCompetition, Greedy, Scenario, Scratch, Task,
+    decide, Amf, Choice, CompetitionModel, DensityCompetition, Greedy, Scenario, Scratch, Task,
 };
 use formica_fw_report::input::{encode, encoded_len};
 use formica_fw_report::{bid_checksum, h_checksum, Header, Input, Outcome, Report};
@@ -16,6 +16,8 @@ use formica_fw_report::{bid_checksum, h_checksum, Header, Input, Outcome, Report
 pub enum ModelName {
     /// `amf-paper`: `DensityCompetition::amf_paper()`.
     AmfPaper,
+    /// `amf-noshift`: the mean field with `formica_fw_report::NOSHIFT_RULE`.
+    AmfNoShift,
     /// `greedy`: ĥ = 0.
     Greedy,
 }
@@ -25,6 +27,7 @@ impl ModelName {
     pub fn parse(s: &str) -> Option<Self> {
         match s {
             "amf-paper" => Some(Self::AmfPaper),
+            "amf-noshift" => Some(Self::AmfNoShift),
             "greedy" => Some(Self::Greedy),
             _ => None,
         }
@@ -34,6 +37,7 @@ impl ModelName {
     pub fn name(self) -> &'static str {
         match self {
             Self::AmfPaper => "amf-paper",
+            Self::AmfNoShift => "amf-noshift",
             Self::Greedy => "greedy",
         }
     }
@@ -90,9 +94,18 @@ pub fn host_report(
             model,
             DensityCompetition::amf_paper(),
         )),
+        (ModelName::AmfNoShift, 64) => Ok(run::<_, 64>(bytes, model, noshift())),
+        (ModelName::AmfNoShift, 4096) => Ok(run::<_, 4096>(bytes, model, noshift())),
         (ModelName::Greedy, 64) => Ok(run::<_, 64>(bytes, model, Greedy)),
         (ModelName::Greedy, 4096) => Ok(run::<_, 4096>(bytes, model, Greedy)),
         (_, c) => Err(ToolError::Capacity(c)),
+    }
+}
+
+fn noshift() -> DensityCompetition<Amf> {
+    DensityCompetition {
+        source: Amf,
+        rule: formica_fw_report::NOSHIFT_RULE,
     }
 }
 

@@ -12,6 +12,7 @@ fn root() -> PathBuf {
 struct Case {
     name: String,
     capacity: usize,
+    model: ModelName,
     input: PathBuf,
     status: i32,
 }
@@ -22,7 +23,7 @@ fn cases() -> Vec<Case> {
         .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
         .map(|l| {
             let f: Vec<&str> = l.split_whitespace().collect();
-            assert_eq!(f.len(), 5, "cases.txt line {l:?}");
+            assert_eq!(f.len(), 6, "cases.txt line {l:?}");
             Case {
                 name: f[0].into(),
                 capacity: match f[1] {
@@ -30,8 +31,9 @@ fn cases() -> Vec<Case> {
                     "big" => 4096,
                     p => panic!("profile {p}"),
                 },
-                input: root().join("inputs").join(format!("{}.bin", f[2])),
-                status: f[3].parse().unwrap(),
+                model: ModelName::parse(f[2]).unwrap(),
+                input: root().join("inputs").join(format!("{}.bin", f[3])),
+                status: f[4].parse().unwrap(),
             }
         })
         .collect()
@@ -40,10 +42,10 @@ fn cases() -> Vec<Case> {
 #[test]
 fn host_reports_equal_the_committed_ones() {
     let cases = cases();
-    assert!(cases.len() >= 8);
+    assert!(cases.len() >= 10);
     for c in cases {
         let bytes = std::fs::read(&c.input).unwrap();
-        let (text, ok) = host_report(&bytes, ModelName::AmfPaper, c.capacity).unwrap();
+        let (text, ok) = host_report(&bytes, c.model, c.capacity).unwrap();
         let want =
             std::fs::read_to_string(root().join(format!("expected/{}.report", c.name))).unwrap();
         assert_eq!(text, want, "case {}", c.name);
@@ -94,6 +96,25 @@ fn bad_inputs_are_refused_with_the_typed_errors() {
         !text.contains("\nrobot "),
         "no header facts from a refused framing: {text}"
     );
+    // AMF with the paper's rule gives ĥ = 0 for every task (FINDINGS.md: AMF = greedy): its
+    // ĥ checksum is FNV-1a 64 of 4·T zero bytes, and greedy's is the same. Without the
+    // tempering ĥ is not 0, so that checksum differs: the amf-noshift cases exercise the
+    // density and the quantile.
+    let small = std::fs::read(root().join("inputs/small-r0.bin")).unwrap();
+    let h_line = |m| {
+        let (text, ok) = host_report(&small, m, 64).unwrap();
+        assert!(ok);
+        text.lines()
+            .find(|l| l.starts_with("h "))
+            .unwrap()
+            .to_string()
+    };
+    let mut zeros = formica_fw_report::checksum::Fnv1a64::new();
+    zeros.write(&[0u8; 4 * 64]);
+    let zero_line = format!("h fnv1a64 {:016x}", zeros.finish());
+    assert_eq!(h_line(ModelName::AmfPaper), zero_line);
+    assert_eq!(h_line(ModelName::Greedy), zero_line);
+    assert_ne!(h_line(ModelName::AmfNoShift), zero_line);
     // Greedy decides on the same valid input too, and says which model it is.
     let bytes = std::fs::read(root().join("inputs/small-r0.bin")).unwrap();
     let (text, ok) = host_report(&bytes, ModelName::Greedy, 64).unwrap();

@@ -1,7 +1,7 @@
 //! `fw-input`: the firmware's input files on the host (docs/firmware.md, "Host tools").
 //!
 //! ```text
-//! fw-input report [--model amf-paper|greedy] [--capacity 64|4096] INPUT   # expected report
+//! fw-input report [--model amf-paper|amf-noshift|greedy] [--capacity 64|4096] INPUT   # expected report
 //! fw-input show INPUT                                                     # header, T
 //! fw-input set-reward INPUT OUTPUT J VALUE   # task J's reward := VALUE, CRC kept valid
 //! fw-input flip-byte INPUT OUTPUT OFFSET     # XOR 0x01 into one byte: breaks the CRC
@@ -14,7 +14,7 @@ use formica_fw_tools::{host_report, read_input, write_input, ModelName, ToolErro
 
 fn usage() -> ToolError {
     ToolError::Usage(
-        "usage: fw-input report [--model amf-paper|greedy] [--capacity 64|4096] INPUT\n       \
+        "usage: fw-input report [--model amf-paper|amf-noshift|greedy] [--capacity 64|4096] INPUT\n       \
          fw-input show INPUT\n       fw-input set-reward INPUT OUTPUT J VALUE\n       \
          fw-input flip-byte INPUT OUTPUT OFFSET"
             .into(),
