@@ -1,2 +1,359 @@
-//! firmware-sim (skeleton).
-fn main() {}
+//! `firmware-sim`: the int8 swarm against the float model, fault curves, the firmware's
+//! per-robot report, and the callgrind benchmark (see the library docs and
+//! docs/quantization.md).
+//!
+//! ```text
+//! firmware-sim --weights weights.fmw --model model.ckpt --scale small|large --scenarios N
+//!              --seed S [--json PATH] [--dropout F,..] [--believed-robots N',..]
+//!              [--position-noise S,..] [--plots DIR]
+//! firmware-sim report --weights weights.fmw INPUT.bin...
+//! firmware-sim bench --weights weights.fmw --model model.ckpt --scale small --impl int8|f32
+//! firmware-sim memory --weights weights.fmw
+//! ```
+
+use anyhow::{bail, Context};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use firmware_sim::bench::{decision_marker_f32, decision_marker_int8};
+use firmware_sim::plot::fault_svg;
+use firmware_sim::report::report_text;
+use firmware_sim::sim::{simulate, SimConfig, SimReport};
+use firmware_sim::swarm::{BlobCopies, Swarm};
+use formica_core::blob::Blob;
+use formica_core::quant::{Activation, PaperQuantModel, QState};
+use formica_core::{Choice, DensityCompetition, Scratch};
+use formica_host::checkpoint::Checkpoint;
+use formica_host::formica::{model_from_checkpoint, DeployRule};
+use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "firmware-sim",
+    version,
+    about,
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    compare: CompareArgs,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the firmware report of each input file (docs/firmware.md), byte for byte.
+    Report(ReportArgs),
+    /// One decision of robot 0 in a marker function (for callgrind), or a timed round.
+    Bench(BenchArgs),
+    /// Sizes of the robot's model, state and scratch.
+    Memory(MemoryArgs),
+}
+
+#[derive(Debug, Args)]
+struct CompareArgs {
+    /// The int8 weight blob (`formica-host export`).
+    #[arg(long, value_name = "PATH")]
+    weights: Option<PathBuf>,
+    /// The float checkpoint it was exported from.
+    #[arg(long, value_name = "PATH")]
+    model: Option<PathBuf>,
+    /// Scenario preset.
+    #[arg(long, value_enum, default_value = "small")]
+    scale: Preset,
+    /// Evaluation scenarios.
+    #[arg(long, default_value_t = 10)]
+    scenarios: u32,
+    /// Evaluation seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write the report as JSON here.
+    #[arg(long, value_name = "PATH")]
+    json: Option<PathBuf>,
+    /// Dropout shares (robots failing after deciding), comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    dropout: Vec<f64>,
+    /// Swarm sizes every robot believes in, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    believed_robots: Vec<u32>,
+    /// Standard deviations of the task-position noise, workspace units, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    position_noise: Vec<f64>,
+    /// Write the fault curves as SVG into this directory.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct ReportArgs {
+    /// The int8 weight blob.
+    #[arg(long, value_name = "PATH")]
+    weights: PathBuf,
+    /// Firmware input files.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Impl {
+    /// The quantised core model.
+    Int8,
+    /// The core's f32 model.
+    F32,
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// The int8 weight blob.
+    #[arg(long, value_name = "PATH")]
+    weights: PathBuf,
+    /// The float checkpoint.
+    #[arg(long, value_name = "PATH")]
+    model: PathBuf,
+    /// Scenario preset (evaluation scenario 0 of seed 1).
+    #[arg(long, value_enum, default_value = "small")]
+    scale: Preset,
+    /// Which model decides.
+    #[arg(long = "impl", value_enum, default_value = "int8")]
+    implementation: Impl,
+    /// Time one whole swarm round (all N cores) instead of one marker decision.
+    #[arg(long)]
+    round: bool,
+}
+
+#[derive(Debug, Args)]
+struct MemoryArgs {
+    /// The int8 weight blob.
+    #[arg(long, value_name = "PATH")]
+    weights: PathBuf,
+}
+
+fn read(path: &Path) -> anyhow::Result<Vec<u8>> {
+    std::fs::read(path).with_context(|| format!("reading {}", path.display()))
+}
+
+fn act_bits(blob: &[u8]) -> anyhow::Result<u8> {
+    Ok(Blob::parse(blob)
+        .map_err(|e| anyhow::anyhow!("weights: {e}"))?
+        .act_bits())
+}
+
+fn print_summary(r: &SimReport) {
+    println!(
+        "{} x {} ({}, {} scenarios, seed {}), int8 weights / {}-bit activations:",
+        r.robots, r.tasks, r.scale, r.scenarios, r.seed, r.act_bits
+    );
+    println!(
+        "  decision agreement {:.4}% ({} of {} (robot, task) pairs differ, {} robots chose otherwise)",
+        100.0 * r.decision_agreement,
+        r.pair_disagreements,
+        u64::from(r.scenarios) * u64::from(r.robots) * r.tasks as u64,
+        r.robots_with_other_choice
+    );
+    println!(
+        "  objective float {:.4}, int8 {:.4}: rel. diff {:.4}% (max per scenario {:.4}%)",
+        r.objective_float_mean,
+        r.objective_quant_mean,
+        100.0 * r.objective_rel_diff,
+        100.0 * r.objective_rel_diff_max
+    );
+    println!(
+        "  h error: max {:.2} LSB, mean {:.3} LSB (LSB = 2^-8 normalised bid); zero/non-zero agree on {:.4}%",
+        r.h_max_abs_err_lsb,
+        r.h_mean_abs_err_lsb,
+        100.0 * r.h_zero_agreement
+    );
+    println!(
+        "  round wall time: mean {:.3} s, max {:.3} s",
+        r.round_seconds_mean, r.round_seconds_max
+    );
+    for (name, pts) in [
+        ("dropout", &r.faults.dropout),
+        ("believed robots", &r.faults.believed_robots),
+        ("position noise", &r.faults.position_noise),
+    ] {
+        for p in pts {
+            println!(
+                "  fault {name} {}: objective x{:.4} (int8){}",
+                p.size,
+                p.objective_quant_ratio,
+                p.objective_float_ratio
+                    .map(|f| format!(", x{f:.4} (float)"))
+                    .unwrap_or_default()
+            );
+        }
+    }
+}
+
+fn compare(args: CompareArgs) -> anyhow::Result<()> {
+    let (Some(weights), Some(model)) = (&args.weights, &args.model) else {
+        bail!("--weights and --model are required (or use a subcommand, see --help)");
+    };
+    let blob = read(weights)?;
+    let ckpt = Checkpoint::load(model)?;
+    let cfg = SimConfig {
+        scale: args.scale,
+        scenarios: args.scenarios,
+        seed: args.seed,
+        dropout: args.dropout,
+        believed_robots: args.believed_robots,
+        position_noise: args.position_noise,
+    };
+    let report = match act_bits(&blob)? {
+        8 => simulate::<i8>(&blob, &ckpt, &cfg)?,
+        _ => simulate::<i16>(&blob, &ckpt, &cfg)?,
+    };
+    print_summary(&report);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(dir) = &args.plots {
+        std::fs::create_dir_all(dir)?;
+        let scale = &report.scale;
+        for (file, title, x, pts) in [
+            (
+                "dropout",
+                "robots failing after deciding",
+                "share of robots failing",
+                &report.faults.dropout,
+            ),
+            (
+                "believed-robots",
+                "every robot assumes another swarm size",
+                "believed N",
+                &report.faults.believed_robots,
+            ),
+            (
+                "position-noise",
+                "noisy task positions",
+                "position noise sigma (workspace units)",
+                &report.faults.position_noise,
+            ),
+        ] {
+            if pts.is_empty() {
+                continue;
+            }
+            let path = dir.join(format!("{scale}-{file}.svg"));
+            fault_svg(&path, &format!("{scale}: {title}"), x, pts).map_err(anyhow::Error::msg)?;
+            println!("wrote {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+fn report(args: ReportArgs) -> anyhow::Result<()> {
+    let blob = read(&args.weights)?;
+    for input in &args.inputs {
+        let text = report_text(&blob, &read(input)?).map_err(anyhow::Error::msg)?;
+        print!("{text}");
+    }
+    Ok(())
+}
+
+fn bench_int8<A: Activation>(blob: &[u8], args: &BenchArgs) -> anyhow::Result<()> {
+    let params = ScenarioParams::preset(args.scale);
+    let data = generate(&params, Domain::Eval, 1, 0);
+    if args.round {
+        let copies = BlobCopies::new(blob, data.robots.len());
+        let mut swarm = Swarm::<A>::new(&copies)?;
+        let views = firmware_sim::sim::views(&data);
+        let start = Instant::now();
+        let d = swarm.round(&views)?;
+        println!(
+            "one {} x {} int8 round: {:.3} s ({} threads), robot 0 chose {:?}",
+            data.robots.len(),
+            data.tasks.len(),
+            start.elapsed().as_secs_f64(),
+            rayon::current_num_threads(),
+            d.first().map(|d| d.chosen.len())
+        );
+        return Ok(());
+    }
+    let scn = data.core()?;
+    let source = PaperQuantModel::<A>::from_bytes(blob)?;
+    let rule = source.rule();
+    let mut model = DensityCompetition { source, rule };
+    let mut scratch = Box::new(Scratch::<4096>::new());
+    let mut out = Box::new(Choice::<4096>::new());
+    let start = Instant::now();
+    decision_marker_int8(&scn, &data.robots[0], &mut model, &mut scratch, &mut out)?;
+    println!(
+        "int8 decision of robot 0 ({} tasks): {:?}, chose {:?}",
+        scn.len(),
+        start.elapsed(),
+        out.as_slice()
+    );
+    Ok(())
+}
+
+fn bench(args: BenchArgs) -> anyhow::Result<()> {
+    let blob = read(&args.weights)?;
+    match args.implementation {
+        Impl::Int8 => match act_bits(&blob)? {
+            8 => bench_int8::<i8>(&blob, &args),
+            _ => bench_int8::<i16>(&blob, &args),
+        },
+        Impl::F32 => {
+            let ckpt = Checkpoint::load(&args.model)?;
+            let DeployRule::Quantile(rule) = ckpt.config.deploy;
+            let mut model = DensityCompetition {
+                source: model_from_checkpoint(&ckpt)?,
+                rule,
+            };
+            let data = generate(&ScenarioParams::preset(args.scale), Domain::Eval, 1, 0);
+            let scn = data.core()?;
+            let mut scratch = Box::new(Scratch::<4096>::new());
+            let mut out = Box::new(Choice::<4096>::new());
+            let start = Instant::now();
+            decision_marker_f32(&scn, &data.robots[0], &mut model, &mut scratch, &mut out)?;
+            println!(
+                "f32 decision of robot 0 ({} tasks): {:?}, chose {:?}",
+                scn.len(),
+                start.elapsed(),
+                out.as_slice()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn memory_of<A: Activation>(blob: &[u8]) {
+    type M<'a, A> = DensityCompetition<PaperQuantModel<'a, A>>;
+    println!("activations: {} bits", A::BITS);
+    println!("blob (flash): {} bytes", blob.len());
+    println!("model incl. state (RAM): {} bytes", size_of::<M<'_, A>>());
+    println!(
+        "  of which state QState: {} bytes",
+        size_of::<QState<A, 16, 8>>()
+    );
+    for t in [64usize, 4096] {
+        let (s, c) = if t == 64 {
+            (size_of::<Scratch<64>>(), size_of::<Choice<64>>())
+        } else {
+            (size_of::<Scratch<4096>>(), size_of::<Choice<4096>>())
+        };
+        println!("T = {t}: Scratch {s} bytes, Choice {c} bytes");
+    }
+    println!("(sizes of this host build: pointers are 8 bytes here, 4 on a Cortex-M)");
+}
+
+fn memory(args: MemoryArgs) -> anyhow::Result<()> {
+    let blob = read(&args.weights)?;
+    match act_bits(&blob)? {
+        8 => memory_of::<i8>(&blob),
+        _ => memory_of::<i16>(&blob),
+    }
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        None => compare(cli.compare),
+        Some(Command::Report(a)) => report(a),
+        Some(Command::Bench(a)) => bench(a),
+        Some(Command::Memory(a)) => memory(a),
+    }
+}

@@ -110,6 +110,16 @@ impl Activation for i16 {
     }
 }
 
+/// The name of a quantised model in reports (`model <name>` of the firmware report):
+/// `formica-w8a8` or `formica-w8a16` (int8 weights, 8- or 16-bit activations).
+pub const fn model_name(act_bits: u8) -> &'static str {
+    if act_bits == 8 {
+        "formica-w8a8"
+    } else {
+        "formica-w8a16"
+    }
+}
+
 /// Scores and logits are clamped to ±2^30 in Q.12 (±2^18 bits: far beyond any softmax that
 /// matters), so differences of two of them fit i32.
 const SCORE_LIMIT: i64 = 1 << 30;

@@ -1,0 +1,41 @@
+//! One robot's decision in a marker function, for instruction counts under callgrind
+//! (docs/quantization.md, "Benchmarks"):
+//!
+//! ```text
+//! valgrind --tool=callgrind --toggle-collect='*decision_marker*' \
+//!     firmware-sim bench --weights W --model M --scale small --impl int8
+//! ```
+//!
+//! counts exactly the instructions of [`decision_marker_int8`] or [`decision_marker_f32`]:
+//! a full `formica_core::decide` (set-level pass, T density evaluations, quantile rule,
+//! knapsack) of robot 0 of evaluation scenario 0, nothing of the setup. The model is built
+//! (and the blob validated) before, as on a robot that decides repeatedly.
+
+use formica_core::model::PaperModel;
+use formica_core::quant::{Activation, PaperQuantModel};
+use formica_core::{decide, Choice, DensityCompetition, Robot, Scenario, Scratch};
+use std::hint::black_box;
+
+/// One int8 decision (not inlined: callgrind's collection toggles on its name).
+#[inline(never)]
+pub fn decision_marker_int8<A: Activation, const T: usize>(
+    scn: &Scenario<'_>,
+    me: &Robot,
+    model: &mut DensityCompetition<PaperQuantModel<'_, A>>,
+    scratch: &mut Scratch<T>,
+    out: &mut Choice<T>,
+) -> formica_core::Result<()> {
+    decide(black_box(scn), black_box(me), model, scratch, out)
+}
+
+/// One f32 decision with the core's float model.
+#[inline(never)]
+pub fn decision_marker_f32<S: AsRef<[f32]>, const T: usize>(
+    scn: &Scenario<'_>,
+    me: &Robot,
+    model: &mut DensityCompetition<PaperModel<S>>,
+    scratch: &mut Scratch<T>,
+    out: &mut Choice<T>,
+) -> formica_core::Result<()> {
+    decide(black_box(scn), black_box(me), model, scratch, out)
+}

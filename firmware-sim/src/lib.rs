@@ -1,0 +1,16 @@
+//! # firmware-sim: a swarm of independent robot cores in one process
+//!
+//! Every robot is a [`swarm::RobotCore`]: its own copy of the int8 weight blob validated by the
+//! core's own check, its own model state and scratch, nothing shared, deciding from only what a
+//! real robot knows (the task list, N, the workspace, its own position). [`sim`] compares such
+//! a swarm with the float model (ĥ error in LSB, decision agreement over (robot, task) pairs,
+//! objective) and runs the fault curves (dropout, wrong swarm size, position noise; SVG by
+//! [`plot`]); [`report`] prints the firmware's per-robot report for the QEMU comparison;
+//! [`bench`] holds the marker functions for callgrind instruction counts.
+//! docs/quantization.md has the method and the measured figures.
+
+pub mod bench;
+pub mod plot;
+pub mod report;
+pub mod sim;
+pub mod swarm;

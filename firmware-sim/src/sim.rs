@@ -1,0 +1,474 @@
+//! The comparison of the int8 swarm with the float model (issue 4), and the fault curves.
+//!
+//! Per scenario (`Domain::Eval`, unseen in training and calibration):
+//! - the float reference: the checkpoint's weights in the core's f32 streaming model through
+//!   the blob's quantile rule (the exporter copies the checkpoint's unless told otherwise), prepared once (every robot would compute the same
+//!   set-level pass), each robot deciding with `decide_prepared`;
+//! - the int8 swarm: every core decides on its own ([`crate::swarm`]);
+//! - per task: the ĥ error, in units of [`H_LSB`] of normalised bid (ĥ' = ĥ · ℓ / R̄);
+//! - decision agreement over the N·T (robot, task) pairs: the share of pairs with the same
+//!   x_ij in both;
+//! - the global objective Σ_j max_i b_ij x_ij (SPEC.md §6, `formica_host::metrics`) of both.
+//!
+//! Faults, each against the fault-free run of the same scenario (objective ratio, averaged over
+//! scenarios, as a curve over the fault's size):
+//! - dropout F: ⌊F·N + ½⌋ robots, drawn per scenario, fail after deciding; their tasks are
+//!   lost (no re-decision; float and int8);
+//! - believed robots N': every robot decides as if the swarm had N' robots (int8 and float);
+//! - position noise S: every robot sees every task position plus its own N(0, S²) noise per
+//!   axis (clipped to the workspace), draws independent per robot; objective with the true
+//!   bids (int8 only: the float model would need a set-level pass per robot).
+//!
+//! Random draws come from ChaCha8 seeded by SplitMix64 of (seed, scenario, fault, size), so
+//! the same seed gives the same numbers.
+
+use crate::swarm::{BlobCopies, Decision, RobotView, Swarm};
+use formica_core::quant::Activation;
+use formica_core::{decide_prepared, Choice, CompetitionModel, Scratch, Task};
+use formica_host::checkpoint::Checkpoint;
+use formica_host::formica::{model_from_checkpoint, DeployRule, PerTask};
+use formica_host::metrics::evaluate;
+use formica_host::policy::Allocation;
+use formica_host::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
+use rand::seq::index::sample;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+use std::time::Instant;
+
+/// The LSB in which ĥ errors are reported: 2^−8 of normalised bid (a Q8.8 ĥ').
+pub const H_LSB: f64 = 1.0 / 256.0;
+
+/// What to simulate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// The preset.
+    pub scale: Preset,
+    /// Scenarios.
+    pub scenarios: u32,
+    /// Evaluation seed.
+    pub seed: u64,
+    /// Dropout shares to run.
+    pub dropout: Vec<f64>,
+    /// Believed swarm sizes to run.
+    pub believed_robots: Vec<u32>,
+    /// Position-noise standard deviations (workspace units) to run.
+    pub position_noise: Vec<f64>,
+}
+
+/// One point of a fault curve.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FaultPoint {
+    /// The fault's size.
+    pub size: f64,
+    /// Mean over scenarios of objective(fault) / objective(fault-free), int8 swarm.
+    pub objective_quant_ratio: f64,
+    /// The same for the float model, where run.
+    pub objective_float_ratio: Option<f64>,
+    /// Mean objective of the int8 swarm under the fault.
+    pub objective_quant_mean: f64,
+}
+
+/// The fault curves.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Faults {
+    /// `--dropout`.
+    pub dropout: Vec<FaultPoint>,
+    /// `--believed-robots`.
+    pub believed_robots: Vec<FaultPoint>,
+    /// `--position-noise`.
+    pub position_noise: Vec<FaultPoint>,
+}
+
+/// Per-scenario figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioRow {
+    /// Scenario index.
+    pub index: u64,
+    /// Float objective.
+    pub objective_float: f64,
+    /// Int8 objective.
+    pub objective_quant: f64,
+    /// (robot, task) pairs that differ.
+    pub pair_disagreements: usize,
+    /// Largest |ĥ'_q − ĥ'_f| in [`H_LSB`].
+    pub h_max_abs_err_lsb: f64,
+    /// Wall time of the int8 round (all cores), seconds.
+    pub round_seconds: f64,
+}
+
+/// Everything `firmware-sim` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimReport {
+    /// Preset name.
+    pub scale: String,
+    /// Robots N.
+    pub robots: u32,
+    /// Tasks T.
+    pub tasks: usize,
+    /// Scenarios.
+    pub scenarios: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Activation bits of the blob.
+    pub act_bits: u8,
+    /// Blob payload CRC-32.
+    pub weights_crc: u32,
+    /// Quantile level q_h of the rule both sides use (the blob's).
+    pub rule_level: f32,
+    /// Shift Δb' of that rule.
+    pub rule_shift: f32,
+    /// Whether the checkpoint's own deployment rule is the same.
+    pub rule_is_checkpoints: bool,
+    /// Share of (robot, task) pairs decided alike.
+    pub decision_agreement: f64,
+    /// (robot, task) pairs that differ, over all scenarios.
+    pub pair_disagreements: usize,
+    /// Robots whose chosen set differs, over all scenarios.
+    pub robots_with_other_choice: usize,
+    /// Mean float objective.
+    pub objective_float_mean: f64,
+    /// Mean int8 objective.
+    pub objective_quant_mean: f64,
+    /// `|mean_q − mean_f| / mean_f`.
+    pub objective_rel_diff: f64,
+    /// Largest per-scenario `|q − f| / f`.
+    pub objective_rel_diff_max: f64,
+    /// The ĥ LSB in normalised bid units ([`H_LSB`]).
+    pub h_lsb: f64,
+    /// Largest |ĥ'_q − ĥ'_f| over all tasks and robots, in LSB.
+    pub h_max_abs_err_lsb: f64,
+    /// Mean |ĥ'_q − ĥ'_f| in LSB.
+    pub h_mean_abs_err_lsb: f64,
+    /// Share of tasks whose int8 ĥ is 0 exactly when the float one is.
+    pub h_zero_agreement: f64,
+    /// Mean wall time of one int8 round (N cores deciding), seconds.
+    pub round_seconds_mean: f64,
+    /// Largest wall time of one round.
+    pub round_seconds_max: f64,
+    /// Per scenario.
+    pub per_scenario: Vec<ScenarioRow>,
+    /// Fault curves.
+    pub faults: Faults,
+}
+
+/// Why a simulation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The blob was refused.
+    #[error("weights: {0}")]
+    Blob(#[from] formica_core::blob::BlobError),
+    /// The checkpoint was refused.
+    #[error("model: {0}")]
+    Checkpoint(#[from] formica_host::checkpoint::CheckpointError),
+    /// The core refused a scenario or robot.
+    #[error("core: {0}")]
+    Core(#[from] formica_core::Error),
+    /// Scoring failed.
+    #[error("metrics: {0}")]
+    Metrics(#[from] formica_host::metrics::MetricsError),
+    /// Settings out of range.
+    #[error("{0}")]
+    Config(String),
+}
+
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+fn rng(seed: u64, scenario: u64, fault: u64, size: f64) -> ChaCha8Rng {
+    let s =
+        splitmix64(splitmix64(splitmix64(seed ^ 0x4649_524d) ^ scenario) ^ fault) ^ size.to_bits();
+    ChaCha8Rng::seed_from_u64(splitmix64(s))
+}
+
+/// The views of the fault-free round.
+pub fn views(data: &ScenarioData) -> Vec<RobotView> {
+    data.robots
+        .iter()
+        .map(|r| RobotView {
+            tasks: data.tasks.clone(),
+            world: data.world,
+            me: *r,
+        })
+        .collect()
+}
+
+/// The float model's decisions and ĥ for every robot (the model prepared once).
+fn float_round<C: CompetitionModel + Clone>(
+    model: &C,
+    data: &ScenarioData,
+    world: formica_core::World,
+) -> Result<(Vec<Vec<u16>>, Vec<f32>), SimError> {
+    let core = formica_core::Scenario::new(&data.tasks, world)?;
+    let mut m = PerTask::new(model.clone());
+    m.prepare(&core)?;
+    let mut scratch = Box::new(Scratch::<{ crate::swarm::CAPACITY }>::new());
+    let mut out = Box::new(Choice::<{ crate::swarm::CAPACITY }>::new());
+    let mut per_robot = Vec::with_capacity(data.robots.len());
+    for r in &data.robots {
+        decide_prepared(&core, r, &m, &mut scratch, &mut out)?;
+        per_robot.push(out.to_vec());
+    }
+    let any = data.robots.first().copied().unwrap_or(formica_core::Robot {
+        x: 0.0,
+        y: 0.0,
+        capacity: 1.0,
+    });
+    let h = (0..core.len())
+        .map(|j| m.competing_bid(&core, j, &any, 0.0))
+        .collect();
+    Ok((per_robot, h))
+}
+
+fn objective(data: &ScenarioData, bids: &[f32], per_robot: &[Vec<u16>]) -> Result<f64, SimError> {
+    let alloc = Allocation {
+        per_robot: per_robot.to_vec(),
+    };
+    Ok(evaluate(data, bids, &alloc)?.objective)
+}
+
+fn disagreements(a: &[Vec<u16>], b: &[Vec<u16>], tasks: usize) -> (usize, usize) {
+    let mut pairs = 0;
+    let mut robots = 0;
+    let mut mark = vec![0u8; tasks];
+    for (x, y) in a.iter().zip(b) {
+        mark.iter_mut().for_each(|m| *m = 0);
+        for &j in x {
+            mark[usize::from(j)] |= 1;
+        }
+        for &j in y {
+            mark[usize::from(j)] |= 2;
+        }
+        let d = mark.iter().filter(|&&m| m == 1 || m == 2).count();
+        pairs += d;
+        robots += usize::from(d > 0);
+    }
+    (pairs, robots)
+}
+
+fn chosen(decisions: &[Decision]) -> Vec<Vec<u16>> {
+    decisions.iter().map(|d| d.chosen.clone()).collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+fn ratio(a: f64, b: f64) -> f64 {
+    if b > 0.0 {
+        a / b
+    } else {
+        1.0
+    }
+}
+
+/// Runs the comparison and the fault curves with activations `A`.
+///
+/// # Errors
+/// [`SimError`] for a refused blob, checkpoint, scenario or allocation.
+pub fn simulate<A: Activation>(
+    blob: &[u8],
+    ckpt: &Checkpoint,
+    cfg: &SimConfig,
+) -> Result<SimReport, SimError> {
+    let params = ScenarioParams::preset(cfg.scale);
+    let n = params.robots as usize;
+    let copies = BlobCopies::new(blob, n);
+    let mut swarm = Swarm::<A>::new(&copies)?;
+    let parsed = formica_core::blob::Blob::parse(blob)?;
+    // both sides decide with the blob's rule (the deployment); the checkpoint's is recorded
+    let DeployRule::Quantile(ckpt_rule) = ckpt.config.deploy;
+    let rule = parsed.rule();
+    let float = formica_core::DensityCompetition {
+        source: model_from_checkpoint(ckpt)?,
+        rule,
+    };
+    let mut rows = Vec::new();
+    let (mut pairs, mut robots_diff) = (0usize, 0usize);
+    let (mut h_max, mut h_sum, mut h_count, mut h_zero_same) = (0.0f64, 0.0f64, 0usize, 0usize);
+    let mut faults = Faults::default();
+    let mut drop_q = vec![Vec::new(); cfg.dropout.len()];
+    let mut drop_f = vec![Vec::new(); cfg.dropout.len()];
+    let mut drop_abs = vec![Vec::new(); cfg.dropout.len()];
+    let mut bel_q = vec![Vec::new(); cfg.believed_robots.len()];
+    let mut bel_f = vec![Vec::new(); cfg.believed_robots.len()];
+    let mut bel_abs = vec![Vec::new(); cfg.believed_robots.len()];
+    let mut noise_q = vec![Vec::new(); cfg.position_noise.len()];
+    let mut noise_abs = vec![Vec::new(); cfg.position_noise.len()];
+    for i in 0..u64::from(cfg.scenarios) {
+        let data = generate(&params, Domain::Eval, cfg.seed, i);
+        let bids = data.bid_matrix();
+        let core = data.core()?;
+        let to_norm = f64::from(core.to_normalised());
+        let (float_alloc, h_f) = float_round(&float, &data, data.world)?;
+        let start = Instant::now();
+        let decisions = swarm.round(&views(&data))?;
+        let round_seconds = start.elapsed().as_secs_f64();
+        let quant_alloc = chosen(&decisions);
+        let (p, r) = disagreements(&quant_alloc, &float_alloc, data.tasks.len());
+        pairs += p;
+        robots_diff += r;
+        let mut scn_h_max = 0.0f64;
+        for d in &decisions {
+            for (hq, hf) in d.h.iter().zip(&h_f) {
+                let e = (f64::from(*hq) - f64::from(*hf)).abs() * to_norm / H_LSB;
+                scn_h_max = scn_h_max.max(e);
+                h_sum += e;
+                h_count += 1;
+                h_zero_same += usize::from((*hq == 0.0) == (*hf == 0.0));
+            }
+        }
+        h_max = h_max.max(scn_h_max);
+        let obj_f = objective(&data, &bids, &float_alloc)?;
+        let obj_q = objective(&data, &bids, &quant_alloc)?;
+        rows.push(ScenarioRow {
+            index: i,
+            objective_float: obj_f,
+            objective_quant: obj_q,
+            pair_disagreements: p,
+            h_max_abs_err_lsb: scn_h_max,
+            round_seconds,
+        });
+        // dropout: lose the tasks of a random subset after deciding
+        for (k, &share) in cfg.dropout.iter().enumerate() {
+            let fail = ((share.clamp(0.0, 1.0) * n as f64) + 0.5).floor() as usize;
+            let gone = sample(&mut rng(cfg.seed, i, 1, share), n, fail.min(n)).into_vec();
+            let cut = |alloc: &[Vec<u16>]| {
+                let mut a = alloc.to_vec();
+                for &g in &gone {
+                    a[g].clear();
+                }
+                a
+            };
+            let oq = objective(&data, &bids, &cut(&quant_alloc))?;
+            let of = objective(&data, &bids, &cut(&float_alloc))?;
+            drop_q[k].push(ratio(oq, obj_q));
+            drop_f[k].push(ratio(of, obj_f));
+            drop_abs[k].push(oq);
+        }
+        // believed swarm size
+        for (k, &nb) in cfg.believed_robots.iter().enumerate() {
+            let mut world = data.world;
+            world.robots = nb;
+            let v: Vec<RobotView> = views(&data)
+                .into_iter()
+                .map(|mut v| {
+                    v.world = world;
+                    v
+                })
+                .collect();
+            let oq = objective(&data, &bids, &chosen(&swarm.round(&v)?))?;
+            let (fa, _) = float_round(&float, &data, world)?;
+            let of = objective(&data, &bids, &fa)?;
+            bel_q[k].push(ratio(oq, obj_q));
+            bel_f[k].push(ratio(of, obj_f));
+            bel_abs[k].push(oq);
+        }
+        // position noise, independent per robot
+        for (k, &sigma) in cfg.position_noise.iter().enumerate() {
+            let mut g = rng(cfg.seed, i, 3, sigma);
+            let normal = Normal::new(0.0f64, sigma.max(0.0))
+                .map_err(|e| SimError::Config(format!("position noise {sigma}: {e}")))?;
+            let (w, h) = (f64::from(data.world.width), f64::from(data.world.height));
+            let v: Vec<RobotView> = data
+                .robots
+                .iter()
+                .map(|r| RobotView {
+                    tasks: data
+                        .tasks
+                        .iter()
+                        .map(|t| Task {
+                            x: (f64::from(t.x) + normal.sample(&mut g)).clamp(0.0, w) as f32,
+                            y: (f64::from(t.y) + normal.sample(&mut g)).clamp(0.0, h) as f32,
+                            reward: t.reward,
+                        })
+                        .collect(),
+                    world: data.world,
+                    me: *r,
+                })
+                .collect();
+            let oq = objective(&data, &bids, &chosen(&swarm.round(&v)?))?;
+            noise_q[k].push(ratio(oq, obj_q));
+            noise_abs[k].push(oq);
+        }
+    }
+    let point = |size: f64, q: &[f64], f: Option<&[f64]>, abs: &[f64]| FaultPoint {
+        size,
+        objective_quant_ratio: mean(q),
+        objective_float_ratio: f.map(mean),
+        objective_quant_mean: mean(abs),
+    };
+    for (k, &s) in cfg.dropout.iter().enumerate() {
+        faults
+            .dropout
+            .push(point(s, &drop_q[k], Some(&drop_f[k]), &drop_abs[k]));
+    }
+    for (k, &s) in cfg.believed_robots.iter().enumerate() {
+        faults
+            .believed_robots
+            .push(point(f64::from(s), &bel_q[k], Some(&bel_f[k]), &bel_abs[k]));
+    }
+    for (k, &s) in cfg.position_noise.iter().enumerate() {
+        faults
+            .position_noise
+            .push(point(s, &noise_q[k], None, &noise_abs[k]));
+    }
+    let of: Vec<f64> = rows.iter().map(|r| r.objective_float).collect();
+    let oq: Vec<f64> = rows.iter().map(|r| r.objective_quant).collect();
+    let secs: Vec<f64> = rows.iter().map(|r| r.round_seconds).collect();
+    let (mf, mq) = (mean(&of), mean(&oq));
+    let total_pairs = (cfg.scenarios as usize * n * params.tasks).max(1);
+    Ok(SimReport {
+        scale: format!("{:?}", cfg.scale).to_lowercase(),
+        robots: params.robots,
+        tasks: params.tasks,
+        scenarios: cfg.scenarios,
+        seed: cfg.seed,
+        act_bits: A::BITS,
+        weights_crc: parsed.crc(),
+        rule_level: rule.level,
+        rule_shift: rule.shift,
+        rule_is_checkpoints: rule == ckpt_rule,
+        decision_agreement: 1.0 - pairs as f64 / total_pairs as f64,
+        pair_disagreements: pairs,
+        robots_with_other_choice: robots_diff,
+        objective_float_mean: mf,
+        objective_quant_mean: mq,
+        objective_rel_diff: if mf > 0.0 { (mq - mf).abs() / mf } else { 0.0 },
+        objective_rel_diff_max: rows
+            .iter()
+            .map(|r| {
+                if r.objective_float > 0.0 {
+                    (r.objective_quant - r.objective_float).abs() / r.objective_float
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max),
+        h_lsb: H_LSB,
+        h_max_abs_err_lsb: h_max,
+        h_mean_abs_err_lsb: if h_count > 0 {
+            h_sum / h_count as f64
+        } else {
+            0.0
+        },
+        h_zero_agreement: if h_count > 0 {
+            h_zero_same as f64 / h_count as f64
+        } else {
+            1.0
+        },
+        round_seconds_mean: mean(&secs),
+        round_seconds_max: secs.iter().copied().fold(0.0, f64::max),
+        per_scenario: rows,
+        faults,
+    })
+}

@@ -1,0 +1,84 @@
+//! `formica-host export`: a float checkpoint becomes the robot's int8 weight blob (see
+//! `crate::export` for the steps, docs/weights-format.md for the bytes).
+
+use crate::calibrate::CalibConfig;
+use crate::export::{export_file, ExportConfig};
+use anyhow::Context;
+use std::path::PathBuf;
+
+/// Arguments of `export`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExportArgs {
+    /// The float checkpoint (`formica-host train --out`).
+    #[arg(long, value_name = "PATH")]
+    pub model: PathBuf,
+    /// Where to write the blob.
+    #[arg(long, value_name = "PATH")]
+    pub out: PathBuf,
+    /// Calibration scenarios of each preset (small and large), from the calibration domain
+    /// (disjoint from training and evaluation).
+    #[arg(long, default_value_t = 16)]
+    pub calib_scenarios: u32,
+    /// Seed of the calibration scenarios.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Activation width in bits: 8 (i8) or 16 (i16); weights are int8 either way.
+    #[arg(long, default_value_t = 16)]
+    pub act_bits: u8,
+    /// Factor on every calibrated activation range [16-bit: 2, 8-bit: 1].
+    #[arg(long)]
+    pub headroom: Option<f64>,
+    /// Factor on every calibrated input-feature range [16-bit: 2, 8-bit: 1.25].
+    #[arg(long)]
+    pub input_headroom: Option<f64>,
+    /// Quantile level q_h of the deployment rule written into the blob [the checkpoint's].
+    #[arg(long, requires = "rule_shift")]
+    pub rule_level: Option<f32>,
+    /// Shift Δb' of the deployment rule written into the blob [the checkpoint's].
+    #[arg(long, requires = "rule_level")]
+    pub rule_shift: Option<f32>,
+    /// Also write the export report (ranges, scales) as JSON here.
+    #[arg(long, value_name = "PATH")]
+    pub report: Option<PathBuf>,
+}
+
+/// Runs `export`.
+///
+/// # Errors
+/// Unreadable or invalid checkpoints, unwritable outputs, unrepresentable scales.
+pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
+    let mut cfg = ExportConfig::for_bits(args.act_bits);
+    cfg.calib = CalibConfig {
+        scenarios: args.calib_scenarios,
+        seed: args.seed,
+        ..CalibConfig::default()
+    };
+    if let Some(h) = args.headroom {
+        cfg.headroom = h;
+    }
+    if let Some(h) = args.input_headroom {
+        cfg.input_headroom = h;
+    }
+    if let (Some(level), Some(shift)) = (args.rule_level, args.rule_shift) {
+        cfg.rule = Some(formica_core::quantile::QuantileRule { level, shift });
+    }
+    let report = export_file(&args.model, &args.out, &cfg)?;
+    println!(
+        "{}: {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios{}",
+        args.out.display(),
+        report.bytes,
+        report.act_bits,
+        report.crc,
+        report.ranges.scenarios,
+        if report.clamped_biases > 0 {
+            format!(", {} biases clamped", report.clamped_biases)
+        } else {
+            String::new()
+        }
+    );
+    if let Some(path) = &args.report {
+        let json = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

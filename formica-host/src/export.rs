@@ -1,0 +1,567 @@
+//! `formica-host export`: a float checkpoint becomes the robot's quantised weight blob
+//! (docs/quantization.md, docs/weights-format.md).
+//!
+//! Steps:
+//! 1. calibrate activation ranges on `Domain::Calib` scenarios ([`crate::calibrate`]);
+//! 2. scales: activation tensor t gets `s_t = headroom · max|t| / A_max` (A_max = 127 or
+//!    32767), input feature i `s_i = input_headroom · max|φ_i| / A_max` (stored as the f32
+//!    `1/s_i`, and `s_i` is then re-read from that f32 so the core and the exporter use the
+//!    same scale); the inducing queries `W_q I + b_q` (constants) get their exact maximum;
+//! 3. weights: symmetric int8 per output channel, `s_w[o] = max_i |W_oi| / 127`,
+//!    `w_q = round(W / s_w)` (f64, half away from zero) — for the embedding, `W_oi · s_i`
+//!    first, so each feature's scale is folded into the weights; biases
+//!    `b_q = round(b / (s_in · s_w[o]))` as i32 (clamped to ±2^30, counted in the report);
+//! 4. requantisation multipliers: every real ratio `m` (e.g. `s_in · s_w[o] / s_out`, with
+//!    `log2 e · 2^12` for logits and `log2 e · 2^12 / √(D/H)` for scores) as a 24-bit `M` and
+//!    a shift `n` with `m ≈ M · 2^−n`, `2^23 ≤ M < 2^24` (relative error ≤ 2^−24); two-term
+//!    requantisations take `n` from the larger ratio;
+//! 5. the blob: a core [`Payload`] written with postcard, framed with magic, version and the
+//!    payload's CRC-32, then read back with the core's own check.
+//!
+//! Everything is sequential and seeded: the same checkpoint, configuration and seed give the
+//! same bytes.
+
+use crate::calibrate::{calibrate, CalibConfig, Ranges};
+use crate::checkpoint::{crc32, Checkpoint};
+use crate::formica::DeployRule;
+use formica_core::blob::{
+    Blob, BlobError, Frame, Payload, Provenance, QBlock, QLinear, MAGIC, VERSION,
+};
+use formica_core::fixed::{Requant, Requant2, ATT_FRAC, LOG2_FRAC, MULT_BITS, SHIFT_MAX};
+use formica_core::model::{Shape, INPUTS, LAYERS};
+use formica_core::quant::layout::{
+    act, block_tensor, float_source, linear_name, linear_spec, tensor_name, Kind, ACT_TENSORS,
+    EMBED, LINEARS,
+};
+use formica_core::quantile::QuantileRule;
+use std::path::Path;
+
+/// Export settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportConfig {
+    /// Activation width: 8 or 16 bits.
+    pub act_bits: u8,
+    /// Calibration scenarios.
+    pub calib: CalibConfig,
+    /// Factor on the calibrated range of every activation tensor.
+    pub headroom: f64,
+    /// Factor on the calibrated range of every input feature.
+    pub input_headroom: f64,
+    /// Deployment rule to write instead of the checkpoint's (`None`: the checkpoint's).
+    pub rule: Option<QuantileRule>,
+}
+
+impl ExportConfig {
+    /// Defaults for a width: 16 scenarios of each preset, seed 0; headroom 2 (16-bit: a
+    /// spare bit costs nothing) or 1.0 (8-bit: resolution matters more), input headroom 2
+    /// or 1.25.
+    pub fn for_bits(act_bits: u8) -> Self {
+        let wide = act_bits > 8;
+        Self {
+            act_bits,
+            calib: CalibConfig::default(),
+            headroom: if wide { 2.0 } else { 1.0 },
+            input_headroom: if wide { 2.0 } else { 1.25 },
+            rule: None,
+        }
+    }
+}
+
+/// Why an export failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// Reading the checkpoint or writing the blob.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The checkpoint is unusable.
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] crate::checkpoint::CheckpointError),
+    /// The calibration scenarios were refused by the core.
+    #[error("calibration: {0}")]
+    Core(#[from] formica_core::Error),
+    /// Settings out of range.
+    #[error("invalid export settings: {0}")]
+    Config(String),
+    /// A ratio that no 24-bit multiplier and shift in 1..=62 represents.
+    #[error("{what}: multiplier {value} cannot be represented")]
+    Multiplier {
+        /// Where.
+        what: String,
+        /// The real multiplier.
+        value: f64,
+    },
+    /// The core refused the blob just written (a bug in the exporter).
+    #[error("the core refuses the exported blob: {0}")]
+    SelfCheck(BlobError),
+}
+
+/// What an export did.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ExportReport {
+    /// Activation width.
+    pub act_bits: u8,
+    /// Calibrated ranges.
+    pub ranges: Ranges,
+    /// Scale of each activation tensor, by name.
+    pub scales: Vec<(String, f64)>,
+    /// Scale of each input feature.
+    pub input_scales: [f64; INPUTS],
+    /// Biases clamped to ±2^30.
+    pub clamped_biases: usize,
+    /// Blob size in bytes.
+    pub bytes: usize,
+    /// Payload CRC-32.
+    pub crc: u32,
+}
+
+/// A real multiplier as `M · 2^−n`, `M < 2^24`, `n ≤ 62` (the largest `n` that keeps `M`
+/// below 2^24, so the most precise).
+///
+/// # Errors
+/// [`ExportError::Multiplier`] for non-finite, non-positive or too large values.
+pub fn requant(what: &str, m: f64) -> Result<Requant, ExportError> {
+    let bad = || ExportError::Multiplier {
+        what: what.to_string(),
+        value: m,
+    };
+    if !(m.is_finite() && m > 0.0) {
+        return Err(bad());
+    }
+    let top = f64::from(1u32 << MULT_BITS);
+    let mut n = i32::from(SHIFT_MAX);
+    while n >= 1 {
+        let mult = (m * 2f64.powi(n)).round();
+        if mult < top {
+            return Ok(Requant {
+                mult: mult as u32,
+                shift: n as u8,
+            });
+        }
+        n -= 1;
+    }
+    Err(bad())
+}
+
+/// Two ratios at a common shift (chosen for the larger one).
+///
+/// # Errors
+/// As [`requant`].
+pub fn requant2(what: &str, ma: f64, mb: f64) -> Result<Requant2, ExportError> {
+    let r = requant(what, ma.max(mb))?;
+    let at = |m: f64| {
+        let v = (m * 2f64.powi(i32::from(r.shift))).round();
+        if m.is_finite() && m >= 0.0 && v < f64::from(1u32 << MULT_BITS) {
+            Ok(v as u32)
+        } else {
+            Err(ExportError::Multiplier {
+                what: what.to_string(),
+                value: m,
+            })
+        }
+    };
+    Ok(Requant2 {
+        mult_a: at(ma)?,
+        mult_b: at(mb)?,
+        shift: r.shift,
+    })
+}
+
+/// Owned bytes of one linear's sections.
+#[derive(Debug, Clone, Default)]
+struct LinearBytes {
+    weight: Vec<u8>,
+    bias: Vec<u8>,
+    mult: Vec<u8>,
+    shift: Vec<u8>,
+    residual: Vec<u8>,
+}
+
+/// Everything the exporter derives before writing.
+struct Quantised {
+    scales: [f64; ACT_TENSORS],
+    input_inv: [f32; INPUTS],
+    input_scales: [f64; INPUTS],
+    linears: Vec<LinearBytes>,
+    inducing: Vec<Vec<u8>>,
+    blocks: Vec<(Requant, Requant2, Requant, Requant2)>,
+    clamped_biases: usize,
+}
+
+fn quantise(
+    shape: &Shape,
+    w: &[f32],
+    ranges: &Ranges,
+    cfg: &ExportConfig,
+) -> Result<Quantised, ExportError> {
+    let amax = if cfg.act_bits == 8 { 127.0 } else { 32767.0 };
+    let (d, m, heads) = (
+        shape.dim as usize,
+        shape.inducing as usize,
+        shape.heads as usize,
+    );
+    let layout = shape.layout();
+    // inducing queries in f64 (constants of the blob)
+    let inducing_q: Vec<Vec<f64>> = layout
+        .isab
+        .iter()
+        .map(|isab| {
+            let q = isab.a.query;
+            (0..m)
+                .flat_map(|row| {
+                    let point = &w[isab.inducing + row * d..isab.inducing + (row + 1) * d];
+                    (0..d).map(move |o| {
+                        let wr = &w[q.weight + o * d..q.weight + (o + 1) * d];
+                        f64::from(w[q.bias() + o])
+                            + wr.iter()
+                                .zip(point)
+                                .map(|(a, b)| f64::from(*a) * f64::from(*b))
+                                .sum::<f64>()
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let mut scales = [0.0f64; ACT_TENSORS];
+    for (t, s) in scales.iter_mut().enumerate() {
+        let is_const = (0..LAYERS).any(|l| block_tensor(l, act::A_Q) == t);
+        let range = if is_const {
+            let l = (0..LAYERS)
+                .find(|&l| block_tensor(l, act::A_Q) == t)
+                .unwrap_or(0);
+            inducing_q[l].iter().fold(0.0f64, |a, v| a.max(v.abs()))
+        } else {
+            ranges.act[t] * cfg.headroom
+        };
+        // an all-zero tensor still needs a usable positive scale
+        *s = if range > 0.0 {
+            range / amax
+        } else {
+            1.0 / amax
+        };
+    }
+    let mut input_inv = [0.0f32; INPUTS];
+    let mut input_scales = [0.0f64; INPUTS];
+    for i in 0..INPUTS {
+        let range = ranges.input[i] * cfg.input_headroom;
+        let s = if range > 0.0 {
+            range / amax
+        } else {
+            1.0 / amax
+        };
+        input_inv[i] = (1.0 / s) as f32;
+        input_scales[i] = 1.0 / f64::from(input_inv[i]);
+    }
+    let log2e = std::f64::consts::LOG2_E;
+    let q12 = f64::from(1u32 << LOG2_FRAC);
+    let mut clamped_biases = 0usize;
+    let mut linears = Vec::with_capacity(LINEARS);
+    for id in 0..LINEARS {
+        let (Some(spec), Some(src)) = (linear_spec(shape, id), float_source(shape, id)) else {
+            return Err(ExportError::Config(format!("linear {id} missing")));
+        };
+        let name = linear_name(id);
+        let mut out = LinearBytes::default();
+        for o in 0..spec.outputs {
+            let row: Vec<f64> = (0..spec.inputs)
+                .map(|i| {
+                    let v = f64::from(w[src.weight + o * spec.inputs + i]);
+                    if id == EMBED {
+                        v * input_scales[i]
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            let s_in = match spec.input {
+                Some(t) => scales[t],
+                None => 1.0,
+            };
+            let wmax = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let s_w = if wmax > 0.0 { wmax / 127.0 } else { 1.0 };
+            out.weight.extend(
+                row.iter()
+                    .map(|v| ((v / s_w).round().clamp(-127.0, 127.0) as i8) as u8),
+            );
+            let b = f64::from(w[src.bias() + o]) / (s_in * s_w);
+            let limit = f64::from(1u32 << 30);
+            if b.abs() > limit {
+                clamped_biases += 1;
+            }
+            let bq = b.round().clamp(-limit, limit) as i32;
+            out.bias.extend(bq.to_le_bytes());
+            let acc_scale = s_in * s_w;
+            let what = format!("{name} channel {o}");
+            match spec.kind {
+                Kind::Plain | Kind::Relu => {
+                    let s_out = scales[spec.output.unwrap_or(0)];
+                    let r = requant(&what, acc_scale / s_out)?;
+                    out.mult.extend(r.mult.to_le_bytes());
+                    out.shift.push(r.shift);
+                }
+                Kind::Residual => {
+                    let s_out = scales[spec.output.unwrap_or(0)];
+                    let s_res = scales[spec.residual.unwrap_or(0)];
+                    let r = requant2(&what, acc_scale / s_out, s_res / s_out)?;
+                    out.mult.extend(r.mult_a.to_le_bytes());
+                    out.residual.extend(r.mult_b.to_le_bytes());
+                    out.shift.push(r.shift);
+                }
+                Kind::Logits => {
+                    let r = requant(&what, acc_scale * log2e * q12)?;
+                    out.mult.extend(r.mult.to_le_bytes());
+                    out.shift.push(r.shift);
+                }
+            }
+        }
+        linears.push(out);
+    }
+    let dh = (d / heads) as f64;
+    let att = f64::from(1u32 << ATT_FRAC);
+    let mut inducing = Vec::with_capacity(LAYERS);
+    let mut blocks = Vec::with_capacity(LAYERS);
+    for (l, q) in inducing_q.iter().enumerate() {
+        let s = |k| scales[block_tensor(l, k)];
+        let s_aq = s(act::A_Q);
+        inducing.push(
+            q.iter()
+                .flat_map(|v| {
+                    let x = (v / s_aq).round().clamp(-amax, amax) as i64;
+                    if cfg.act_bits == 8 {
+                        vec![(x as i8) as u8]
+                    } else {
+                        (x as i16).to_le_bytes().to_vec()
+                    }
+                })
+                .collect(),
+        );
+        let name = |k: &str| format!("isab{l}.{k}");
+        let score_a = requant(
+            &name("a.score"),
+            s_aq * s(act::A_K) / dh.sqrt() * log2e * q12,
+        )?;
+        let attn_a = requant2(
+            &name("a.attention"),
+            s_aq / s(act::A_H),
+            s(act::A_V) / att / s(act::A_H),
+        )?;
+        let score_b = requant(
+            &name("b.score"),
+            s(act::B_Q) * s(act::B_K) / dh.sqrt() * log2e * q12,
+        )?;
+        let attn_b = requant2(
+            &name("b.attention"),
+            s(act::B_Q) / s(act::B_H),
+            s(act::B_V) / att / s(act::B_H),
+        )?;
+        blocks.push((score_a, attn_a, score_b, attn_b));
+    }
+    Ok(Quantised {
+        scales,
+        input_inv,
+        input_scales,
+        linears,
+        inducing,
+        blocks,
+        clamped_biases,
+    })
+}
+
+/// Exports float weights of `shape` with deployment `rule`, calibrating first.
+///
+/// # Errors
+/// [`ExportError`] for bad settings, unrepresentable multipliers, or a blob the core refuses.
+pub fn export_weights(
+    shape: &Shape,
+    weights: &[f32],
+    rule: QuantileRule,
+    checkpoint_crc: u32,
+    cfg: &ExportConfig,
+) -> Result<(Vec<u8>, ExportReport), ExportError> {
+    if cfg.act_bits != 8 && cfg.act_bits != 16 {
+        return Err(ExportError::Config(format!(
+            "activation width {} (8 or 16)",
+            cfg.act_bits
+        )));
+    }
+    if rule.check().is_err() {
+        return Err(ExportError::Config(format!("quantile rule {rule:?}")));
+    }
+    let usable = |h: f64| h.is_finite() && h > 0.0;
+    if !usable(cfg.headroom) || !usable(cfg.input_headroom) {
+        return Err(ExportError::Config(
+            "headroom must be finite and > 0".into(),
+        ));
+    }
+    if !shape.is_supported() || weights.len() != shape.params() {
+        return Err(ExportError::Config(format!(
+            "shape {shape:?} with {} weights",
+            weights.len()
+        )));
+    }
+    let ranges = calibrate(shape, weights, &cfg.calib)?;
+    export_with_ranges(shape, weights, rule, checkpoint_crc, cfg, ranges)
+}
+
+/// As [`export_weights`] with given ranges (no calibration run).
+///
+/// # Errors
+/// As [`export_weights`].
+pub fn export_with_ranges(
+    shape: &Shape,
+    weights: &[f32],
+    rule: QuantileRule,
+    checkpoint_crc: u32,
+    cfg: &ExportConfig,
+    ranges: Ranges,
+) -> Result<(Vec<u8>, ExportReport), ExportError> {
+    let q = quantise(shape, weights, &ranges, cfg)?;
+    let mut act_scale = [0.0f32; ACT_TENSORS];
+    for (a, s) in act_scale.iter_mut().zip(&q.scales) {
+        *a = *s as f32;
+    }
+    let mut linears = [QLinear::default(); LINEARS];
+    for (l, b) in linears.iter_mut().zip(&q.linears) {
+        *l = QLinear {
+            weight: &b.weight,
+            bias: &b.bias,
+            mult: &b.mult,
+            shift: &b.shift,
+            residual: &b.residual,
+        };
+    }
+    let mut blocks = [QBlock::default(); LAYERS];
+    for ((b, iq), (sa, aa, sb, ab)) in blocks.iter_mut().zip(&q.inducing).zip(&q.blocks) {
+        *b = QBlock {
+            inducing_q: iq,
+            score_a: *sa,
+            attn_a: *aa,
+            score_b: *sb,
+            attn_b: *ab,
+        };
+    }
+    let payload = Payload {
+        shape: *shape,
+        act_bits: cfg.act_bits,
+        rule_level: rule.level,
+        rule_shift: rule.shift,
+        input_inv_scale: q.input_inv,
+        act_scale,
+        linears,
+        blocks,
+        provenance: Provenance {
+            checkpoint_crc,
+            calib_seed: cfg.calib.seed,
+            calib_scenarios: cfg.calib.scenarios,
+        },
+    };
+    let bytes = encode(&payload);
+    let blob = Blob::parse(&bytes).map_err(ExportError::SelfCheck)?;
+    let report = ExportReport {
+        act_bits: cfg.act_bits,
+        scales: q
+            .scales
+            .iter()
+            .enumerate()
+            .map(|(t, s)| (tensor_name(t).to_string(), *s))
+            .collect(),
+        input_scales: q.input_scales,
+        ranges,
+        clamped_biases: q.clamped_biases,
+        bytes: bytes.len(),
+        crc: blob.crc(),
+    };
+    Ok((bytes, report))
+}
+
+/// The file bytes of a payload: postcard payload, then the postcard [`Frame`] around it.
+pub fn encode(payload: &Payload<'_>) -> Vec<u8> {
+    // postcard into a Vec cannot fail for these types (no maps, no unsized data)
+    let body = postcard::to_stdvec(payload).unwrap_or_default();
+    frame(&body)
+}
+
+/// Frames payload bytes (magic, version, length, CRC-32): also used by tests that need a
+/// blob whose payload was altered after encoding.
+pub fn frame(body: &[u8]) -> Vec<u8> {
+    let f = Frame {
+        magic: MAGIC,
+        version: VERSION,
+        payload: body,
+        crc: crc32(body).to_le_bytes(),
+    };
+    postcard::to_stdvec(&f).unwrap_or_default()
+}
+
+/// Exports a checkpoint with its deployment rule; `checkpoint_bytes` are the file's bytes
+/// (their CRC-32 is recorded in the blob).
+///
+/// # Errors
+/// As [`export_weights`].
+pub fn export_checkpoint(
+    ckpt: &Checkpoint,
+    checkpoint_bytes: &[u8],
+    cfg: &ExportConfig,
+) -> Result<(Vec<u8>, ExportReport), ExportError> {
+    ckpt.check()?;
+    let DeployRule::Quantile(rule) = ckpt.config.deploy;
+    let rule = cfg.rule.unwrap_or(rule);
+    export_weights(
+        &ckpt.shape,
+        &ckpt.weights,
+        rule,
+        crc32(checkpoint_bytes),
+        cfg,
+    )
+}
+
+/// Reads the checkpoint at `model`, exports it and writes the blob to `out`.
+///
+/// # Errors
+/// As [`export_checkpoint`], and [`ExportError::Io`].
+pub fn export_file(
+    model: &Path,
+    out: &Path,
+    cfg: &ExportConfig,
+) -> Result<ExportReport, ExportError> {
+    let io = |path: &Path| {
+        let path = path.display().to_string();
+        move |source| ExportError::Io { path, source }
+    };
+    let bytes = std::fs::read(model).map_err(io(model))?;
+    let ckpt = Checkpoint::from_bytes(&bytes)?;
+    let (blob, report) = export_checkpoint(&ckpt, &bytes, cfg)?;
+    std::fs::write(out, &blob).map_err(io(out))?;
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn multipliers_are_24_bit_and_precise() {
+        for m in [3.7e-5, 0.25, 0.6, 1.0, 3.0, 12345.678] {
+            let r = requant("t", m).unwrap();
+            assert!(r.is_valid(), "{m}: {r:?}");
+            let back = f64::from(r.mult) * 2f64.powi(-i32::from(r.shift));
+            assert!((back / m - 1.0).abs() < 2f64.powi(-23), "{m}: {back}");
+            assert!(r.mult >= 1 << 23, "{m}: most precise shift");
+        }
+        // below 2^−38 the shift limit costs precision, but the value is still representable
+        let tiny = requant("t", 1e-12).unwrap();
+        assert_eq!(
+            (tiny.shift, tiny.mult),
+            (62, (1e-12 * 2f64.powi(62)).round() as u32)
+        );
+        assert!(requant("t", 0.0).is_err());
+        assert!(requant("t", f64::NAN).is_err());
+        assert!(requant("t", 1e12).is_err());
+        let r2 = requant2("t", 0.5, 2.0).unwrap();
+        assert_eq!(r2.mult_b, 4 * r2.mult_a); // 2.0 / 0.5
+    }
+}
