@@ -14,7 +14,8 @@ host="$(rustc -vV | sed -n 's/^host: //p')"
 bin="$CARGO_TARGET_DIR/$host/release"
 cd "$here"
 if [ "${1:-}" = "--inputs" ]; then
-  cargo build --release --quiet -p formica-fw-tools --features gen --target "$host"
+  cargo build --release --quiet --manifest-path gen/Cargo.toml --target "$host"
+  cargo build --release --quiet -p formica-fw-tools --target "$host"
   for k in 0 5 11; do
     "$bin/fw-gen-inputs" --preset small --seed 0 --index 0 --robot "$k" --out "inputs/small-r$k.bin"
   done

@@ -1,4 +1,4 @@
-//! `fw-gen-inputs` (feature `gen`): writes firmware inputs from formica-host's scenario
+//! `fw-gen-inputs`: writes firmware inputs from formica-host's scenario
 //! generator (SPEC.md §1), one file per robot (docs/firmware.md, "Inputs").
 //!
 //! ```text
@@ -9,9 +9,38 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use formica_fw_report::input::{encode, encoded_len};
 use formica_fw_report::Header;
-use formica_fw_tools::{write_input, ToolError};
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
+
+/// Errors of this tool.
+#[derive(Debug)]
+enum ToolError {
+    Usage(String),
+    Input(formica_fw_report::InputError),
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for ToolError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ToolError::Usage(u) => f.write_str(u),
+            ToolError::Input(e) => write!(f, "input: {e}"),
+            ToolError::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+fn write_input(
+    path: &std::path::Path,
+    header: &Header,
+    tasks: &[formica_core::Task],
+) -> Result<(), ToolError> {
+    let len = encoded_len(tasks.len()).ok_or(ToolError::Usage("too many tasks".into()))?;
+    let mut buf = vec![0u8; len];
+    encode(header, tasks, &mut buf).map_err(ToolError::Input)?;
+    std::fs::write(path, buf).map_err(ToolError::Io)
+}
 
 fn main_() -> Result<(), ToolError> {
     let usage = || {
