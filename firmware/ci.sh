@@ -24,7 +24,7 @@ host="$(rustc -vV | sed -n 's/^host: //p')"
 bin="$CARGO_TARGET_DIR/$host/release"
 
 step "fmt, clippy, host tests"
-check "cargo fmt --check" cargo fmt --all --check
+check "cargo fmt --check" cargo fmt --check -p formica-firmware -p formica-fw-report -p formica-fw-tools
 check "clippy image (thumbv7em-none-eabihf)" cargo clippy --release --quiet -- -D warnings
 check "clippy host crates" cargo clippy --release --quiet -p formica-fw-report \
   -p formica-fw-tools --target "$host" --all-targets -- -D warnings
