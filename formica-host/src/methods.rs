@@ -8,8 +8,8 @@
 //! | `milp`    | exact multiple-knapsack MILP with HiGHS ([`crate::milp`])          | central|
 //! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
 //!
-//! `formica` is not wired yet: it gives [`MethodError::NoModelSupport`] until a
-//! `crate::formica::load_policy(path, …)` exists (see [`policy_by_name`]).
+//! `formica` loads its checkpoint through `crate::formica::load_policy`; without `--model` it
+//! is [`MethodError::ModelRequired`], a file that does not load is [`MethodError::Model`].
 
 use crate::auction::AuctionPolicy;
 use crate::policy::{CorePolicy, Policy};
@@ -74,9 +74,6 @@ pub enum MethodError {
     /// Not a method name.
     #[error("unknown method `{0}` (known: {known})", known = METHODS.join(", "))]
     Unknown(String),
-    /// `formica` asked for, but this build cannot load learned models yet.
-    #[error("method `formica`: no model support yet (this build cannot load `--model` files)")]
-    NoModelSupport,
     /// `formica` asked for without `--model PATH`.
     #[error("method `formica` needs `--model PATH`")]
     ModelRequired,
@@ -91,8 +88,8 @@ pub enum MethodError {
 /// The policy of method `name`.
 ///
 /// # Errors
-/// [`MethodError`] for an unknown name, `formica` without model support or without
-/// `--model`, and `milp` without the `milp` feature.
+/// [`MethodError`] for an unknown name, `formica` without `--model` or with a model file
+/// that does not load, and `milp` without the `milp` feature.
 ///
 /// # Examples
 /// ```
@@ -112,11 +109,8 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "auction" => Ok(Box::new(AuctionPolicy)),
         "milp" => milp(opts),
         "formica" => {
-            // The learned method plugs in here, once `crate::formica` exists:
-            //     let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
-            //     crate::formica::load_policy(path, …).map_err(|e| MethodError::Model(e.to_string()))
-            let _ = &opts.model;
-            Err(MethodError::NoModelSupport)
+            let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
+            crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
         }
         other => Err(MethodError::Unknown(other.to_string())),
     }
@@ -144,15 +138,15 @@ mod tests {
         }
         assert!(matches!(
             policy_by_name("formica", &opts),
-            Err(MethodError::NoModelSupport)
+            Err(MethodError::ModelRequired)
         ));
-        let with_model = MethodOptions {
-            model: Some("model.bin".into()),
+        let missing = MethodOptions {
+            model: Some("/nonexistent/model.ckpt".into()),
             ..opts.clone()
         };
         assert!(matches!(
-            policy_by_name("formica", &with_model),
-            Err(MethodError::NoModelSupport)
+            policy_by_name("formica", &missing),
+            Err(MethodError::Model(_))
         ));
         #[cfg(feature = "milp")]
         assert_eq!(policy_by_name("milp", &opts).expect("built").name(), "milp");
