@@ -6,7 +6,7 @@
 //! firmware-sim --weights weights.fmw --model model.ckpt --scale small|large --scenarios N
 //!              --seed S [--json PATH] [--dropout F,..] [--believed-robots N',..]
 //!              [--position-noise S,..] [--plots DIR]
-//! firmware-sim report --weights weights.fmw INPUT.bin...
+//! firmware-sim report --weights weights.fmw [--act-bits 8|16] [--capacity 64|4096] INPUT.bin...
 //! firmware-sim bench --weights weights.fmw --model model.ckpt --scale small --impl int8|f32
 //! firmware-sim memory --weights weights.fmw
 //! ```
@@ -15,7 +15,7 @@ use anyhow::{bail, Context};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use firmware_sim::bench::{decision_marker_f32, decision_marker_int8};
 use firmware_sim::plot::fault_svg;
-use firmware_sim::report::report_text;
+use firmware_sim::report::{report_text, Image};
 use firmware_sim::sim::{simulate, SimConfig, SimReport};
 use firmware_sim::swarm::{BlobCopies, Swarm};
 use formica_core::blob::Blob;
@@ -87,9 +87,18 @@ struct CompareArgs {
 
 #[derive(Debug, Args)]
 struct ReportArgs {
-    /// The int8 weight blob.
+    /// The int8 weight blob the image embeds.
     #[arg(long, value_name = "PATH")]
     weights: PathBuf,
+    /// Activation bits of the image's model type (8 or 16).
+    #[arg(long, default_value_t = 16)]
+    act_bits: u8,
+    /// Task capacity of the image's memory profile (64 or 4096).
+    #[arg(long, default_value_t = 4096)]
+    capacity: usize,
+    /// The image's model name [formica_core::quant::model_name(act_bits)].
+    #[arg(long)]
+    name: Option<String>,
     /// Firmware input files.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
@@ -245,9 +254,20 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
 
 fn report(args: ReportArgs) -> anyhow::Result<()> {
     let blob = read(&args.weights)?;
+    let image = Image {
+        act_bits: args.act_bits,
+        capacity: args.capacity,
+        name: args.name.clone(),
+    };
+    let mut all_ok = true;
     for input in &args.inputs {
-        let text = report_text(&blob, &read(input)?).map_err(anyhow::Error::msg)?;
+        let (text, ok) = report_text(&image, &blob, &read(input)?).map_err(anyhow::Error::msg)?;
         print!("{text}");
+        all_ok &= ok;
+    }
+    if !all_ok {
+        // as the image: a robot that did not decide exits non-zero
+        std::process::exit(1);
     }
     Ok(())
 }

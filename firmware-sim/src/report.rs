@@ -2,69 +2,92 @@
 //! host by the same core code, so that `firmware-sim report` and the QEMU image can be
 //! compared byte for byte.
 //!
-//! The robot reads a firmware input file (`formica_fw_report::input`: the task list, N, the
-//! workspace, its own position and capacity), validates the weight blob with the core's own
-//! check, decides with the int8 model through the blob's rule, and prints the report of
-//! `formica_fw_report::report` with model name `formica_core::quant::model_name`.
+//! The sequence is the image's (`firmware/src/main.rs`): the input framing
+//! (`formica_fw_report::Input::parse`), then the model (the core's blob check, then
+//! `DensityCompetition { source: PaperQuantModel::<A>, rule: blob rule }`), then the scenario
+//! (`Scenario::new`), `decide` with a `Scratch<T>`/`Choice<T>` of the profile's capacity (64
+//! or 4096), the bid and ĥ checksums, and `Report::write_to`. A refused framing, blob or
+//! scenario gives the same `error input:`, `error blob:` or `error core:` line as the image.
 
-use crate::swarm::RobotCore;
-use formica_core::blob::Blob;
-use formica_core::quant::{model_name, Activation};
-use formica_core::{Scenario, Task};
+use formica_core::quant::{model_name, Activation, PaperQuantModel};
+use formica_core::{decide, Choice, DensityCompetition, Scenario, Scratch, Task};
 use formica_fw_report::{bid_checksum, h_checksum, Input, Outcome, Report};
 
-/// The report text for one input file's bytes and a blob.
+/// Which image to reproduce: its activation type, capacity and report name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Image {
+    /// Activation bits of the model type the image was built with (8 or 16).
+    pub act_bits: u8,
+    /// Task capacity of the memory profile (64 or 4096).
+    pub capacity: usize,
+    /// `model <name>` line (default: `formica_core::quant::model_name(act_bits)`).
+    pub name: Option<String>,
+}
+
+/// The report text of one input and whether the robot decided.
 ///
 /// # Errors
-/// The blob's `BlobError` (the firmware reports it itself; the format has no line for it
-/// yet), as text.
-pub fn report_text(blob: &[u8], input: &[u8]) -> Result<String, String> {
-    let parsed = Blob::parse(blob).map_err(|e| e.to_string())?;
-    match parsed.act_bits() {
-        8 => report_with::<i8>(blob, input),
-        _ => report_with::<i16>(blob, input),
+/// A capacity or width no image has, as text.
+pub fn report_text(image: &Image, blob: &[u8], input: &[u8]) -> Result<(String, bool), String> {
+    let name = image
+        .name
+        .clone()
+        .unwrap_or_else(|| model_name(image.act_bits).to_string());
+    match (image.act_bits, image.capacity) {
+        (8, 64) => Ok(run::<i8, 64>(&name, blob, input)),
+        (8, 4096) => Ok(run::<i8, 4096>(&name, blob, input)),
+        (16, 64) => Ok(run::<i16, 64>(&name, blob, input)),
+        (16, 4096) => Ok(run::<i16, 4096>(&name, blob, input)),
+        (b, c) => Err(format!(
+            "no image has {b}-bit activations and capacity {c} (8 or 16; 64 or 4096)"
+        )),
     }
 }
 
-fn report_with<A: Activation>(blob: &[u8], input: &[u8]) -> Result<String, String> {
-    let mut core = RobotCore::<A>::new(blob).map_err(|e| e.to_string())?;
-    let name = model_name(A::BITS);
-    let mut text = String::new();
-    let report = |robot, tasks, outcome| Report {
-        model: name,
-        robot,
-        tasks,
-        outcome,
-    };
-    let write = |r: Report<'_>, text: &mut String| r.write_to(text).map_err(|e| e.to_string());
-    let known = match Input::parse(input) {
-        Ok(k) => k,
-        Err(e) => {
-            write(report(None, None, Outcome::Input(e)), &mut text)?;
-            return Ok(text);
-        }
-    };
-    let h = *known.header();
-    let tasks: Vec<Task> = known.tasks().collect();
-    let (robot, count) = (Some(h.robot_index), Some(h.tasks));
-    let view = crate::swarm::RobotView {
-        tasks: tasks.clone(),
-        world: h.world,
-        me: h.robot,
-    };
-    match core.decide(&view) {
-        Err(e) => write(report(robot, count, Outcome::Core(e)), &mut text)?,
-        Ok(d) => {
-            let scn = Scenario::new(&tasks, h.world).map_err(|e| e.to_string())?;
-            let b = bid_checksum(&scn, core.scratch());
-            let hc = h_checksum(&scn, &h.robot, core.model(), core.scratch());
-            let outcome = Outcome::Decided {
-                chosen: &d.chosen,
-                b_fnv1a64: b,
-                h_fnv1a64: hc,
+fn run<A: Activation, const T: usize>(name: &str, blob: &[u8], input: &[u8]) -> (String, bool) {
+    let mut scratch = Box::new(Scratch::<T>::new());
+    let mut out = Choice::<T>::new();
+    let tasks: Vec<Task>;
+    let report = match Input::parse(input) {
+        Err(e) => Report {
+            model: name,
+            robot: None,
+            tasks: None,
+            outcome: Outcome::Input(e),
+        },
+        Ok(known) => {
+            let h = *known.header();
+            tasks = known.tasks().collect();
+            let outcome = match PaperQuantModel::<A>::from_bytes(blob) {
+                Err(e) => Outcome::Blob(e),
+                Ok(source) => {
+                    let rule = source.rule();
+                    let mut model = DensityCompetition { source, rule };
+                    match Scenario::new(&tasks, h.world) {
+                        Err(e) => Outcome::Core(e),
+                        Ok(scn) => {
+                            match decide(&scn, &h.robot, &mut model, &mut scratch, &mut out) {
+                                Err(e) => Outcome::Core(e),
+                                Ok(()) => Outcome::Decided {
+                                    chosen: out.as_slice(),
+                                    b_fnv1a64: bid_checksum(&scn, &scratch),
+                                    h_fnv1a64: h_checksum(&scn, &h.robot, &model, &scratch),
+                                },
+                            }
+                        }
+                    }
+                }
             };
-            write(report(robot, count, outcome), &mut text)?;
+            Report {
+                model: name,
+                robot: Some(h.robot_index),
+                tasks: Some(h.tasks),
+                outcome,
+            }
         }
-    }
-    Ok(text)
+    };
+    let mut text = String::new();
+    // writing to a String cannot fail
+    let _ = report.write_to(&mut text);
+    (text, report.is_ok())
 }

@@ -481,8 +481,7 @@ pub fn export_with_ranges(
 /// The file bytes of a payload: postcard payload, then the postcard [`Frame`] around it.
 pub fn encode(payload: &Payload<'_>) -> Vec<u8> {
     // postcard into a Vec cannot fail for these types (no maps, no unsized data)
-    let body = postcard::to_stdvec(payload).unwrap_or_default();
-    frame(&body)
+    frame(&encode_payload(payload))
 }
 
 /// Frames payload bytes (magic, version, length, CRC-32): also used by tests that need a
@@ -495,6 +494,29 @@ pub fn frame(body: &[u8]) -> Vec<u8> {
         crc: crc32(body).to_le_bytes(),
     };
     postcard::to_stdvec(&f).unwrap_or_default()
+}
+
+/// The payload bytes of a blob, decoded with postcard's own (serde) deserializer: the
+/// reference the core's strict reader is tested against.
+///
+/// # Errors
+/// postcard's decoding error.
+pub fn serde_payload_bytes(blob: &[u8]) -> Result<&[u8], postcard::Error> {
+    let f: Frame<'_> = postcard::from_bytes(blob)?;
+    Ok(f.payload)
+}
+
+/// A payload decoded with postcard's serde deserializer (see [`serde_payload_bytes`]).
+///
+/// # Errors
+/// postcard's decoding error.
+pub fn serde_payload(body: &[u8]) -> Result<Payload<'_>, postcard::Error> {
+    postcard::from_bytes(body)
+}
+
+/// A payload encoded with postcard (no frame).
+pub fn encode_payload(payload: &Payload<'_>) -> Vec<u8> {
+    postcard::to_stdvec(payload).unwrap_or_default()
 }
 
 /// Exports a checkpoint with its deployment rule; `checkpoint_bytes` are the file's bytes

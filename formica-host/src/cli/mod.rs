@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 pub mod bench;
 pub mod eval;
 pub mod export;
+pub mod golden;
 pub mod method_args;
 pub mod scenario_args;
 pub mod train;
@@ -28,6 +29,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Quantise a float checkpoint into the robot's int8 weight blob.
     Export(export::ExportArgs),
+    /// Regenerate the committed golden vectors of the quantised core (tests/golden).
+    Golden(golden::GoldenArgs),
     /// Train the density model (paper Algorithm 1): Phase 1 supervised, Phase 2 decision-focused.
     Train(train::TrainArgs),
 }
@@ -41,6 +44,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run_eval(args),
         Command::Bench(args) => bench::run_bench(args),
         Command::Export(args) => export::run_export(args),
+        Command::Golden(args) => golden::run_golden(args),
         Command::Train(args) => train::run_train(args),
     }
 }
