@@ -20,6 +20,7 @@ pub mod metrics;
 #[cfg(feature = "milp")]
 pub mod milp;
 pub mod nn;
+pub mod plots;
 pub mod policy;
 pub mod progress;
 pub mod scenario;
