@@ -480,6 +480,7 @@ impl EvalReport {
             "methods": c.methods,
             "milp": c.options.milp,
             "model": c.options.model.as_ref().map(|p| p.display().to_string()),
+            "paper_model": c.options.paper_model.as_ref().map(|p| p.display().to_string()),
             "jobs": c.jobs,
             "seconds_total": self.seconds,
             "version": env!("CARGO_PKG_VERSION"),

@@ -5,6 +5,7 @@
 //! | `amf`     | core `decide` with the analytic mean field, paper rule (SPEC.md §3) | no   |
 //! | `greedy`  | core `decide` with ĥ = 0 (SPEC.md §4)                              | no     |
 //! | `formica` | core `decide` with a learned model loaded from `--model PATH`      | no     |
+//! | `formica-paper` | the same with a second model, `--paper-model PATH` (the demo's paper preset beside the best one) | no |
 //! | `milp`    | exact multiple-knapsack MILP with HiGHS ([`crate::milp`])          | central|
 //! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
 //!
@@ -17,7 +18,14 @@ use formica_core::{DensityCompetition, Greedy};
 use std::path::PathBuf;
 
 /// Every method name [`policy_by_name`] knows, in the order tables list them.
-pub const METHODS: &[&str] = &["formica", "amf", "greedy", "milp", "auction"];
+pub const METHODS: &[&str] = &[
+    "formica",
+    "formica-paper",
+    "amf",
+    "greedy",
+    "milp",
+    "auction",
+];
 
 /// Settings of the MILP baseline (see [`crate::milp`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -66,6 +74,8 @@ pub struct MethodOptions {
     pub milp: MilpOptions,
     /// The learned model for `formica`.
     pub model: Option<PathBuf>,
+    /// A second learned model, for `formica-paper`.
+    pub paper_model: Option<PathBuf>,
 }
 
 /// Why a method name does not give a policy.
@@ -77,6 +87,9 @@ pub enum MethodError {
     /// `formica` asked for without `--model PATH`.
     #[error("method `formica` needs `--model PATH`")]
     ModelRequired,
+    /// `formica-paper` asked for without `--paper-model PATH`.
+    #[error("method `formica-paper` needs `--paper-model PATH`")]
+    PaperModelRequired,
     /// `milp` asked for in a build without the `milp` feature.
     #[error("method `milp`: this build has no HiGHS (enable the `milp` feature)")]
     MilpDisabled,
@@ -110,6 +123,13 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "milp" => milp(opts),
         "formica" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
+            crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
+        }
+        "formica-paper" => {
+            let path = opts
+                .paper_model
+                .as_ref()
+                .ok_or(MethodError::PaperModelRequired)?;
             crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
         }
         other => Err(MethodError::Unknown(other.to_string())),
@@ -147,6 +167,10 @@ mod tests {
         assert!(matches!(
             policy_by_name("formica", &missing),
             Err(MethodError::Model(_))
+        ));
+        assert!(matches!(
+            policy_by_name("formica-paper", &missing),
+            Err(MethodError::PaperModelRequired)
         ));
         #[cfg(feature = "milp")]
         assert_eq!(policy_by_name("milp", &opts).expect("built").name(), "milp");

@@ -23,6 +23,9 @@ pub struct MethodArgs {
     /// Learned model for the `formica` method.
     #[arg(long, value_name = "PATH")]
     pub model: Option<PathBuf>,
+    /// Second learned model, for the `formica-paper` method.
+    #[arg(long, value_name = "PATH")]
+    pub paper_model: Option<PathBuf>,
 }
 
 impl MethodArgs {
@@ -51,6 +54,7 @@ impl MethodArgs {
                 ..MilpOptions::default()
             },
             model: self.model.clone(),
+            paper_model: self.paper_model.clone(),
         })
     }
 }
