@@ -66,7 +66,11 @@ pub fn fnv1a64(bytes: impl IntoIterator<Item = u8>) -> u64 {
     })
 }
 
-fn seeded(shape: Shape, seed: u64, gain: f32) -> anyhow::Result<Vec<f32>> {
+/// The seeded float model of the goldens: `Net::init(seed)` with every weight × `gain`.
+///
+/// # Errors
+/// An unsupported shape.
+pub fn seeded_weights(shape: Shape, seed: u64, gain: f32) -> anyhow::Result<Vec<f32>> {
     let net = Net::new(shape)?;
     let w: Vec<f32> = net.init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
     Ok(w.into_iter().map(|v| v * gain).collect())
@@ -187,9 +191,9 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)?;
     let paper = match &args.model {
         Some(p) => crate::checkpoint::Checkpoint::load(p)?.weights,
-        None => seeded(PAPER_SHAPE, 7, 1.5)?,
+        None => seeded_weights(PAPER_SHAPE, 7, 1.5)?,
     };
-    let tiny = seeded(TINY_SHAPE, 7, 1.5)?;
+    let tiny = seeded_weights(TINY_SHAPE, 7, 1.5)?;
     let calib = CalibConfig {
         scenarios: 4,
         seed: 0,
