@@ -43,6 +43,7 @@ pub mod error;
 pub mod fixed;
 pub mod grid;
 pub mod knapsack;
+pub mod marginal;
 pub mod model;
 pub mod problem;
 pub mod quant;

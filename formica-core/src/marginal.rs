@@ -1,0 +1,609 @@
+//! Marginal-value competition: a density read as the distribution of the *accepted* bid of
+//! one competitor, turned into the robot's expected gain over the best other taker
+//! (docs/mean-field-equilibrium.md; SPEC.md §2–4 for the grid, the units and the knapsack).
+//!
+//! # Method
+//! Let `F_j` be the CDF of `Y_j = b'_mj · x_mj`, the normalised bid with which ONE other
+//! robot *takes* task j (0 if it does not take it). With N − 1 i.i.d. competitors the best
+//! competing accepted bid has CDF `F_j^(N−1)`, so a robot bidding `b'` that takes j raises
+//! the task's contribution `E[max]` by
+//!
+//! `v_j(b') = E[(b' − max_{N−1} Y)⁺] = ∫_0^{b'} F_j(y)^(N−1) dy`  (normalised units),
+//!
+//! the marginal value. [`MarginalValue`] returns the competing-bid estimate
+//! `ĥ_kj = b_kj − v_j(b_kj)` (bid units, `v` converted by `R̄/ℓ`), so that core
+//! [`crate::decide()`] with knapsack values `(b − ĥ)⁺ = v_j(b)` runs the greedy marginal-value
+//! knapsack (order `v/b` descending, SPEC.md §4). ĥ depends on the robot's own bid: it is a
+//! robot-conditioned estimate, not a property of the task alone.
+//!
+//! # Reading the bins
+//! The density's B = 64 masses (junk masses — NaN, ±∞, negative — count as 0, the rest are
+//! normalised by their sum as in [`crate::quantile`]) are read as:
+//! - **bin 0 is an atom at y = 0**: the "does not take the task" mass (the mean-field
+//!   equilibrium puts it there, and genuine bids below e_1 = 0.0227 are negligible), so
+//!   `F(y) = p_0` on `(0, e_1]`;
+//! - bin k ≥ 1 spreads its mass **uniformly in b'** over `[e_k, e_{k+1})`, so F is linear in y
+//!   inside the bin (not linear in ln b' as the quantiles of [`crate::quantile`]: within one
+//!   bin, a ratio of 1.134, the two readings differ by < 0.4% of the bin's mass, and the linear
+//!   one integrates in closed form);
+//! - F = 1 above e_64.
+//!
+//! A density with no usable mass means no competitor ever takes the task: `v(b') = b'`.
+//!
+//! Inside bin k, with `a = F(e_k)`, slope `s = p_k / (e_{k+1} − e_k)`, `u = s · (x − e_k)`
+//! and n = N − 1: `∫_{e_k}^{x} (a + s(y − e_k))^n dy = (a + u)^{n+1} · (1 − e^{−z}) /
+//! ((n+1) s)` with `z = (n+1) · ln(1 + u/a)`, evaluated with `log1p` and `expm1` so it
+//! neither cancels for `u ≪ a` nor overflows for large n; for `u ≤ 10⁻⁷ a` the limit
+//! `(x − e_k) · a^n`.
+//!
+//! # Cost and accuracy
+//! O(B) per task and call: one pass over the bins below the bid, at most three `libm` calls
+//! per non-empty bin, no allocation, no panic; f32. `v` is non-decreasing in b', `0 ≤ v ≤ b'`
+//! (clamped), and exact for the reading above up to f32 rounding of the ≤ 64 terms.
+//!
+//! # Own randomness ([`Noise`])
+//! A deterministic best response to the equilibrium makes neighbouring robots pick the same
+//! tasks. [`Noise`] mimics the equilibrium's mixed policy with the robot's OWN randomness:
+//! knapsack values `c · v_j · exp(σ · z_kj)`, `z_kj` standard normal clipped to ±3 and
+//! `c = e^{−3σ}` (a common factor, so the greedy order is that of `v · e^{σz}` while the value
+//! stays ≤ b). `z_kj` is drawn from a counter-based generator keyed by the configured seed,
+//! the bits of the robot's own position ([`robot_seed`]) and the task index: local (no
+//! message, no shared state), reproducible, and independent across robots because their
+//! positions are.
+//!
+//! [`Jitter`] perturbs any model's competing estimate instead: `ĥ_kj · e^{σ z'_kj}` (another
+//! stream of the same generator). Tasks nobody competes for (ĥ = 0) keep their value, so the
+//! greedy's preference for the robot's own large bids survives; the measurements in
+//! docs/mean-field-equilibrium.md compare both perturbations.
+
+use crate::decide::{CompetitionModel, DensitySource};
+use crate::error::{Error, Result};
+use crate::grid::{Density, BINS, EDGES, EDGE_MAX};
+use crate::problem::{Robot, Scenario};
+
+/// Masses below this fraction of the CDF level use the linear limit of the bin integral.
+const LINEAR_LIMIT: f32 = 1e-7;
+/// The standard normal draws of [`Noise`] are clipped to ±`Z_CLIP`.
+const Z_CLIP: f32 = 3.0;
+
+#[inline]
+fn edge(k: usize) -> f32 {
+    EDGES.get(k).copied().unwrap_or(EDGE_MAX)
+}
+
+/// A mass as it counts: finite and positive, else 0.
+#[inline]
+fn mass(m: f32) -> f32 {
+    if m.is_finite() && m > 0.0 {
+        m
+    } else {
+        0.0
+    }
+}
+
+/// `∫_0^len (a + s·y)^n dy` for `a ∈ [0, 1]`, `s ≥ 0`, `len ≥ 0` (module header); `a_pow_n`
+/// is `a^n`.
+#[inline]
+fn segment(a: f32, a_pow_n: f32, s: f32, len: f32, n: f32) -> f32 {
+    let u = s * len;
+    if u.is_nan() || u <= LINEAR_LIMIT * a {
+        return len * a_pow_n;
+    }
+    let n1 = n + 1.0;
+    let z = if a > 0.0 {
+        n1 * libm::log1pf(u / a)
+    } else {
+        f32::INFINITY
+    };
+    let top = (a + u).min(1.0);
+    let r = libm::powf(top, n1) * -libm::expm1f(-z) / (n1 * s);
+    if r.is_finite() && r > 0.0 {
+        r
+    } else {
+        len * a_pow_n
+    }
+}
+
+/// The marginal value `v(x) = ∫_0^x F(y)^(robots−1) dy` of normalised bid `x` against the
+/// accepted-bid density `d` of one competitor (module header), in normalised units.
+///
+/// Returns 0 for `x ≤ 0` or NaN, `x` when `robots ≤ 1` or `d` has no usable mass, and a value
+/// in `[0, x]` otherwise.
+///
+/// # Examples
+/// ```
+/// use formica_core::{grid::EDGES, marginal::marginal_value};
+/// // Two robots; the competitor skips the task with probability 1/2 (bin 0) and otherwise
+/// // takes it at a bid uniform on bin 40. Below bin 40, F = 1/2: v(e_40) = e_40 / 2.
+/// let mut d = [0.0f32; 64];
+/// d[0] = 0.5;
+/// d[40] = 0.5;
+/// assert!((marginal_value(&d, EDGES[40], 2) - EDGES[40] / 2.0).abs() < 1e-6);
+/// // nobody else: the full bid
+/// assert_eq!(marginal_value(&d, 1.5, 1), 1.5);
+/// ```
+pub fn marginal_value(d: &Density, x: f32, robots: u32) -> f32 {
+    if x.is_nan() || x <= 0.0 {
+        return 0.0;
+    }
+    let x = x.min(f32::MAX);
+    let n = robots.saturating_sub(1) as f32;
+    let total = d.iter().fold(0.0f32, |s, &m| s + mass(m));
+    let inv = 1.0 / total;
+    if n == 0.0 || !(total > 0.0 && total.is_finite() && inv.is_finite()) {
+        return x;
+    }
+    let mut f = (mass(d.first().copied().unwrap_or(0.0)) * inv).min(1.0);
+    let mut f_pow = libm::powf(f, n);
+    let e1 = edge(1);
+    if x <= e1 {
+        return (x * f_pow).min(x);
+    }
+    let mut v = e1 * f_pow;
+    for (k, &m) in d.iter().enumerate().skip(1) {
+        let (lo, hi) = (edge(k), edge(k + 1));
+        let p = mass(m) * inv;
+        let end = if x < hi { x } else { hi };
+        v += segment(f, f_pow, p / (hi - lo), end - lo, n);
+        if x <= hi {
+            return v.min(x);
+        }
+        if p > 0.0 {
+            f = (f + p).min(1.0);
+            f_pow = libm::powf(f, n);
+        }
+    }
+    // above e_64 every competitor's accepted bid is below x: F = 1
+    (v + (x - EDGE_MAX)).min(x)
+}
+
+/// SplitMix64 finaliser: a bijective 64-bit mix.
+#[inline]
+const fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The robot's own random seed: `seed` mixed with the bits of its position (`x` in the high,
+/// `y` in the low 32 bits). Needs nothing but what the robot knows about itself; robots at
+/// different positions get unrelated streams.
+///
+/// # Examples
+/// ```
+/// use formica_core::{marginal::robot_seed, Robot};
+/// let a = Robot { x: 1.0, y: 2.0, capacity: 0.5 };
+/// let b = Robot { x: 2.0, y: 1.0, capacity: 0.5 };
+/// assert_eq!(robot_seed(7, &a), robot_seed(7, &a));
+/// assert_ne!(robot_seed(7, &a), robot_seed(7, &b));
+/// assert_ne!(robot_seed(7, &a), robot_seed(8, &a));
+/// ```
+pub fn robot_seed(seed: u64, robot: &Robot) -> u64 {
+    let pos = (u64::from(robot.x.to_bits()) << 32) | u64::from(robot.y.to_bits());
+    mix(mix(seed) ^ mix(pos))
+}
+
+/// A uniform draw in (0, 1] from stream `key`, counter `i` (24 bits of resolution).
+#[inline]
+fn uniform(key: u64, i: u64) -> f32 {
+    let bits = mix(key ^ mix(i)) >> 40; // 24 bits
+    (bits as f32 + 1.0) * (1.0 / 16_777_216.0)
+}
+
+/// A standard normal draw (Box–Muller) for stream `key`, index `j`, clipped to ±3.
+#[inline]
+pub fn normal_draw(key: u64, j: u64) -> f32 {
+    let u1 = uniform(key, j.wrapping_mul(2));
+    let u2 = uniform(key, j.wrapping_mul(2).wrapping_add(1));
+    let r = libm::sqrtf(-2.0 * libm::logf(u1));
+    let z = r * libm::cosf(core::f32::consts::TAU * u2);
+    if z.is_finite() {
+        z.clamp(-Z_CLIP, Z_CLIP)
+    } else {
+        0.0
+    }
+}
+
+/// Multiplicative log-normal perturbation of the marginal values from the robot's own
+/// randomness (module header). `sigma = 0` is the deterministic rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Noise {
+    /// Log-scale σ ≥ 0 of the factor `exp(σ z)`.
+    pub sigma: f32,
+    /// Configured seed, mixed with the robot's position ([`robot_seed`]).
+    pub seed: u64,
+}
+
+impl Noise {
+    /// No perturbation.
+    pub const NONE: Self = Self {
+        sigma: 0.0,
+        seed: 0,
+    };
+
+    /// Checks σ: finite and non-negative.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] otherwise.
+    pub fn check(&self) -> Result<()> {
+        if self.sigma.is_finite() && self.sigma >= 0.0 {
+            Ok(())
+        } else {
+            Err(Error::InvalidParameter)
+        }
+    }
+
+    /// The factor `e^{σ (z_kj − 3)} ∈ (0, 1]` applied to robot `robot`'s value on task `j`.
+    #[inline]
+    pub fn factor(&self, robot: &Robot, j: usize) -> f32 {
+        if self.sigma.is_nan() || self.sigma <= 0.0 {
+            return 1.0;
+        }
+        let z = normal_draw(robot_seed(self.seed, robot), j as u64);
+        let f = libm::expf(self.sigma * (z - Z_CLIP));
+        if f.is_finite() {
+            f.min(1.0)
+        } else {
+            1.0
+        }
+    }
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
+/// The marginal-value competition model over a source of accepted-bid densities (module
+/// header): `ĥ_kj = b_kj − c · v_j(b_kj) · e^{σ z_kj}`.
+#[derive(Debug, Clone, Copy)]
+pub struct MarginalValue<D> {
+    /// Where the accepted-bid densities `F_j` come from.
+    pub source: D,
+    /// The robot's own perturbation ([`Noise::NONE`] for the deterministic rule).
+    pub noise: Noise,
+}
+
+impl<D> MarginalValue<D> {
+    /// The deterministic rule over `source`.
+    pub const fn new(source: D) -> Self {
+        Self {
+            source,
+            noise: Noise::NONE,
+        }
+    }
+}
+
+impl<D: DensitySource> CompetitionModel for MarginalValue<D> {
+    /// Checks the noise ([`Error::InvalidParameter`]), then prepares the source.
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        self.noise.check()?;
+        self.source.prepare(scn)
+    }
+
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        let mut d: Density = [0.0; BINS];
+        self.source.density(scn, j, &mut d);
+        let k = scn.to_normalised();
+        let v = marginal_value(&d, bid * k, scn.world().robots) / k;
+        let v = (v * self.noise.factor(robot, j)).min(bid);
+        bid - v
+    }
+}
+
+/// Salt of the [`Jitter`] stream, so it is independent of [`Noise`] with the same seed.
+const JITTER_SALT: u64 = 0x4a49_5454_4552; // "JITTER"
+
+/// Multiplies a model's competing estimate by the robot's own log-normal factor
+/// `e^{σ z'_kj}`, `z'_kj` standard normal clipped to ±3 from the robot's own stream (seed and
+/// position, [`robot_seed`]); ĥ ≤ 0 and NaN pass through unchanged (module header).
+#[derive(Debug, Clone, Copy)]
+pub struct Jitter<M> {
+    /// The model whose estimate is perturbed.
+    pub inner: M,
+    /// Log-scale σ ≥ 0 (0: the inner model unchanged).
+    pub sigma: f32,
+    /// Configured seed.
+    pub seed: u64,
+}
+
+impl<M: CompetitionModel> CompetitionModel for Jitter<M> {
+    /// Checks σ (finite, ≥ 0; else [`Error::InvalidParameter`]), then prepares the inner
+    /// model.
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        Noise {
+            sigma: self.sigma,
+            seed: 0,
+        }
+        .check()?;
+        self.inner.prepare(scn)
+    }
+
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        let h = self.inner.competing_bid(scn, j, robot, bid);
+        if !(self.sigma > 0.0 && h > 0.0 && h.is_finite()) {
+            return h;
+        }
+        let z = normal_draw(robot_seed(self.seed ^ JITTER_SALT, robot), j as u64);
+        let f = libm::expf(self.sigma * z);
+        if f.is_finite() {
+            h * f
+        } else {
+            h
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decide::{decide, Choice, Scratch};
+    use crate::problem::{Task, World};
+
+    fn close(a: f32, b: f32, tol: f32) -> bool {
+        (a - b).abs() <= tol * b.abs().max(1e-30)
+    }
+
+    /// Half the mass at 0 (not taken), half uniform on bin k.
+    fn half_at(k: usize) -> Density {
+        let mut d = [0.0; BINS];
+        d[0] = 0.5;
+        d[k] = 0.5;
+        d
+    }
+
+    #[test]
+    fn hand_computed_two_and_three_robots() {
+        let k = 30;
+        let (lo, hi) = (EDGES[k], EDGES[k + 1]);
+        let w = hi - lo;
+        let d = half_at(k);
+        // N = 2 (n = 1): below bin k F = 1/2, so v(e_k) = e_k/2; across the bin F rises
+        // linearly from 1/2 to 1: ∫ = w · (1/2 + 1)/2 = 3w/4; above, F = 1.
+        assert!(close(marginal_value(&d, lo, 2), lo / 2.0, 1e-5));
+        assert!(close(marginal_value(&d, hi, 2), lo / 2.0 + 0.75 * w, 1e-5));
+        let x = 2.0 * hi;
+        assert!(close(
+            marginal_value(&d, x, 2),
+            lo / 2.0 + 0.75 * w + (x - hi),
+            1e-5
+        ));
+        // halfway through the bin: ∫_0^{w/2} (1/2 + y/(2w)) dy = w/4 + w/16 = 5w/16
+        let mid = lo + w / 2.0;
+        assert!(close(
+            marginal_value(&d, mid, 2),
+            lo / 2.0 + 5.0 * w / 16.0,
+            1e-5
+        ));
+        // N = 3 (n = 2): e_k/4 below; across the bin w ∫_0^1 ((1 + t)/2)² dt = w · 7/12.
+        assert!(close(
+            marginal_value(&d, hi, 3),
+            lo / 4.0 + 7.0 * w / 12.0,
+            1e-5
+        ));
+        // N = 1: no competitor, full bid
+        assert_eq!(marginal_value(&d, 0.7, 1), 0.7);
+    }
+
+    #[test]
+    fn many_robots_and_bin_zero() {
+        // all mass at 0: nobody takes the task, v = x for any N
+        let mut d = [0.0; BINS];
+        d[0] = 1.0;
+        assert!(close(marginal_value(&d, 0.9, 256), 0.9, 1e-6));
+        assert!(close(marginal_value(&d, 0.01, 256), 0.01, 1e-6));
+        // N = 256, half at 0 and half in bin 10: below bin 10 F^255 = 2^-255 underflows
+        // to 0 in f32, inside the bin ∫_0^w ((1 + y/w)/2)^255 dy = w (1 − 2^-256)/128 = w/128
+        let d = half_at(10);
+        let w = EDGES[11] - EDGES[10];
+        assert!(close(marginal_value(&d, EDGES[11], 256), w / 128.0, 1e-4));
+        // above bin 10 F = 1: the rest of the bid counts in full, also beyond e_64
+        assert!(close(
+            marginal_value(&d, 100.0, 256),
+            w / 128.0 + 100.0 - EDGES[11],
+            1e-5
+        ));
+    }
+
+    #[test]
+    fn monotone_and_bounded() {
+        let mut d = [0.0f32; BINS];
+        for (k, m) in d.iter_mut().enumerate() {
+            *m = ((k * 37) % 11) as f32; // uneven, some empty bins
+        }
+        for robots in [1u32, 2, 16, 256, 100_000] {
+            let mut last = 0.0;
+            for i in 0..2000 {
+                let x = 0.001 * 1.01f32.powi(i);
+                let v = marginal_value(&d, x, robots);
+                assert!(v >= last - 1e-6 * last, "N={robots} x={x}: {v} < {last}");
+                assert!((0.0..=x).contains(&v), "N={robots} x={x}: {v}");
+                last = v;
+            }
+        }
+    }
+
+    #[test]
+    fn junk_never_panics_and_stays_in_range() {
+        let mut junk = [f32::NAN; BINS];
+        junk[3] = -1.0;
+        junk[5] = f32::INFINITY;
+        // no usable mass: no competitor takes the task
+        assert_eq!(marginal_value(&junk, 0.3, 16), 0.3);
+        assert_eq!(marginal_value(&[0.0; BINS], 0.3, 16), 0.3);
+        junk[7] = 1e-40; // subnormal only
+        let v = marginal_value(&junk, 0.3, 16);
+        assert!((0.0..=0.3).contains(&v));
+        let big = [f32::MAX; BINS]; // the sum overflows
+        assert_eq!(marginal_value(&big, 0.3, 16), 0.3);
+        let d = half_at(20);
+        for x in [f32::NAN, -1.0, 0.0, f32::NEG_INFINITY] {
+            assert_eq!(marginal_value(&d, x, 16), 0.0);
+        }
+        let v = marginal_value(&d, f32::INFINITY, 16);
+        assert!(v.is_finite() && v > 0.0);
+        for robots in [0, 1, u32::MAX] {
+            let v = marginal_value(&d, 1.0, robots);
+            assert!((0.0..=1.0).contains(&v), "{robots}: {v}");
+        }
+    }
+
+    #[test]
+    fn noise_is_local_reproducible_and_bounded() {
+        let a = Robot {
+            x: 10.0,
+            y: 20.0,
+            capacity: 0.5,
+        };
+        let b = Robot { x: 10.5, ..a };
+        let n = Noise {
+            sigma: 0.7,
+            seed: 3,
+        };
+        let fa: [f32; 8] = core::array::from_fn(|j| n.factor(&a, j));
+        let fb: [f32; 8] = core::array::from_fn(|j| n.factor(&b, j));
+        assert_eq!(fa, core::array::from_fn(|j| n.factor(&a, j)));
+        assert_ne!(fa, fb);
+        for f in fa.iter().chain(&fb) {
+            assert!(*f > 0.0 && *f <= 1.0);
+        }
+        assert_eq!(Noise::NONE.factor(&a, 5), 1.0);
+        assert!(Noise {
+            sigma: f32::NAN,
+            seed: 0
+        }
+        .check()
+        .is_err());
+        assert!(Noise {
+            sigma: -1.0,
+            seed: 0
+        }
+        .check()
+        .is_err());
+        // the draws look standard normal: mean ≈ 0, variance ≈ 1 over 20 000 draws
+        let key = robot_seed(1, &a);
+        let (mut s, mut s2) = (0.0f64, 0.0f64);
+        for j in 0..20_000u64 {
+            let z = f64::from(normal_draw(key, j));
+            s += z;
+            s2 += z * z;
+        }
+        let mean = s / 20_000.0;
+        let var = s2 / 20_000.0 - mean * mean;
+        assert!(
+            mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
+            "{mean} {var}"
+        );
+    }
+
+    /// Serves one fixed density for every task.
+    struct Fixed(Density);
+    impl DensitySource for Fixed {
+        fn prepare(&mut self, _scn: &Scenario<'_>) -> Result<()> {
+            Ok(())
+        }
+        fn density(&self, _scn: &Scenario<'_>, _j: usize, out: &mut Density) {
+            *out = self.0;
+        }
+    }
+
+    #[test]
+    fn jitter_scales_only_positive_estimates() {
+        let tasks = [Task {
+            x: 30.0,
+            y: 0.0,
+            reward: 10.0,
+        }];
+        let world = World {
+            width: 300.0,
+            height: 200.0,
+            robots: 16,
+            eps: 0.5,
+        };
+        let scn = Scenario::new(&tasks, world).unwrap();
+        let me = Robot {
+            x: 0.0,
+            y: 0.0,
+            capacity: 0.5,
+        };
+        struct Const(f32);
+        impl CompetitionModel for Const {
+            fn prepare(&mut self, _scn: &Scenario<'_>) -> Result<()> {
+                Ok(())
+            }
+            fn competing_bid(&self, _s: &Scenario<'_>, _j: usize, _r: &Robot, _b: f32) -> f32 {
+                self.0
+            }
+        }
+        let j = |h: f32, sigma: f32| Jitter {
+            inner: Const(h),
+            sigma,
+            seed: 9,
+        };
+        // ĥ = 0, NaN and σ = 0 pass through; a positive ĥ is scaled by e^{σz}, |z| ≤ 3
+        assert_eq!(j(0.0, 0.5).competing_bid(&scn, 0, &me, 0.3), 0.0);
+        assert!(j(f32::NAN, 0.5).competing_bid(&scn, 0, &me, 0.3).is_nan());
+        assert_eq!(j(0.1, 0.0).competing_bid(&scn, 0, &me, 0.3), 0.1);
+        let h = j(0.1, 0.5).competing_bid(&scn, 0, &me, 0.3);
+        assert!(h != 0.1 && h >= 0.1 * (-1.5f32).exp() && h <= 0.1 * 1.5f32.exp());
+        // reproducible, and a different stream from Noise with the same seed
+        assert_eq!(h, j(0.1, 0.5).competing_bid(&scn, 0, &me, 0.3));
+        let mut bad = j(0.1, f32::NAN);
+        assert_eq!(bad.prepare(&scn), Err(Error::InvalidParameter));
+    }
+
+    #[test]
+    fn decide_uses_marginal_values() {
+        // ℓ = sqrt(60000/16) = 61.237, R̄ = 10: to_normalised = 6.1237.
+        let tasks = [
+            Task {
+                x: 30.0,
+                y: 0.0,
+                reward: 10.0,
+            },
+            Task {
+                x: 0.0,
+                y: 40.0,
+                reward: 10.0,
+            },
+        ];
+        let world = World {
+            width: 300.0,
+            height: 200.0,
+            robots: 16,
+            eps: 0.5,
+        };
+        let scn = Scenario::new(&tasks, world).unwrap();
+        let me = Robot {
+            x: 0.0,
+            y: 0.0,
+            capacity: 0.5,
+        };
+        let d = half_at(25);
+        let mut model = MarginalValue::new(Fixed(d));
+        let (mut scratch, mut out) = (Scratch::<2>::new(), Choice::<2>::new());
+        decide(&scn, &me, &mut model, &mut scratch, &mut out).unwrap();
+        let k = scn.to_normalised();
+        for j in 0..2 {
+            let b = scratch.bids()[j];
+            let want = marginal_value(&d, b * k, 16) / k;
+            assert!(close(scratch.values()[j], want, 1e-4), "task {j}");
+            assert!(want < b);
+        }
+        // junk noise is refused at prepare
+        let mut bad = MarginalValue {
+            source: Fixed(d),
+            noise: Noise {
+                sigma: f32::INFINITY,
+                seed: 0,
+            },
+        };
+        assert_eq!(
+            decide(&scn, &me, &mut bad, &mut scratch, &mut out),
+            Err(Error::InvalidParameter)
+        );
+    }
+}
