@@ -69,6 +69,8 @@ pub struct DemoConfig {
     pub large_milp: bool,
     /// Run `mfe` at the large preset too (when the build has it).
     pub large_mfe: bool,
+    /// More registry methods for the small evaluation (e.g. `milp-cbc`).
+    pub extra_methods: Vec<String>,
     /// Calibration scenarios of each preset for the export.
     pub calib_scenarios: u32,
     /// Activation width of the exported blob (8 or 16; weights are int8 either way).
@@ -99,6 +101,7 @@ impl DemoConfig {
             milp_time_limit: DEMO_MILP_TIME_LIMIT,
             large_milp: false,
             large_mfe: false,
+            extra_methods: Vec::new(),
             calib_scenarios: 16,
             act_bits: 16,
             sim_small: 10,
@@ -358,6 +361,13 @@ fn methods(ctx: &mut Ctx<'_>, large: bool, has_best: bool) -> Vec<String> {
         m.push("milp");
     }
     m.push("auction");
+    if !large {
+        for e in &cfg.extra_methods {
+            if !m.contains(&e.as_str()) {
+                m.push(e.as_str());
+            }
+        }
+    }
     let scale = if large { "large" } else { "small" };
     if !mfe_built {
         ctx.omit(format!(

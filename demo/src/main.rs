@@ -5,7 +5,7 @@
 //! formica-demo [--out DIR] [--quick] [--seed S] [--eval-seed S] [--small-scenarios N]
 //!              [--large-scenarios N] [--milp-time-limit SECS] [--large-milp] [--large-mfe]
 //!              [--steps1 N --steps2 N] [--calib-scenarios N] [--act-bits 8|16]
-//!              [--sim-small N] [--sim-large N] [--jobs N]
+//!              [--sim-small N] [--sim-large N] [--extra-methods LIST] [--jobs N]
 //! ```
 
 use clap::Parser;
@@ -52,6 +52,9 @@ struct Args {
     /// Also run `mfe` at the large preset.
     #[arg(long)]
     large_mfe: bool,
+    /// More registry methods for the small evaluation, comma-separated (e.g. milp-cbc).
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    extra_methods: Vec<String>,
     /// Calibration scenarios of each preset for the export [16; quick 2].
     #[arg(long)]
     calib_scenarios: Option<u32>,
@@ -86,6 +89,7 @@ fn main() -> anyhow::Result<()> {
     cfg.milp_time_limit = a.milp_time_limit.unwrap_or(cfg.milp_time_limit);
     cfg.large_milp = a.large_milp;
     cfg.large_mfe = a.large_mfe;
+    cfg.extra_methods = a.extra_methods;
     cfg.calib_scenarios = a.calib_scenarios.unwrap_or(cfg.calib_scenarios);
     cfg.act_bits = a.act_bits.unwrap_or(cfg.act_bits);
     cfg.sim_small = a.sim_small.unwrap_or(cfg.sim_small);
