@@ -137,7 +137,7 @@ mod tests {
             // them, so their gradient is exactly zero (checked above against the floor).
             if !c.name.ends_with("key.bias") {
                 assert!(
-                    c.norm > 1e-6 * largest,
+                    c.norm > 1e-7 * largest,
                     "{}: zero gradient, the check would be empty",
                     c.name
                 );
@@ -228,6 +228,68 @@ mod tests {
                 through_net(&net, th, &feats, g, |z, dz| {
                     let mut sc = TarScratch::default();
                     tar(&cfg, &robot, z, Coverage::Given(&qhat), &mut sc, dz).loss
+                })
+            });
+            report(&checks, 1e-3);
+        }
+    }
+    /// The `best` preset's swarm loss (`crate::swarm_loss`): every robot of the scenario,
+    /// 5 robots and 12 tasks, capacity lowered to 0.15 so that it binds for every robot; λ held at
+    /// its value for the initial parameters (the constant-λ gradient), and λ re-solved at
+    /// every evaluation (the implicit gradient, which the finite differences then see).
+    #[test]
+    fn swarm_gradient_matches_finite_differences() {
+        use crate::swarm_loss::{swarm_loss, LambdaGrad, Lambdas, SwarmConfig, SwarmInput};
+        let net = Net::new(TINY).unwrap();
+        let mut params: Vec<f64> = net.init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
+        // a third of each density at "not taken" (bin 0: the last 64 parameters are the
+        // head's output bias), so that F̂^(N−1) is not negligible and the gradient is well
+        // above the rounding of the finite differences
+        let n = params.len();
+        params[n - BINS] += 3.0;
+        let p = ScenarioParams {
+            tasks: 12,
+            robots: 5,
+            ..ScenarioParams::preset(Preset::Small)
+        };
+        let s = generate(&p, Domain::Train, 99, 0);
+        let core = s.core().unwrap();
+        let feats = scenario_features(&core);
+        let caps = vec![0.15f32; s.robots.len()];
+        let input = SwarmInput::new(&s.bid_matrix(), &caps, core.to_normalised());
+        for (beta, lambda_grad) in [
+            (30.0, LambdaGrad::Constant),
+            (30.0, LambdaGrad::Implicit),
+            (8.0, LambdaGrad::Implicit),
+        ] {
+            let cfg = SwarmConfig { beta, lambda_grad };
+            let mut ws = Workspace::new();
+            net.forward(&params, &feats, &mut ws);
+            let mut sc = Default::default();
+            let v0 = swarm_loss(&cfg, &input, ws.logits(), Lambdas::Solve, &mut sc, None);
+            assert!(v0.lambdas.iter().all(|l| l.is_finite()), "{:?}", v0.lambdas);
+            println!("{cfg:?}: loss {:.6}, λ {:?}", v0.loss, v0.lambdas);
+            // λ re-solved in every evaluation carries rounding noise of ~1e-16: a larger
+            // step keeps it below the tiny key-weight gradients (truncation is O(h²))
+            let h = match lambda_grad {
+                LambdaGrad::Constant => 1e-5,
+                LambdaGrad::Implicit => 3e-5,
+            };
+            // and the floor of the relative error: the implicit gradient of the key weights is
+            // ~1e-6 of the largest one (the common part of the ratios cancels), at the noise
+            // level of the differences; measure those against 1e-7 (1e-5 of the largest)
+            let floor = match lambda_grad {
+                LambdaGrad::Constant => 1e-9,
+                LambdaGrad::Implicit => 1e-7,
+            };
+            let checks = check_tensors(&net, &params, h, floor, |th, g| {
+                through_net(&net, th, &feats, g, |z, dz| {
+                    let lambdas = match lambda_grad {
+                        LambdaGrad::Constant => Lambdas::Given(&v0.lambdas),
+                        LambdaGrad::Implicit => Lambdas::Solve,
+                    };
+                    let mut sc = Default::default();
+                    swarm_loss(&cfg, &input, z, lambdas, &mut sc, dz).loss
                 })
             });
             report(&checks, 1e-3);

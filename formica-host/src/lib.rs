@@ -25,4 +25,5 @@ pub mod policy;
 pub mod progress;
 pub mod scenario;
 pub mod stats;
+pub mod swarm_loss;
 pub mod train;
