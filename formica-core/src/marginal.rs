@@ -11,7 +11,9 @@
 //! `v_j(b') = E[(b' − max_{N−1} Y)⁺] = ∫_0^{b'} F_j(y)^(N−1) dy`  (normalised units),
 //!
 //! the marginal value. [`MarginalValue`] returns the competing-bid estimate
-//! `ĥ_kj = b_kj − v_j(b_kj)` (bid units, `v` converted by `R̄/ℓ`), so that core
+//! `ĥ_kj = b_kj − v_j(b_kj) = E[min(b_kj, max_{N−1} Y)]`, the expected best competing
+//! accepted bid capped at the robot's own ([`competing_accepted`]; bid units, converted by
+//! `R̄/ℓ`), so that core
 //! [`crate::decide()`] with knapsack values `(b − ĥ)⁺ = v_j(b)` runs the greedy marginal-value
 //! knapsack (order `v/b` descending, SPEC.md §4). ĥ depends on the robot's own bid: it is a
 //! robot-conditioned estimate, not a property of the task alone.
@@ -30,7 +32,9 @@
 //!
 //! A density with no usable mass means no competitor ever takes the task: `v(b') = b'`.
 //!
-//! Inside bin k, with `a = F(e_k)`, slope `s = p_k / (e_{k+1} − e_k)`, `u = s · (x − e_k)`
+//! ĥ' is accumulated directly as `∫ (1 − F^(N−1))`, with F at the edges from the tail
+//! masses above them, so it is exactly 0 wherever nobody competes (see
+//! [`competing_accepted`]). Inside bin k, with `a = F(e_k)`, slope `s = p_k / (e_{k+1} − e_k)`, `u = s · (x − e_k)`
 //! and n = N − 1: `∫_{e_k}^{x} (a + s(y − e_k))^n dy = (a + u)^{n+1} · (1 − e^{−z}) /
 //! ((n+1) s)` with `z = (n+1) · ln(1 + u/a)`, evaluated with `log1p` and `expm1` so it
 //! neither cancels for `u ≪ a` nor overflows for large n; for `u ≤ 10⁻⁷ a` the limit
@@ -38,8 +42,9 @@
 //!
 //! # Cost and accuracy
 //! O(B) per task and call: one pass over the bins below the bid, at most three `libm` calls
-//! per non-empty bin, no allocation, no panic; f32. `v` is non-decreasing in b', `0 ≤ v ≤ b'`
-//! (clamped), and exact for the reading above up to f32 rounding of the ≤ 64 terms.
+//! per non-empty bin, no allocation, no panic; f32. ĥ' is non-decreasing in b' and in
+//! `[0, b']`, exact for the reading above up to f32 rounding of the ≤ 64 terms; `v = b' − ĥ'`
+//! is within a few ulp of b' of that (it cancels where v ≪ b').
 //!
 //! # Own randomness ([`Noise`])
 //! A deterministic best response to the equilibrium makes neighbouring robots pick the same
@@ -104,25 +109,32 @@ fn segment(a: f32, a_pow_n: f32, s: f32, len: f32, n: f32) -> f32 {
     }
 }
 
-/// The marginal value `v(x) = ∫_0^x F(y)^(robots−1) dy` of normalised bid `x` against the
-/// accepted-bid density `d` of one competitor (module header), in normalised units.
+/// The competing estimate `ĥ'(x) = ∫_0^x (1 − F(y)^(robots−1)) dy = E[min(x, M)]`, M the
+/// best accepted bid of the `robots − 1` competitors drawn from `d` (module header), in
+/// normalised units; `x − ĥ'(x)` is the marginal value.
 ///
-/// Returns 0 for `x ≤ 0` or NaN, `x` when `robots ≤ 1` or `d` has no usable mass, and a value
-/// in `[0, x]` otherwise.
+/// Computed directly (not as `x − v`), from the tail masses above each edge, so it is
+/// **exactly 0** where nobody competes: above the highest non-empty bin F = 1 exactly and
+/// adds nothing, and a task nobody takes (all mass in bin 0) gives 0 for every x. The core's
+/// greedy then sees value = bid exactly, ratio 1, and breaks such ties by the larger bid, as
+/// for `greedy`.
+///
+/// Returns 0 for `x ≤ 0` or NaN, for `robots ≤ 1` and for a density without usable mass, and
+/// a value in `[0, x]` otherwise.
 ///
 /// # Examples
 /// ```
-/// use formica_core::{grid::EDGES, marginal::marginal_value};
+/// use formica_core::{grid::EDGES, marginal::competing_accepted};
 /// // Two robots; the competitor skips the task with probability 1/2 (bin 0) and otherwise
-/// // takes it at a bid uniform on bin 40. Below bin 40, F = 1/2: v(e_40) = e_40 / 2.
+/// // takes it at a bid uniform on bin 40. Below bin 40, 1 − F = 1/2.
 /// let mut d = [0.0f32; 64];
 /// d[0] = 0.5;
 /// d[40] = 0.5;
-/// assert!((marginal_value(&d, EDGES[40], 2) - EDGES[40] / 2.0).abs() < 1e-6);
-/// // nobody else: the full bid
-/// assert_eq!(marginal_value(&d, 1.5, 1), 1.5);
+/// assert!((competing_accepted(&d, EDGES[40], 2) - EDGES[40] / 2.0).abs() < 1e-6);
+/// // nobody competes: nothing to subtract
+/// assert_eq!(competing_accepted(&d, 1.5, 1), 0.0);
 /// ```
-pub fn marginal_value(d: &Density, x: f32, robots: u32) -> f32 {
+pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
     if x.is_nan() || x <= 0.0 {
         return 0.0;
     }
@@ -131,30 +143,64 @@ pub fn marginal_value(d: &Density, x: f32, robots: u32) -> f32 {
     let total = d.iter().fold(0.0f32, |s, &m| s + mass(m));
     let inv = 1.0 / total;
     if n == 0.0 || !(total > 0.0 && total.is_finite() && inv.is_finite()) {
-        return x;
+        return 0.0;
     }
-    let mut f = (mass(d.first().copied().unwrap_or(0.0)) * inv).min(1.0);
+    // tail[k] = Σ_{i ≥ k} p_i, k = 1…64 (tail[64] = 0): F(e_k) = 1 − tail[k]
+    let mut tail = [0.0f32; BINS + 1];
+    let mut acc = 0.0f32;
+    for (t, &m) in tail.iter_mut().zip(d.iter()).skip(1).rev() {
+        acc += mass(m) * inv;
+        *t = acc.min(1.0);
+    }
+    let at = |k: usize| tail.get(k).copied().unwrap_or(0.0);
+    let mut f = 1.0 - at(1);
     let mut f_pow = libm::powf(f, n);
     let e1 = edge(1);
+    let mut h = x.min(e1) * (1.0 - f_pow);
     if x <= e1 {
-        return (x * f_pow).min(x);
+        return h.min(x);
     }
-    let mut v = e1 * f_pow;
-    for (k, &m) in d.iter().enumerate().skip(1) {
+    for k in 1..BINS {
         let (lo, hi) = (edge(k), edge(k + 1));
-        let p = mass(m) * inv;
+        let p = (at(k) - at(k + 1)).max(0.0);
         let end = if x < hi { x } else { hi };
-        v += segment(f, f_pow, p / (hi - lo), end - lo, n);
+        let len = end - lo;
+        if p > 0.0 {
+            h += (len - segment(f, f_pow, p / (hi - lo), len, n)).max(0.0);
+        } else {
+            h += len * (1.0 - f_pow);
+        }
         if x <= hi {
-            return v.min(x);
+            return h.min(x);
         }
         if p > 0.0 {
-            f = (f + p).min(1.0);
+            f = 1.0 - at(k + 1);
             f_pow = libm::powf(f, n);
         }
     }
-    // above e_64 every competitor's accepted bid is below x: F = 1
-    (v + (x - EDGE_MAX)).min(x)
+    // above e_64 F = 1: nothing more
+    h.min(x)
+}
+
+/// The marginal value `v(x) = ∫_0^x F(y)^(robots−1) dy = x − ĥ'(x)` of normalised bid `x`
+/// ([`competing_accepted`]), in normalised units, in `[0, x]`; 0 for `x ≤ 0` or NaN.
+///
+/// # Examples
+/// ```
+/// use formica_core::{grid::EDGES, marginal::marginal_value};
+/// let mut d = [0.0f32; 64];
+/// d[0] = 0.5;
+/// d[40] = 0.5;
+/// // below bin 40, F = 1/2: v(e_40) = e_40 / 2
+/// assert!((marginal_value(&d, EDGES[40], 2) - EDGES[40] / 2.0).abs() < 1e-6);
+/// assert_eq!(marginal_value(&d, 1.5, 1), 1.5);
+/// ```
+pub fn marginal_value(d: &Density, x: f32, robots: u32) -> f32 {
+    if x.is_nan() || x <= 0.0 {
+        return 0.0;
+    }
+    let x = x.min(f32::MAX);
+    (x - competing_accepted(d, x, robots)).max(0.0)
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.
@@ -288,9 +334,13 @@ impl<D: DensitySource> CompetitionModel for MarginalValue<D> {
         let mut d: Density = [0.0; BINS];
         self.source.density(scn, j, &mut d);
         let k = scn.to_normalised();
-        let v = marginal_value(&d, bid * k, scn.world().robots) / k;
-        let v = (v * self.noise.factor(robot, j)).min(bid);
-        bid - v
+        let h = (competing_accepted(&d, bid * k, scn.world().robots) / k).min(bid);
+        let factor = self.noise.factor(robot, j);
+        if factor == 1.0 {
+            h
+        } else {
+            bid - (bid - h) * factor
+        }
     }
 }
 
@@ -409,19 +459,45 @@ mod tests {
     }
 
     #[test]
+    fn no_competition_is_exactly_zero() {
+        let mut d = [0.0; BINS];
+        d[0] = 1.0;
+        for x in [0.001f32, 0.3, 5.0, 1e6] {
+            assert_eq!(competing_accepted(&d, x, 256), 0.0);
+            assert_eq!(marginal_value(&d, x, 256), x);
+        }
+        // mass up to bin 10 only: above e_11 F = 1 exactly and ĥ' stops growing
+        let mut d = [0.0; BINS];
+        d[0] = 0.7;
+        d[4] = 0.1;
+        d[10] = 0.2;
+        let top = competing_accepted(&d, EDGES[11], 16);
+        assert!(top > 0.0);
+        for x in [EDGES[12], 1.0, 30.0, 1e4] {
+            assert_eq!(competing_accepted(&d, x, 16), top);
+        }
+    }
+
+    #[test]
     fn monotone_and_bounded() {
         let mut d = [0.0f32; BINS];
         for (k, m) in d.iter_mut().enumerate() {
             *m = ((k * 37) % 11) as f32; // uneven, some empty bins
         }
         for robots in [1u32, 2, 16, 256, 100_000] {
-            let mut last = 0.0;
+            let (mut last_v, mut last_h) = (0.0, 0.0);
             for i in 0..2000 {
                 let x = 0.001 * 1.01f32.powi(i);
+                // ĥ' is accumulated, so exactly non-decreasing; v = x − ĥ' to a few ulp of x
+                let h = competing_accepted(&d, x, robots);
                 let v = marginal_value(&d, x, robots);
-                assert!(v >= last - 1e-6 * last, "N={robots} x={x}: {v} < {last}");
-                assert!((0.0..=x).contains(&v), "N={robots} x={x}: {v}");
-                last = v;
+                assert!(h >= last_h, "N={robots} x={x}: ĥ {h} < {last_h}");
+                assert!(
+                    v >= last_v - 4.0 * f32::EPSILON * x,
+                    "N={robots} x={x}: {v} < {last_v}"
+                );
+                assert!((0.0..=x).contains(&v) && (0.0..=x).contains(&h));
+                (last_v, last_h) = (v, h);
             }
         }
     }
