@@ -22,7 +22,7 @@ use formica_core::blob::Blob;
 use formica_core::quant::{Activation, PaperQuantModel, QState};
 use formica_core::{Choice, DensityCompetition, Scratch};
 use formica_host::checkpoint::Checkpoint;
-use formica_host::formica::{model_from_checkpoint, DeployRule};
+use formica_host::formica::model_from_checkpoint;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -317,7 +317,10 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
         },
         Impl::F32 => {
             let ckpt = Checkpoint::load(&args.model)?;
-            let DeployRule::Quantile(rule) = ckpt.config.deploy;
+            // the blob's rule, as in the comparison
+            let rule = Blob::parse(&blob)
+                .map_err(|e| anyhow::anyhow!("weights: {e}"))?
+                .rule();
             let mut model = DensityCompetition {
                 source: model_from_checkpoint(&ckpt)?,
                 rule,

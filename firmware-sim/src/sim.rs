@@ -26,7 +26,7 @@ use crate::swarm::{BlobCopies, Decision, RobotView, Swarm};
 use formica_core::quant::Activation;
 use formica_core::{decide_prepared, Choice, CompetitionModel, Scratch, Task};
 use formica_host::checkpoint::Checkpoint;
-use formica_host::formica::{model_from_checkpoint, DeployRule, PerTask};
+use formica_host::formica::{model_from_checkpoint, PerTask};
 use formica_host::metrics::evaluate;
 use formica_host::policy::Allocation;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
@@ -286,7 +286,7 @@ pub fn simulate<A: Activation>(
     let mut swarm = Swarm::<A>::new(&copies)?;
     let parsed = formica_core::blob::Blob::parse(blob)?;
     // both sides decide with the blob's rule (the deployment); the checkpoint's is recorded
-    let DeployRule::Quantile(ckpt_rule) = ckpt.config.deploy;
+    let ckpt_rule = formica_host::export::checkpoint_rule(ckpt);
     let rule = parsed.rule();
     let float = formica_core::DensityCompetition {
         source: model_from_checkpoint(ckpt)?,
@@ -437,7 +437,7 @@ pub fn simulate<A: Activation>(
         weights_crc: parsed.crc(),
         rule_level: rule.level,
         rule_shift: rule.shift,
-        rule_is_checkpoints: rule == ckpt_rule,
+        rule_is_checkpoints: Some(rule) == ckpt_rule,
         decision_agreement: 1.0 - pairs as f64 / total_pairs as f64,
         pair_disagreements: pairs,
         robots_with_other_choice: robots_diff,

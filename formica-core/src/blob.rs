@@ -91,14 +91,13 @@ pub struct QBlock<'a> {
     /// `M × D` inducing queries `W_q I + b_q` as activations (little-endian, 1 or 2 bytes
     /// each), scale `isab{l}.a.q`.
     pub inducing_q: &'a [u8],
-    /// `MAB_a` scores: `q_I · k` (per head) → Q.12 log2 units.
-    pub score_a: Requant,
     /// `MAB_a` output: `q_I` (term a) + attention average with 8 extra fractional bits
-    /// (term b) → `a.h`.
+    /// (term b) → `a.h` (the scores come from the `a.score` linear).
     pub attn_a: Requant2,
     /// `MAB_b` scores: `q · K` (per head) → Q.12 log2 units.
     pub score_b: Requant,
-    /// `MAB_b` output: `q` (term a) + attention average (term b) → `b.h`.
+    /// `MAB_b` output: `q` (term a) + attention sum `Σ_m p_m V_m` with Q0.15 probabilities
+    /// (term b) → `b.h`.
     pub attn_b: Requant2,
 }
 
@@ -540,7 +539,6 @@ fn read_payload<'a>(r: &mut Reader<'a>) -> Result<Payload<'a>, ReadError> {
     for b in &mut blocks {
         *b = QBlock {
             inducing_q: r.bytes()?,
-            score_a: read_requant(r)?,
             attn_a: read_requant2(r)?,
             score_b: read_requant(r)?,
             attn_b: read_requant2(r)?,
@@ -685,11 +683,7 @@ fn check_payload(p: &Payload<'_>) -> Result<(), BlobError> {
                 expected: sat_u32(expected),
             });
         }
-        if !(b.score_a.is_valid()
-            && b.attn_a.is_valid()
-            && b.score_b.is_valid()
-            && b.attn_b.is_valid())
-        {
+        if !(b.attn_a.is_valid() && b.score_b.is_valid() && b.attn_b.is_valid()) {
             return Err(BlobError::InvalidBlockRequant { layer });
         }
     }

@@ -90,8 +90,18 @@ pub const fn round_shift(v: i64, n: u32) -> i64 {
     if n == 0 {
         v
     } else {
-        v.wrapping_add(1i64 << ((n - 1) & 63)) >> (n & 63)
+        round_shift_nz(v, n)
     }
+}
+
+/// [`round_shift`] for `1 ≤ n ≤ 63`, computed as `((v >> (n − 1)) + 1) >> 1`: the same value
+/// (with `v = 2^(n−1)·k + r`, `0 ≤ r < 2^(n−1)`, both sides are `⌊(k + 1)/2⌋`) for every
+/// `v < i64::MAX` (at `n = 1`, `i64::MAX` wraps), with one shift amount fewer to build. For
+/// `n = 0` the result is unspecified (but there is no panic); requantisation shifts are
+/// validated to be ≥ 1.
+#[inline(always)]
+pub const fn round_shift_nz(v: i64, n: u32) -> i64 {
+    (v >> (n.wrapping_sub(1) & 63)).wrapping_add(1) >> 1
 }
 
 /// Saturates to the i32 range.
@@ -121,10 +131,11 @@ impl Requant {
     pub const fn is_valid(&self) -> bool {
         self.mult < (1 << MULT_BITS) && self.shift >= SHIFT_MIN && self.shift <= SHIFT_MAX
     }
-    /// `round(x · M · 2^−n)`; exact for `|x| < 2^37`.
+    /// `round(x · M · 2^−n)`; exact for `|x| < 2^37` and a valid requantisation
+    /// ([`Requant::is_valid`]; the blob check guarantees it).
     #[inline(always)]
     pub const fn apply(&self, x: i64) -> i64 {
-        round_shift(x.wrapping_mul(self.mult as i64), self.shift as u32)
+        round_shift_nz(x.wrapping_mul(self.mult as i64), self.shift as u32)
     }
 }
 
@@ -155,7 +166,7 @@ impl Requant2 {
         let s = a
             .wrapping_mul(self.mult_a as i64)
             .wrapping_add(b.wrapping_mul(self.mult_b as i64));
-        round_shift(s, self.shift as u32)
+        round_shift_nz(s, self.shift as u32)
     }
 }
 
@@ -195,9 +206,7 @@ pub const EXP2_FINE: [u32; 64] = [
 /// ```
 #[inline]
 pub fn exp2_neg(y: i64) -> u32 {
-    if y <= 0 {
-        return 1 << PROB_FRAC;
-    }
+    let y = y.max(0) as u64;
     let n = (y >> LOG2_FRAC) as u32; // integer part
     if n >= 16 {
         return 0;
@@ -207,7 +216,7 @@ pub fn exp2_neg(y: i64) -> u32 {
     let fine = EXP2_FINE.get(f & 63).copied().unwrap_or(0);
     // Q1.30 · Q1.30 = Q2.60 → Q0.15 needs a shift of 45, plus n for 2^−n: one rounding.
     let p = u64::from(coarse) * u64::from(fine);
-    round_shift(p as i64, 45 + n) as u32
+    round_shift_nz(p as i64, 45 + n) as u32
 }
 
 /// `floor(2^k / d)` for `d > 0` (0 for `d ≤ 0`); the reciprocal step of a normalisation
@@ -266,6 +275,21 @@ mod tests {
                 let exact = v as f64 / (1u64 << n) as f64;
                 let want = (exact + 0.5).floor() as i64;
                 assert_eq!(round_shift(v, n), want, "{v} >> {n}");
+            }
+        }
+        // the shift-first form is the same function
+        for v in (-70_000i64..70_000).step_by(7) {
+            for n in 1..20u32 {
+                assert_eq!(round_shift_nz(v, n), round_shift(v, n), "{v} >> {n}");
+            }
+        }
+        for v in [i64::MIN, i64::MIN + 1, -1, 0, 1, i64::MAX - 1, i64::MAX] {
+            for n in 1..=63u32 {
+                if v == i64::MAX && n == 1 {
+                    continue;
+                }
+                let exact = ((v as i128 + (1i128 << (n - 1))) >> n) as i64;
+                assert_eq!(round_shift_nz(v, n), exact, "{v} >> {n}");
             }
         }
         // extremes: |v| < 2^62 at the largest shift

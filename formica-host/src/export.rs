@@ -11,8 +11,10 @@
 //!    `w_q = round(W / s_w)` (f64, half away from zero) — for the embedding, `W_oi · s_i`
 //!    first, so each feature's scale is folded into the weights; biases
 //!    `b_q = round(b / (s_in · s_w[o]))` as i32 (clamped to ±2^30, counted in the report);
+//!    The `a.score` linears are derived here: `U_{m,h} = W_{k,h}ᵀ q_{I,m,h} / √(D/H)` (f64, from
+//!    the float inducing queries), bias 0 (`formica_core::quant::layout` explains the fold);
 //! 4. requantisation multipliers: every real ratio `m` (e.g. `s_in · s_w[o] / s_out`, with
-//!    `log2 e · 2^12` for logits and `log2 e · 2^12 / √(D/H)` for scores) as a 24-bit `M` and
+//!    `log2 e · 2^12` for logits and scores, `/ √(D/H)` for the `MAB_b` scores) as a 24-bit `M` and
 //!    a shift `n` with `m ≈ M · 2^−n`, `2^23 ≤ M < 2^24` (relative error ≤ 2^−24); two-term
 //!    requantisations take `n` from the larger ratio;
 //! 5. the blob: a core [`Payload`] written with postcard, framed with magic, version and the
@@ -27,11 +29,13 @@ use crate::formica::DeployRule;
 use formica_core::blob::{
     Blob, BlobError, Frame, Payload, Provenance, QBlock, QLinear, MAGIC, VERSION,
 };
-use formica_core::fixed::{Requant, Requant2, ATT_FRAC, LOG2_FRAC, MULT_BITS, SHIFT_MAX};
+use formica_core::fixed::{
+    Requant, Requant2, ATT_FRAC, LOG2_FRAC, MULT_BITS, PROB_FRAC, SHIFT_MAX,
+};
 use formica_core::model::{Shape, INPUTS, LAYERS};
 use formica_core::quant::layout::{
     act, block_tensor, float_source, linear_name, linear_spec, tensor_name, Kind, ACT_TENSORS,
-    EMBED, LINEARS,
+    BLOCK_LINEARS, EMBED, LINEARS,
 };
 use formica_core::quantile::QuantileRule;
 use std::path::Path;
@@ -188,7 +192,7 @@ struct Quantised {
     input_scales: [f64; INPUTS],
     linears: Vec<LinearBytes>,
     inducing: Vec<Vec<u8>>,
-    blocks: Vec<(Requant, Requant2, Requant, Requant2)>,
+    blocks: Vec<(Requant2, Requant, Requant2)>,
     clamped_biases: usize,
 }
 
@@ -260,23 +264,59 @@ fn quantise(
     let q12 = f64::from(1u32 << LOG2_FRAC);
     let mut clamped_biases = 0usize;
     let mut linears = Vec::with_capacity(LINEARS);
+    let dh_f = (d / heads) as f64;
     for id in 0..LINEARS {
-        let (Some(spec), Some(src)) = (linear_spec(shape, id), float_source(shape, id)) else {
+        let Some(spec) = linear_spec(shape, id) else {
             return Err(ExportError::Config(format!("linear {id} missing")));
         };
         let name = linear_name(id);
+        // the float rows and biases of this linear (module header, step 3)
+        let (rows, biases): (Vec<Vec<f64>>, Vec<f64>) = match float_source(shape, id) {
+            Some(src) => (
+                (0..spec.outputs)
+                    .map(|o| {
+                        (0..spec.inputs)
+                            .map(|i| {
+                                let v = f64::from(w[src.weight + o * spec.inputs + i]);
+                                if id == EMBED {
+                                    v * input_scales[i]
+                                } else {
+                                    v
+                                }
+                            })
+                            .collect()
+                    })
+                    .collect(),
+                (0..spec.outputs)
+                    .map(|o| f64::from(w[src.bias() + o]))
+                    .collect(),
+            ),
+            None => {
+                // a.score of block l: U_{m,h} = W_k,hᵀ q_I,m,h / √(D/H), bias 0 (layout.rs)
+                let l = (id - 1) / BLOCK_LINEARS;
+                let key = layout.isab[l].a.key;
+                let dh = d / heads;
+                let rows = (0..m * heads)
+                    .map(|mh| {
+                        let (row, h) = (mh / heads, mh % heads);
+                        (0..d)
+                            .map(|c| {
+                                (h * dh..(h + 1) * dh)
+                                    .map(|i| {
+                                        inducing_q[l][row * d + i]
+                                            * f64::from(w[key.weight + i * d + c])
+                                    })
+                                    .sum::<f64>()
+                                    / dh_f.sqrt()
+                            })
+                            .collect()
+                    })
+                    .collect();
+                (rows, vec![0.0; m * heads])
+            }
+        };
         let mut out = LinearBytes::default();
-        for o in 0..spec.outputs {
-            let row: Vec<f64> = (0..spec.inputs)
-                .map(|i| {
-                    let v = f64::from(w[src.weight + o * spec.inputs + i]);
-                    if id == EMBED {
-                        v * input_scales[i]
-                    } else {
-                        v
-                    }
-                })
-                .collect();
+        for (o, (row, bias)) in rows.iter().zip(&biases).enumerate() {
             let s_in = match spec.input {
                 Some(t) => scales[t],
                 None => 1.0,
@@ -287,7 +327,7 @@ fn quantise(
                 row.iter()
                     .map(|v| ((v / s_w).round().clamp(-127.0, 127.0) as i8) as u8),
             );
-            let b = f64::from(w[src.bias() + o]) / (s_in * s_w);
+            let b = bias / (s_in * s_w);
             let limit = f64::from(1u32 << 30);
             if b.abs() > limit {
                 clamped_biases += 1;
@@ -340,10 +380,6 @@ fn quantise(
                 .collect(),
         );
         let name = |k: &str| format!("isab{l}.{k}");
-        let score_a = requant(
-            &name("a.score"),
-            s_aq * s(act::A_K) / dh.sqrt() * log2e * q12,
-        )?;
         let attn_a = requant2(
             &name("a.attention"),
             s_aq / s(act::A_H),
@@ -353,12 +389,13 @@ fn quantise(
             &name("b.score"),
             s(act::B_Q) * s(act::B_K) / dh.sqrt() * log2e * q12,
         )?;
+        // p in Q0.15: the attention sum Σ p V is in units of s_V · 2^−15
         let attn_b = requant2(
             &name("b.attention"),
             s(act::B_Q) / s(act::B_H),
-            s(act::B_V) / att / s(act::B_H),
+            s(act::B_V) / f64::from(1u32 << PROB_FRAC) / s(act::B_H),
         )?;
-        blocks.push((score_a, attn_a, score_b, attn_b));
+        blocks.push((attn_a, score_b, attn_b));
     }
     Ok(Quantised {
         scales,
@@ -435,10 +472,9 @@ pub fn export_with_ranges(
         };
     }
     let mut blocks = [QBlock::default(); LAYERS];
-    for ((b, iq), (sa, aa, sb, ab)) in blocks.iter_mut().zip(&q.inducing).zip(&q.blocks) {
+    for ((b, iq), (aa, sb, ab)) in blocks.iter_mut().zip(&q.inducing).zip(&q.blocks) {
         *b = QBlock {
             inducing_q: iq,
-            score_a: *sa,
             attn_a: *aa,
             score_b: *sb,
             attn_b: *ab,
@@ -519,6 +555,15 @@ pub fn encode_payload(payload: &Payload<'_>) -> Vec<u8> {
     postcard::to_stdvec(payload).unwrap_or_default()
 }
 
+/// The checkpoint's deployment rule if it is a quantile rule (the only kind a blob holds).
+pub fn checkpoint_rule(ckpt: &Checkpoint) -> Option<QuantileRule> {
+    #[allow(unreachable_patterns)]
+    match ckpt.config.deploy {
+        DeployRule::Quantile(r) => Some(r),
+        _ => None,
+    }
+}
+
 /// Exports a checkpoint with its deployment rule; `checkpoint_bytes` are the file's bytes
 /// (their CRC-32 is recorded in the blob).
 ///
@@ -530,8 +575,12 @@ pub fn export_checkpoint(
     cfg: &ExportConfig,
 ) -> Result<(Vec<u8>, ExportReport), ExportError> {
     ckpt.check()?;
-    let DeployRule::Quantile(rule) = ckpt.config.deploy;
-    let rule = cfg.rule.unwrap_or(rule);
+    let rule = cfg.rule.or(checkpoint_rule(ckpt)).ok_or_else(|| {
+        ExportError::Config(
+            "the blob holds a quantile rule; this checkpoint deploys another (give --rule-level and --rule-shift)"
+                .into(),
+        )
+    })?;
     export_weights(
         &ckpt.shape,
         &ckpt.weights,

@@ -129,8 +129,13 @@ impl<'a> Reference<'a> {
     }
 
     fn logits(&self, x: &[i128]) -> Vec<i128> {
-        let l = &self.p.linears[HEAD2];
-        self.acc(HEAD2, x)
+        self.log2_rows(HEAD2, x)
+    }
+
+    /// A linear whose outputs are Q.12 log2 units (the logits and the `a.score` rows).
+    fn log2_rows(&self, id: usize, x: &[i128]) -> Vec<i128> {
+        let l = &self.p.linears[id];
+        self.acc(id, x)
             .iter()
             .enumerate()
             .map(|(r, &a)| {
@@ -192,10 +197,10 @@ impl<'a> Reference<'a> {
             let mx = *s.iter().max().unwrap();
             let w: Vec<i128> = s.iter().map(|v| exp2(mx - v)).collect();
             let total: i128 = w.iter().sum();
-            let recip = (1i128 << 40) / total;
+            let recip = (1i128 << 46) / total;
+            let p: Vec<i128> = w.iter().map(|wm| rs(wm * recip, 31)).collect();
             for i in r {
-                let acc: i128 = w.iter().zip(values).map(|(wm, v)| wm * v[i]).sum();
-                let att = rs(acc * recip, 32);
+                let att: i128 = p.iter().zip(values).map(|(pm, v)| pm * v[i]).sum();
                 let a = &blk.attn_b;
                 h[i] = self.sat(rs(
                     q[i] * i128::from(a.mult_a) + att * i128::from(a.mult_b),
@@ -232,12 +237,12 @@ impl<'a> Reference<'a> {
             let mut acc = vec![vec![0i128; self.d]; self.m];
             for t in scn.tasks() {
                 let x = self.through(&state, scn, t);
-                let k = self.linear(block_linear(l, op::A_KEY), &x, false);
+                let scores = self.log2_rows(block_linear(l, op::A_SCORE), &x);
                 let v = self.linear(block_linear(l, op::A_VALUE), &x, false);
                 for m in 0..self.m {
                     for head in 0..self.h {
                         let r = head * dh..(head + 1) * dh;
-                        let s = self.score(&blk.score_a, &qi[m][r.clone()], &k[r.clone()]);
+                        let s = scores[m * self.h + head];
                         if s > mx[m][head] {
                             let c = exp2(s - mx[m][head]);
                             den[m][head] = rs(den[m][head] * c, 15) + (1 << 15);
@@ -457,7 +462,6 @@ fn random_blob(r: &mut SplitMix, act_bits: u8) -> Vec<u8> {
             mult: r.range(0, (1 << 24) - 1) as u32,
             shift: r.range(1, 40) as u8,
         };
-        b.score_a = rq();
         b.score_b = rq();
         for a in [&mut b.attn_a, &mut b.attn_b] {
             a.mult_a = r.range(0, (1 << 24) - 1) as u32;

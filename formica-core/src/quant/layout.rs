@@ -2,14 +2,21 @@
 //! ordered list of its 21 linear maps, the 26 activation tensors that carry a scale, and the
 //! sizes of every blob section, all as functions of the run-time [`Shape`].
 //!
-//! The float model's `MAB_a` query projection of the inducing points, `W_q I + b_q`, does not
-//! depend on the tasks: the exporter evaluates it in float and stores the result as quantised
-//! constants ("inducing queries", `M × D` activations per block), so it is not a linear here.
+//! Two maps of the float model are folded by the exporter (exact in real arithmetic):
+//! - `MAB_a`'s query projection of the inducing points, `q_I = W_q I + b_q`, does not depend on
+//!   the tasks: it is evaluated in float and stored as quantised constants ("inducing
+//!   queries", `M × D` activations per block), needed for the residual `q_I + attention`;
+//! - `MAB_a`'s key projection enters only through the scores
+//!   `s_{m,h}(x) = q_{I,m,h} · (W_k x + b_k)_h / √(D/H)`, which is linear in x:
+//!   `U_{m,h} · x + c_{m,h}` with `U_{m,h} = W_{k,h}ᵀ q_{I,m,h} / √(D/H)`. The constant
+//!   `c_{m,h}` is the same for every task and cancels in the softmax over the tasks, so the
+//!   `a.score` linear (D → M·H, rows in (m, h) order, bias 0) gives the scores directly, in Q.12
+//!   log2 units, and no key vector is ever formed.
 //!
 //! | id     | linear        | in → out | input tensor        | output tensor   | kind     |
 //! |--------|---------------|----------|---------------------|-----------------|----------|
 //! | 0      | `embed`       | 5 → D    | features (per-input scales folded into W) | `x0` | plain |
-//! | 1+9l   | `isab{l}.a.key`   | D → D | `x_l`            | `isab{l}.a.k`   | plain    |
+//! | 1+9l   | `isab{l}.a.score` | D → M·H | `x_l`          | scores, Q.12 log2 units | logits |
 //! | 2+9l   | `isab{l}.a.value` | D → D | `x_l`            | `isab{l}.a.v`   | plain    |
 //! | 3+9l   | `isab{l}.a.ff1`   | D → F | `isab{l}.a.h`    | `isab{l}.a.u`   | relu     |
 //! | 4+9l   | `isab{l}.a.ff2`   | F → D | `isab{l}.a.u`    | `isab{l}.a.out` | residual `a.h` |
@@ -44,8 +51,8 @@ pub const HEAD2: usize = HEAD1 + 1;
 
 /// Offsets of a block's linears from `1 + 9·l`.
 pub mod op {
-    /// `MAB_a` key projection of the tasks.
-    pub const A_KEY: usize = 0;
+    /// `MAB_a` scores of the tasks (key projection folded with the inducing queries).
+    pub const A_SCORE: usize = 0;
     /// `MAB_a` value projection of the tasks.
     pub const A_VALUE: usize = 1;
     /// `MAB_a` feed-forward, first layer.
@@ -66,7 +73,7 @@ pub mod op {
 
 /// Offsets of a block's activation tensors from `1 + 12·l`.
 pub mod act {
-    /// Task keys of `MAB_a`.
+    /// Task keys of `MAB_a` (recorded by calibration; unused by the folded scores, scale 1).
     pub const A_K: usize = 0;
     /// Task values of `MAB_a`.
     pub const A_V: usize = 1;
@@ -125,7 +132,7 @@ pub enum Kind {
     Relu,
     /// Add the residual input (a second requantisation term) and requantise once.
     Residual,
-    /// Requantise to Q.12 log2 units (i32), no activation type.
+    /// Requantise to Q.12 log2 units (i32), no activation type (logits and scores).
     Logits,
 }
 
@@ -166,10 +173,11 @@ impl LinearSpec {
 
 /// The linear `id` of a model of `shape` (`None` for `id ≥ LINEARS`).
 pub fn linear_spec(shape: &Shape, id: usize) -> Option<LinearSpec> {
-    let (d, f, g) = (
+    let (d, f, g, mh) = (
         shape.dim as usize,
         shape.ff as usize,
         shape.head_hidden as usize,
+        shape.inducing as usize * shape.heads as usize,
     );
     let spec = |inputs, outputs, kind, input, output, residual| LinearSpec {
         inputs,
@@ -196,7 +204,7 @@ pub fn linear_spec(shape: &Shape, id: usize) -> Option<LinearSpec> {
     let t = |k| Some(block_tensor(layer, k));
     let x = Some(block_input(layer));
     Some(match (id - 1) % BLOCK_LINEARS {
-        op::A_KEY => spec(d, d, Kind::Plain, x, t(act::A_K), None),
+        op::A_SCORE => spec(d, mh, Kind::Logits, x, None, None),
         op::A_VALUE => spec(d, d, Kind::Plain, x, t(act::A_V), None),
         op::A_FF1 => spec(d, f, Kind::Relu, t(act::A_H), t(act::A_U), None),
         op::A_FF2 => spec(
@@ -223,7 +231,8 @@ pub fn linear_spec(shape: &Shape, id: usize) -> Option<LinearSpec> {
 }
 
 /// Where the float weights of linear `id` sit in the float model's flat layout
-/// ([`Shape::layout`]); `None` for `id ≥ LINEARS`.
+/// ([`Shape::layout`]); `None` for `id ≥ LINEARS` and for the folded `a.score` linears (the
+/// exporter derives them from the key projection and the inducing queries).
 pub fn float_source(shape: &Shape, id: usize) -> Option<LinearLayout> {
     let l = shape.layout();
     if id == EMBED {
@@ -240,7 +249,7 @@ pub fn float_source(shape: &Shape, id: usize) -> Option<LinearLayout> {
     }
     let isab = l.isab.get((id - 1) / BLOCK_LINEARS)?;
     Some(match (id - 1) % BLOCK_LINEARS {
-        op::A_KEY => isab.a.key,
+        op::A_SCORE => return None,
         op::A_VALUE => isab.a.value,
         op::A_FF1 => isab.a.ff1,
         op::A_FF2 => isab.a.ff2,
@@ -255,7 +264,7 @@ pub fn float_source(shape: &Shape, id: usize) -> Option<LinearLayout> {
 /// Names of the linears, by id.
 pub static LINEAR_NAMES: [&str; LINEARS] = [
     "embed",
-    "isab0.a.key",
+    "isab0.a.score",
     "isab0.a.value",
     "isab0.a.ff1",
     "isab0.a.ff2",
@@ -264,7 +273,7 @@ pub static LINEAR_NAMES: [&str; LINEARS] = [
     "isab0.b.query",
     "isab0.b.ff1",
     "isab0.b.ff2",
-    "isab1.a.key",
+    "isab1.a.score",
     "isab1.a.value",
     "isab1.a.ff1",
     "isab1.a.ff2",

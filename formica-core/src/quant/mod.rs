@@ -39,7 +39,7 @@ use crate::blob::{le_u32, Blob, BlobError, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
-    exp2_neg, recip, round_shift, Requant, Requant2, ATT_FRAC, MASS_FRAC, PROB_FRAC,
+    exp2_neg, recip, round_shift_nz, Requant, Requant2, ATT_FRAC, MASS_FRAC, PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
 use crate::model::{features, Shape, INPUTS, LAYERS};
@@ -124,6 +124,7 @@ pub const fn model_name(act_bits: u8) -> &'static str {
 /// matters), so differences of two of them fit i32.
 const SCORE_LIMIT: i64 = 1 << 30;
 
+/// `Σ w_i x_i` with int8 weights (i32: the blob check bounds every row).
 #[inline(always)]
 fn dot<A: Activation>(w: &[u8], x: &[A]) -> i32 {
     w.iter().zip(x).fold(0i32, |s, (&w, x)| {
@@ -131,16 +132,50 @@ fn dot<A: Activation>(w: &[u8], x: &[A]) -> i32 {
     })
 }
 
+/// `Σ a_i b_i` of two activation vectors, exact in i64. Products are summed in pairs in i32
+/// first: `|a_0 b_0 + a_1 b_1| ≤ 2 · 32767² < 2^31` (activations are symmetric, never −32768).
 #[inline(always)]
 fn dot_act<A: Activation>(a: &[A], b: &[A]) -> i64 {
-    a.iter().zip(b).fold(0i64, |s, (x, y)| {
-        s.wrapping_add(i64::from(x.get() * y.get()))
-    })
+    let pairs = a
+        .chunks_exact(2)
+        .zip(b.chunks_exact(2))
+        .fold(0i64, |s, (x, y)| match (x, y) {
+            ([x0, x1], [y0, y1]) => s + i64::from(x0.get() * y0.get() + x1.get() * y1.get()),
+            _ => s,
+        });
+    let odd = a
+        .chunks_exact(2)
+        .remainder()
+        .iter()
+        .zip(b.chunks_exact(2).remainder())
+        .fold(0i64, |s, (x, y)| s + i64::from(x.get() * y.get()));
+    pairs + odd
 }
 
+/// A `MAB_b` score `q_h · K_m,h` in Q.12 log2 units.
 #[inline(always)]
 fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i64 {
     r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT)
+}
+
+/// One row of a linear map: its weights, bias, multiplier and shift.
+#[inline(always)]
+fn rows<'a>(l: &QLinear<'a>, inputs: usize) -> impl Iterator<Item = (&'a [u8], i32, Requant)> + 'a {
+    l.weight
+        .chunks_exact(inputs)
+        .zip(l.bias.chunks_exact(4))
+        .zip(l.mult.chunks_exact(4))
+        .zip(l.shift)
+        .map(|(((w, b), m), &shift)| {
+            (
+                w,
+                le_u32(b) as i32,
+                Requant {
+                    mult: le_u32(m),
+                    shift,
+                },
+            )
+        })
 }
 
 /// `y = requant(W x + b)` (optionally clamped at 0).
@@ -151,19 +186,8 @@ fn linear<A: Activation, const I: usize, const O: usize>(
     relu: bool,
 ) -> [A; O] {
     let mut y = [A::default(); O];
-    let rows = l
-        .weight
-        .chunks_exact(I)
-        .zip(l.bias.chunks_exact(4))
-        .zip(l.mult.chunks_exact(4))
-        .zip(l.shift);
-    for (yo, (((w, b), m), &shift)) in y.iter_mut().zip(rows) {
-        let acc = dot(w, x).wrapping_add(le_u32(b) as i32);
-        let r = Requant {
-            mult: le_u32(m),
-            shift,
-        };
-        let v = r.apply(i64::from(acc));
+    for (yo, (w, b, r)) in y.iter_mut().zip(rows(l, I)) {
+        let v = r.apply(i64::from(dot(w, x).wrapping_add(b)));
         *yo = A::sat(if relu { v.max(0) } else { v });
     }
     y
@@ -177,42 +201,35 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
     h: &[A; O],
 ) -> [A; O] {
     let mut y = [A::default(); O];
-    let rows = l
-        .weight
-        .chunks_exact(I)
-        .zip(l.bias.chunks_exact(4))
-        .zip(l.mult.chunks_exact(4))
-        .zip(l.residual.chunks_exact(4))
-        .zip(l.shift);
-    for ((yo, hv), ((((w, b), m), res), &shift)) in y.iter_mut().zip(h).zip(rows) {
-        let acc = dot(w, u).wrapping_add(le_u32(b) as i32);
-        let r = Requant2 {
-            mult_a: le_u32(m),
+    for ((yo, hv), ((w, b, r), res)) in y
+        .iter_mut()
+        .zip(h)
+        .zip(rows(l, I).zip(l.residual.chunks_exact(4)))
+    {
+        let r2 = Requant2 {
+            mult_a: r.mult,
             mult_b: le_u32(res),
-            shift,
+            shift: r.shift,
         };
-        *yo = A::sat(r.apply(i64::from(acc), i64::from(hv.get())));
+        let acc = dot(w, u).wrapping_add(b);
+        *yo = A::sat(r2.apply(i64::from(acc), i64::from(hv.get())));
     }
     y
+}
+
+/// A row's output in Q.12 log2 units (logits and scores).
+#[inline(always)]
+fn log2_row<A: Activation>(w: &[u8], b: i32, r: &Requant, x: &[A]) -> i64 {
+    r.apply(i64::from(dot(w, x).wrapping_add(b)))
+        .clamp(-SCORE_LIMIT, SCORE_LIMIT)
 }
 
 /// The logits in Q.12 log2 units.
 #[inline]
 fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i32; BINS] {
     let mut y = [0i32; BINS];
-    let rows = l
-        .weight
-        .chunks_exact(I)
-        .zip(l.bias.chunks_exact(4))
-        .zip(l.mult.chunks_exact(4))
-        .zip(l.shift);
-    for (yo, (((w, b), m), &shift)) in y.iter_mut().zip(rows) {
-        let acc = dot(w, x).wrapping_add(le_u32(b) as i32);
-        let r = Requant {
-            mult: le_u32(m),
-            shift,
-        };
-        *yo = r.apply(i64::from(acc)).clamp(-SCORE_LIMIT, SCORE_LIMIT) as i32;
+    for (yo, (w, b, r)) in y.iter_mut().zip(rows(l, I)) {
+        *yo = log2_row(w, b, &r, x) as i32;
     }
     y
 }
@@ -231,7 +248,7 @@ pub fn softmax_q16(logits: &[i32; BINS]) -> [u32; BINS] {
     let r = recip(PROB_FRAC + MASS_FRAC + 15, total);
     let mut p = [0u32; BINS];
     for (pk, wk) in p.iter_mut().zip(&w) {
-        *pk = round_shift(i64::from(*wk) * r, 30) as u32;
+        *pk = round_shift_nz(i64::from(*wk) * r, 30) as u32;
     }
     p
 }
@@ -418,7 +435,11 @@ impl<
         linear::<A, INPUTS, D>(self.lin(EMBED), &self.input(scn, task), false)
     }
 
-    /// `MAB_b(x, summary)` of block `layer` for one task.
+    /// `MAB_b(x, summary)` of block `layer` for one task: per head, scores `q_h · K_m,h`
+    /// (Q.12 log2), weights `w_m = 2^(s_m − max)` (Q0.15), probabilities
+    /// `p_m = round(w_m · floor(2^46 / Σw) · 2^−31)` (Q0.15, one reciprocal per head), the
+    /// attention sum `Σ_m p_m V_m,h` in i32 (`≤ (2^15 + M) · A_max < 2^31`), then
+    /// `h = requant(q, attention)`, `FF(h)`.
     fn mab_task(
         &self,
         layer: usize,
@@ -443,14 +464,17 @@ impl<
                 *wm = i64::from(exp2_neg(mx - sm));
                 total += *wm;
             }
-            // 2^40 / S with S in [2^15, M · 2^15]: the average gets ATT_FRAC = 8 extra bits
-            let r = recip(PROB_FRAC + 17 + ATT_FRAC, total);
-            for (i, (hv, qv)) in hh.iter_mut().zip(qh).enumerate() {
-                let acc = w.iter().zip(values).fold(0i64, |a, (wm, v)| {
-                    a + wm * i64::from(v.get(lo + i).map_or(0, |x| x.get()))
-                });
-                let att = round_shift(acc.wrapping_mul(r), PROB_FRAC + 17);
-                *hv = A::sat(blk.attn_b.apply(i64::from(qv.get()), att));
+            let r = recip(PROB_FRAC + 31, total);
+            let mut att = [0i32; D];
+            for (wm, v) in w.iter().zip(values) {
+                // p_m in Q0.15 (≤ 2^15)
+                let p = round_shift_nz(wm * r, 31) as i32;
+                for (a, vv) in att.iter_mut().zip(v.get(lo..lo + dh).unwrap_or_default()) {
+                    *a = a.wrapping_add(p.wrapping_mul(vv.get()));
+                }
+            }
+            for ((hv, qv), a) in hh.iter_mut().zip(qh).zip(&att) {
+                *hv = A::sat(blk.attn_b.apply(i64::from(qv.get()), i64::from(*a)));
             }
         }
         let u: [A; F] = linear(self.lin(block_linear(layer, op::B_FF1)), &h, true);
@@ -481,6 +505,13 @@ impl<
     /// The set-level pass (module header): streams the tasks through each block's
     /// inducing-point attention and stores the summaries' keys and values in `state`.
     /// O(T · (D² + M·D + D·F)) time, O(M·D) memory whatever T is.
+    ///
+    /// Per task and (inducing point m, head h), with the score `s` of the `a.score` row
+    /// (m, h) and the task's value vector `v`: if `s` exceeds the running max, the running
+    /// denominator and value sums are rescaled by `c = 2^(old − s)` (Q0.15, each product
+    /// rounded once) and the task enters with weight 1 (2^15); otherwise it enters with
+    /// weight `2^(s − max)`. At the end `att = round(acc · 2^8 / den)` (exact division,
+    /// half up) and `a.h = requant(q_I, att)`.
     pub fn prepare(&self, scn: &Scenario<'_>, state: &mut QState<A, D, M>) {
         let dh = D / H;
         for layer in 0..LAYERS {
@@ -491,8 +522,8 @@ impl<
                     *v = A::read_le(b);
                 }
             }
-            let (key_l, value_l) = (
-                self.lin(block_linear(layer, op::A_KEY)),
+            let (score_l, value_l) = (
+                self.lin(block_linear(layer, op::A_SCORE)),
                 self.lin(block_linear(layer, op::A_VALUE)),
             );
             // running max (Q.12), denominator (Q0.15 sum) and weighted value sums per
@@ -502,23 +533,24 @@ impl<
             let mut acc = [[0i64; D]; M];
             for task in scn.tasks() {
                 let x = self.through(state, layer, scn, task);
-                let k: [A; D] = linear(key_l, &x, false);
                 let v: [A; D] = linear(value_l, &x, false);
-                for (((q, mxm), denm), accm) in qi.iter().zip(&mut mx).zip(&mut den).zip(&mut acc) {
-                    let heads = q
-                        .chunks_exact(dh)
-                        .zip(k.chunks_exact(dh))
+                let mut scores = rows(score_l, D);
+                for ((mxm, denm), accm) in mx.iter_mut().zip(&mut den).zip(&mut acc) {
+                    let heads = accm
+                        .chunks_exact_mut(dh)
                         .zip(v.chunks_exact(dh))
-                        .zip(accm.chunks_exact_mut(dh))
                         .zip(mxm.iter_mut().zip(denm.iter_mut()));
-                    for ((((qh, kh), vh), ah), (m, dn)) in heads {
-                        let s = score(&blk.score_a, qh, kh);
+                    for ((ah, vh), (m, dn)) in heads {
+                        let Some((w, b, r)) = scores.next() else {
+                            continue;
+                        };
+                        let s = log2_row(w, b, &r, &x);
                         if s > *m {
                             // new max: rescale what was summed by 2^(old − new), then add 1
                             let c = i64::from(exp2_neg(s - *m));
-                            *dn = round_shift(*dn * c, PROB_FRAC) + (1 << PROB_FRAC);
+                            *dn = round_shift_nz(*dn * c, PROB_FRAC) + (1 << PROB_FRAC);
                             for (a, vv) in ah.iter_mut().zip(vh) {
-                                *a = round_shift(a.wrapping_mul(c), PROB_FRAC)
+                                *a = round_shift_nz(a.wrapping_mul(c), PROB_FRAC)
                                     + (i64::from(vv.get()) << PROB_FRAC);
                             }
                             *m = s;
