@@ -17,6 +17,7 @@ pub mod gradcheck;
 pub mod loss;
 pub mod methods;
 pub mod metrics;
+pub mod mfe;
 #[cfg(feature = "milp")]
 pub mod milp;
 pub mod nn;

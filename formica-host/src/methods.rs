@@ -8,6 +8,7 @@
 //! | `formica-paper` | the same with a second model, `--paper-model PATH` (the demo's paper preset beside the best one) | no |
 //! | `milp`    | exact multiple-knapsack MILP with HiGHS ([`crate::milp`])          | central|
 //! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
+//! | `mfe`     | mean-field equilibrium: each robot computes it from the task list and plays its own mixed best response ([`crate::mfe`]) | no |
 //!
 //! `formica` loads its checkpoint through `crate::formica::load_policy`; without `--model` it
 //! is [`MethodError::ModelRequired`], a file that does not load is [`MethodError::Model`].
@@ -25,6 +26,7 @@ pub const METHODS: &[&str] = &[
     "greedy",
     "milp",
     "auction",
+    "mfe",
 ];
 
 /// Settings of the MILP baseline (see [`crate::milp`]).
@@ -120,6 +122,7 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         ))),
         "greedy" => Ok(Box::new(CorePolicy::new("greedy", Greedy))),
         "auction" => Ok(Box::new(AuctionPolicy)),
+        "mfe" => Ok(Box::new(crate::mfe::MfePolicy::default())),
         "milp" => milp(opts),
         "formica" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
