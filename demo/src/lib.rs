@@ -236,6 +236,8 @@ pub struct DemoOutcome {
     pub large: Option<EvalReport>,
     /// The export report.
     pub export: ExportReport,
+    /// Preset of the exported (and simulated) model.
+    pub exported: String,
     /// Simulation reports (small, then large), as run.
     pub sims: Vec<SimReport>,
     /// Everything that was left out, in words.
@@ -705,24 +707,41 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
         allocation_maps(c, headline, headline_label, &opts)
     })?;
 
-    // 5. export
-    let exported = best.as_ref().unwrap_or(&paper);
+    // 5. export: the headline model; if the blob cannot hold its deployment rule (an
+    // `ExportError::Config`), the paper model, with the reason under "Left out"
+    let candidates: Vec<&Trained> = best.iter().chain(std::iter::once(&paper)).collect();
     let weights = ctx.path("weights.fmw");
-    let export = ctx.stage("export", |c| {
+    let (exported, export) = ctx.stage("export", |c| {
         let mut ec = ExportConfig::for_bits(cfg.act_bits);
         ec.calib = CalibConfig {
             scenarios: cfg.calib_scenarios,
             ..CalibConfig::default()
         };
-        let r = export_file(&exported.path, &weights, &ec)?;
+        let mut done = None;
+        for (k, m) in candidates.iter().enumerate() {
+            match export_file(&m.path, &weights, &ec) {
+                Ok(r) => {
+                    done = Some((*m, r));
+                    break;
+                }
+                Err(ExportError::Config(why)) if k + 1 < candidates.len() => c.omit(format!(
+                    "the `{}` model in the blob: {why}; weights.fmw and the firmware-sim \
+                     table are the `paper` model's",
+                    m.preset
+                )),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let (m, r) = done.ok_or_else(|| DemoError::Config("no model to export".into()))?;
         c.say(&format!(
             "   export {}: {} bytes, CRC-32 {:#010x}",
-            exported.preset, r.bytes, r.crc
+            m.preset, r.bytes, r.crc
         ));
         let path = c.path("export.json");
         write(&path, &serde_json::to_string_pretty(&r).unwrap_or_default())?;
-        Ok(r)
+        Ok((m, r))
     })?;
+    let exported_preset = exported.preset.clone();
 
     // 6. firmware-sim
     let blob = std::fs::read(&weights).map_err(io(&weights))?;
@@ -762,6 +781,7 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
         small,
         large,
         export,
+        exported: exported_preset,
         sims,
         omitted: ctx.omitted,
         files: ctx.files,
@@ -835,7 +855,7 @@ fn commands(cfg: &DemoConfig, o: &DemoOutcome) -> String {
             r.config.methods.join(",")
         );
     }
-    let exported = if best { "best" } else { "paper" };
+    let exported = &o.exported;
     let _ = writeln!(
         s,
         "formica-host export --model {out}/model-{exported}.ckpt --out {out}/weights.fmw --calib-scenarios {} --act-bits {}",
@@ -958,9 +978,9 @@ fn summary(
         let e = &o.export;
         let _ = writeln!(
             s,
-            "[weights.fmw](weights.fmw): {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios ([export.json](export.json)). \
+            "[weights.fmw](weights.fmw) (the `{}` model): {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios ([export.json](export.json)). \
              Every robot is an independent core with its own copy of the blob; scenarios are `Domain::Eval`, unseen in training and calibration.\n",
-            e.bytes, e.act_bits, e.crc, e.ranges.scenarios
+            o.exported, e.bytes, e.act_bits, e.crc, e.ranges.scenarios
         );
         let _ = writeln!(
             s,

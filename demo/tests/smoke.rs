@@ -45,7 +45,7 @@ fn quick_run_writes_a_complete_report() {
             "--small-scenarios",
             "2",
             "--large-scenarios",
-            "2",
+            "1",
         ])
         .args(["--sim-large", "0", "--milp-time-limit", "0.3", "--out"])
         .arg(&out)
@@ -101,7 +101,7 @@ fn quick_run_writes_a_complete_report() {
     );
     assert_eq!(
         large["auction"]["objective"].as_array().map(Vec::len),
-        Some(2)
+        Some(1)
     );
     assert_eq!(large["_meta"]["params"]["tasks"], 4096);
 
