@@ -3,7 +3,8 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic  b"FORMICKP"
-//! 8       2     format version, u16 little-endian (currently 1)
+//! 8       2     format version, u16 little-endian (currently 2; version 1 had no Phase 1
+//!               target and no marginal deployment rule, and is refused)
 //! 10      4     payload length L, u32 little-endian
 //! 14      L     payload: postcard encoding of [`Checkpoint`] (shape, training config with
 //!               every hyper-parameter and the deployment rule, training seed, the flat f32
@@ -24,8 +25,8 @@ use std::path::Path;
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"FORMICKP";
-/// Current format version.
-pub const VERSION: u16 = 1;
+/// Current format version (2: [`crate::train::Phase1Target`] and the marginal rule).
+pub const VERSION: u16 = 2;
 const HEADER: usize = 8 + 2 + 4;
 
 /// A trained float model with everything needed to reproduce and deploy it.

@@ -1,19 +1,25 @@
 //! The learned method `formica` as a [`Policy`]: a checkpoint's float weights in the core's
 //! own streaming model (`formica_core::model::PaperModel`), turned into competing-bid
-//! estimates by `DensityCompetition` and the checkpoint's [`DeployRule`], decided per robot
-//! by the core's `decide` (SPEC.md §3–4). Nothing is exchanged between robots.
+//! estimates by the checkpoint's [`DeployRule`] — `DensityCompetition` with a quantile rule
+//! (paper), or `formica_core::marginal::MarginalValue` (`--preset best`: the density read as
+//! the accepted-bid distribution F_j, ĥ = b − ∫_0^b F^(N−1)) — and decided per robot by the
+//! core's `decide` (SPEC.md §3–4). Nothing is exchanged between robots.
 //!
 //! `DensityCompetition` recomputes a density for every (robot, task) pair. Its ĥ_j does not
 //! depend on the robot, so [`PerTask`] evaluates it once per task in `prepare` and hands
 //! the same values to every robot: identical decisions, T instead of N·T density passes
-//! (at 256 × 4096: 4096 instead of a million).
+//! (at 256 × 4096: 4096 instead of a million). The marginal rule's ĥ depends on the robot's
+//! bid, so there [`PerTaskDensity`] caches the T densities instead (every robot would compute
+//! the same ones) and the rule runs per robot on them.
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::policy::{Allocation, CorePolicy, Policy, PolicyError};
 use crate::scenario::{generate, Domain, ScenarioData, ScenarioParams};
+use formica_core::grid::{Density, BINS};
+use formica_core::marginal::{MarginalValue, Noise};
 use formica_core::model::{PaperModel, PaperWeights, PAPER_SHAPE};
 use formica_core::quantile::QuantileRule;
-use formica_core::{CompetitionModel, DensityCompetition, Robot, Scenario};
+use formica_core::{CompetitionModel, DensityCompetition, DensitySource, Robot, Scenario};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
@@ -24,6 +30,133 @@ use std::sync::Arc;
 pub enum DeployRule {
     /// `ĥ'_j = max(0, Q_j(level) − shift)` with the hard quantile (the paper's rule).
     Quantile(QuantileRule),
+    /// The density is the accepted-bid distribution F_j: knapsack value
+    /// `v = ∫_0^{b'} F_j^(N−1)` (`formica_core::marginal::MarginalValue`), times the robot's own
+    /// noise `e^{σ(z − 3)}` (`formica_core::marginal::Noise`; σ = 0: deterministic).
+    Marginal {
+        /// Log-scale σ ≥ 0 of the robot's own perturbation.
+        sigma: f32,
+        /// Seed of the perturbation (mixed with the robot's own position).
+        seed: u64,
+    },
+    /// The marginal value with the robot's own logistic perturbation of the ratio
+    /// (`r̃ = v/b + ε/β`, ε standard logistic; [`RandomisedMarginal`]): the hard, sampled
+    /// version of the swarm loss's soft policy `σ(β(v/b − λ))`.
+    RandomisedMarginal {
+        /// Steepness β (the inverse scale of the noise), > 0.
+        beta: f32,
+        /// Seed of the perturbation (mixed with the robot's own position).
+        seed: u64,
+    },
+}
+
+impl DeployRule {
+    /// The quantile rule, if this is one (what the int8 export and the firmware run).
+    pub fn quantile(&self) -> Option<QuantileRule> {
+        match self {
+            DeployRule::Quantile(r) => Some(*r),
+            DeployRule::Marginal { .. } | DeployRule::RandomisedMarginal { .. } => None,
+        }
+    }
+}
+
+/// The marginal-value rule with the robot's own randomness on the ratio (the `best` preset's
+/// deployment when its β is set; docs/training.md): for task j at bid b (b' = b·ℓ/R̄),
+///
+/// `v = marginal_value(F̂_j, b', N)`, `r̃ = v/b' + ε_kj/β`, `ĥ_kj = b·(1 − min(1, r̃))`
+/// (ĥ = b, i.e. no value, for r̃ ≤ 0),
+///
+/// so the core's greedy knapsack takes tasks in decreasing r̃. `ε_kj` is standard logistic,
+/// drawn from a counter-based generator keyed by the seed, the bits of the robot's own
+/// position (`formica_core::marginal::robot_seed`) and the task index: local, reproducible,
+/// independent across robots. A robot then takes j roughly when `v/b' + ε/β` clears its
+/// capacity threshold λ, with probability `σ(β(v/b' − λ))`: the soft policy the swarm loss
+/// optimises, sampled. Host-side (not in the no_std core).
+#[derive(Debug, Clone)]
+pub struct RandomisedMarginal<S> {
+    /// The accepted-bid densities F̂_j.
+    pub source: S,
+    /// Steepness β > 0.
+    pub beta: f32,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// SplitMix64 finaliser.
+fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A standard logistic draw for stream `key`, counter `j` (uniform with 53 bits, in (0, 1)).
+pub fn logistic_draw(key: u64, j: u64) -> f64 {
+    let bits = mix64(key ^ mix64(j)) >> 11;
+    let u = (bits as f64 + 0.5) / (1u64 << 53) as f64;
+    (u / (1.0 - u)).ln()
+}
+
+impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
+    fn prepare(&mut self, scn: &Scenario<'_>) -> formica_core::Result<()> {
+        if !(self.beta.is_finite() && self.beta > 0.0) {
+            return Err(formica_core::Error::InvalidParameter);
+        }
+        self.source.prepare(scn)
+    }
+
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        let mut d: Density = [0.0; BINS];
+        self.source.density(scn, j, &mut d);
+        let x = bid * scn.to_normalised();
+        if x.is_nan() || x <= 0.0 {
+            return bid;
+        }
+        let v = formica_core::marginal::marginal_value(&d, x, scn.world().robots);
+        let key = formica_core::marginal::robot_seed(self.seed, robot);
+        let r = f64::from(v / x) + logistic_draw(key, j as u64) / f64::from(self.beta);
+        if r.is_nan() || r <= 0.0 {
+            return bid;
+        }
+        (f64::from(bid) * (1.0 - r.min(1.0))) as f32
+    }
+}
+
+/// A density source evaluated once per task in `prepare`, then served from memory (for rules
+/// that query every (robot, task) pair; same densities, T instead of N·T passes).
+#[derive(Debug, Clone)]
+pub struct PerTaskDensity<S> {
+    inner: S,
+    d: Vec<Density>,
+}
+
+impl<S> PerTaskDensity<S> {
+    /// Wraps `inner`.
+    pub fn new(inner: S) -> Self {
+        Self {
+            inner,
+            d: Vec::new(),
+        }
+    }
+}
+
+impl<S: DensitySource> DensitySource for PerTaskDensity<S> {
+    fn prepare(&mut self, scn: &Scenario<'_>) -> formica_core::Result<()> {
+        self.inner.prepare(scn)?;
+        self.d = (0..scn.len())
+            .map(|j| {
+                let mut o: Density = [0.0; BINS];
+                self.inner.density(scn, j, &mut o);
+                o
+            })
+            .collect();
+        Ok(())
+    }
+
+    /// The cached density; an empty one (no competitor) beyond the task list.
+    fn density(&self, _scn: &Scenario<'_>, j: usize, out: &mut Density) {
+        *out = self.d.get(j).copied().unwrap_or([0.0; BINS]);
+    }
 }
 
 /// The core's paper-shape float model over shared host-owned weights.
@@ -108,6 +241,21 @@ pub fn policy_from_checkpoint(ckpt: &Checkpoint) -> Result<Box<dyn Policy>, Chec
                 source: model,
                 rule,
             }),
+        ))),
+        DeployRule::Marginal { sigma, seed } => Ok(Box::new(CorePolicy::new(
+            "formica",
+            MarginalValue {
+                source: PerTaskDensity::new(model),
+                noise: Noise { sigma, seed },
+            },
+        ))),
+        DeployRule::RandomisedMarginal { beta, seed } => Ok(Box::new(CorePolicy::new(
+            "formica",
+            RandomisedMarginal {
+                source: PerTaskDensity::new(model),
+                beta,
+                seed,
+            },
         ))),
     }
 }
@@ -230,6 +378,51 @@ mod tests {
             let (b, _) = cached.allocate(&s).unwrap();
             assert_eq!(a, b);
         }
+    }
+
+    #[test]
+    fn cached_densities_and_randomised_rule() {
+        let c = ckpt();
+        let model = model_from_checkpoint(&c).unwrap();
+        let direct = CorePolicy::new("direct", MarginalValue::new(model.clone()));
+        let cached = CorePolicy::new("cached", MarginalValue::new(PerTaskDensity::new(model)));
+        let p = ScenarioParams::preset(Preset::Small);
+        let s = generate(&p, Domain::Eval, 5, 0);
+        assert_eq!(
+            direct.allocate(&s).unwrap().0,
+            cached.allocate(&s).unwrap().0
+        );
+        // the randomised rule: reproducible, differs by seed, refuses β ≤ 0
+        let mut r = c.clone();
+        r.config.deploy = DeployRule::RandomisedMarginal {
+            beta: 30.0,
+            seed: 1,
+        };
+        let a = policy_from_checkpoint(&r).unwrap().allocate(&s).unwrap().0;
+        assert_eq!(
+            a,
+            policy_from_checkpoint(&r).unwrap().allocate(&s).unwrap().0
+        );
+        r.config.deploy = DeployRule::RandomisedMarginal {
+            beta: 30.0,
+            seed: 2,
+        };
+        assert_ne!(
+            a,
+            policy_from_checkpoint(&r).unwrap().allocate(&s).unwrap().0
+        );
+        r.config.deploy = DeployRule::RandomisedMarginal { beta: 0.0, seed: 2 };
+        assert!(policy_from_checkpoint(&r).unwrap().allocate(&s).is_err());
+        // standard logistic draws: mean 0, variance π²/3
+        let (mut m, mut v) = (0.0, 0.0);
+        for j in 0..40_000u64 {
+            let z = logistic_draw(7, j);
+            m += z;
+            v += z * z;
+        }
+        let (m, v) = (m / 40_000.0, v / 40_000.0);
+        let var = std::f64::consts::PI.powi(2) / 3.0;
+        assert!(m.abs() < 0.05 && (v - var).abs() < 0.1 * var, "{m} {v}");
     }
 
     #[test]

@@ -337,6 +337,9 @@ pub struct SwarmScratch {
     gpi: Vec<f64>,
     gv: Vec<f64>,
     prefix: Vec<f64>,
+    /// Sampled loss: noise draws and choices per (sample, robot, task).
+    eps: Vec<f64>,
+    taken: Vec<bool>,
 }
 
 /// λ of one robot for ratios `r` and bids `b` (eligible tasks only, `ok`), and capacity c:
@@ -407,8 +410,112 @@ pub fn swarm_loss(
 ) -> SwarmValue {
     let (nr, t) = (input.robots, input.tasks);
     let beta = f64::from(cfg.beta);
-    let n = (nr.max(1) - 1).min(i32::MAX as usize) as i32;
     let sc = scratch;
+    values(input, logits, sc);
+    // soft policy
+    let mut lam = Vec::with_capacity(nr);
+    let mut ok = vec![false; t];
+    let mut usage = 0.0;
+    for i in 0..nr {
+        let row = i * t..(i + 1) * t;
+        let c = input.capacity[i];
+        for (o, &b) in ok.iter_mut().zip(&input.bids[row.clone()]) {
+            *o = b > 0.0 && b <= c;
+        }
+        let l = match lambdas {
+            Lambdas::Solve => {
+                solve_lambda(&sc.r[row.clone()], &input.bids[row.clone()], &ok, c, beta)
+            }
+            Lambdas::Given(g) => g.get(i).copied().unwrap_or(f64::NEG_INFINITY),
+        };
+        let mut used = 0.0;
+        for (((pi, &r), &b), &eligible) in sc.pi[row.clone()]
+            .iter_mut()
+            .zip(&sc.r[row.clone()])
+            .zip(&input.bids[row])
+            .zip(&ok)
+        {
+            *pi = if eligible {
+                sigmoid(beta * (r - l))
+            } else {
+                0.0
+            };
+            used += b * *pi;
+        }
+        usage += if c > 0.0 { used / c } else { 0.0 };
+        lam.push(l);
+    }
+    // expected objective, task by task, and ∂E/∂π
+    let cap_total: f64 = input.capacity.iter().sum::<f64>().max(f64::MIN_POSITIVE);
+    let total = expected_objective(input, &sc.pi, &mut sc.prefix, &mut sc.gpi);
+    sc.gpi.iter_mut().for_each(|g| *g /= -cap_total);
+    let value = SwarmValue {
+        loss: -total / cap_total,
+        lambdas: lam,
+        usage: usage / nr.max(1) as f64,
+    };
+    let Some(dl) = dlogits else {
+        return value;
+    };
+    // ∂L/∂r, then ∂L/∂v = ∂L/∂r / x
+    for i in 0..nr {
+        let row = i * t..(i + 1) * t;
+        let (mut gp, mut bp) = (0.0, 0.0);
+        if cfg.lambda_grad == LambdaGrad::Implicit && value.lambdas[i].is_finite() {
+            for j in row.clone() {
+                let d = beta * sc.pi[j] * (1.0 - sc.pi[j]);
+                gp += sc.gpi[j] * d;
+                bp += input.bids[j] * d;
+            }
+        }
+        let shift = if bp > 0.0 { gp / bp } else { 0.0 };
+        for j in row {
+            let d = beta * sc.pi[j] * (1.0 - sc.pi[j]);
+            let gr = d * (sc.gpi[j] - input.bids[j] * shift);
+            let x = input.normalised[j];
+            sc.gv[j] = if x > 0.0 { gr / x } else { 0.0 };
+        }
+    }
+    backward_values(input, sc, dl);
+    value
+}
+
+/// `E = Σ_j E_j` for take probabilities `pi` (`N × T`), and `∂E/∂π` into `grad` (module
+/// header); `prefix` is scratch.
+fn expected_objective(
+    input: &SwarmInput,
+    pi: &[f64],
+    prefix: &mut Vec<f64>,
+    grad: &mut [f64],
+) -> f64 {
+    let (nr, t) = (input.robots, input.tasks);
+    let mut total = 0.0;
+    prefix.resize(nr, 0.0);
+    for j in 0..t {
+        let ord = &input.order[j * nr..(j + 1) * nr];
+        let mut p_none = 1.0;
+        for (slot, &i) in prefix.iter_mut().zip(ord) {
+            let idx = i as usize * t + j;
+            *slot = p_none;
+            total += input.bids[idx] * pi[idx] * p_none;
+            p_none *= 1.0 - pi[idx];
+        }
+        let mut s = 0.0;
+        for (&pp, &i) in prefix.iter().zip(ord).rev() {
+            let idx = i as usize * t + j;
+            let b = input.bids[idx];
+            grad[idx] = pp * (b - s);
+            s = b * pi[idx] + (1.0 - pi[idx]) * s;
+        }
+    }
+    total
+}
+
+/// Softmax, the per-task tables and, per (robot, task), v, its partial-segment derivatives
+/// and r = v/x into the scratch (every per-pair buffer sized N·T and zeroed).
+fn values(input: &SwarmInput, logits: &[f64], sc: &mut SwarmScratch) {
+    let (nr, t) = (input.robots, input.tasks);
+    let n = (nr.max(1) - 1).min(i32::MAX as usize) as i32;
     sc.probs.resize(t * BINS, 0.0);
     crate::nn::softmax_rows(&logits[..t * BINS], BINS, &mut sc.probs);
     sc.tables.resize(t, Table::default());
@@ -451,87 +558,11 @@ pub fn swarm_loss(
             sc.r[idx] = v / x;
         }
     }
-    // soft policy
-    let mut lam = Vec::with_capacity(nr);
-    let mut ok = vec![false; t];
-    let mut usage = 0.0;
-    for i in 0..nr {
-        let row = i * t..(i + 1) * t;
-        let c = input.capacity[i];
-        for (o, &b) in ok.iter_mut().zip(&input.bids[row.clone()]) {
-            *o = b > 0.0 && b <= c;
-        }
-        let l = match lambdas {
-            Lambdas::Solve => {
-                solve_lambda(&sc.r[row.clone()], &input.bids[row.clone()], &ok, c, beta)
-            }
-            Lambdas::Given(g) => g.get(i).copied().unwrap_or(f64::NEG_INFINITY),
-        };
-        let mut used = 0.0;
-        for (((pi, &r), &b), &eligible) in sc.pi[row.clone()]
-            .iter_mut()
-            .zip(&sc.r[row.clone()])
-            .zip(&input.bids[row])
-            .zip(&ok)
-        {
-            *pi = if eligible {
-                sigmoid(beta * (r - l))
-            } else {
-                0.0
-            };
-            used += b * *pi;
-        }
-        usage += if c > 0.0 { used / c } else { 0.0 };
-        lam.push(l);
-    }
-    // expected objective, task by task, and ∂E/∂π
-    let cap_total: f64 = input.capacity.iter().sum::<f64>().max(f64::MIN_POSITIVE);
-    let mut total = 0.0;
-    sc.prefix.resize(nr, 0.0);
-    for j in 0..t {
-        let ord = &input.order[j * nr..(j + 1) * nr];
-        let mut p_none = 1.0;
-        for (slot, &i) in sc.prefix.iter_mut().zip(ord) {
-            let idx = i as usize * t + j;
-            *slot = p_none;
-            total += input.bids[idx] * sc.pi[idx] * p_none;
-            p_none *= 1.0 - sc.pi[idx];
-        }
-        let mut s = 0.0;
-        for (&pp, &i) in sc.prefix.iter().zip(ord).rev() {
-            let idx = i as usize * t + j;
-            let b = input.bids[idx];
-            sc.gpi[idx] = -pp * (b - s) / cap_total;
-            s = b * sc.pi[idx] + (1.0 - sc.pi[idx]) * s;
-        }
-    }
-    let value = SwarmValue {
-        loss: -total / cap_total,
-        lambdas: lam,
-        usage: usage / nr.max(1) as f64,
-    };
-    let Some(dl) = dlogits else {
-        return value;
-    };
-    // ∂L/∂r, then ∂L/∂v = ∂L/∂r / x
-    for i in 0..nr {
-        let row = i * t..(i + 1) * t;
-        let (mut gp, mut bp) = (0.0, 0.0);
-        if cfg.lambda_grad == LambdaGrad::Implicit && value.lambdas[i].is_finite() {
-            for j in row.clone() {
-                let d = beta * sc.pi[j] * (1.0 - sc.pi[j]);
-                gp += sc.gpi[j] * d;
-                bp += input.bids[j] * d;
-            }
-        }
-        let shift = if bp > 0.0 { gp / bp } else { 0.0 };
-        for j in row {
-            let d = beta * sc.pi[j] * (1.0 - sc.pi[j]);
-            let gr = d * (sc.gpi[j] - input.bids[j] * shift);
-            let x = input.normalised[j];
-            sc.gv[j] = if x > 0.0 { gr / x } else { 0.0 };
-        }
-    }
+}
+
+/// From `sc.gv = ∂L/∂v` (`N × T`) through the tables and the softmax into `dl = ∂L/∂logits`.
+fn backward_values(input: &SwarmInput, sc: &mut SwarmScratch, dl: &mut [f64]) {
+    let (nr, t) = (input.robots, input.tasks);
     // ∂L/∂p per task through the tables, then the softmax Jacobian
     let mut gk = [0.0f64; BINS + 1]; // Σ g over robots in segment K
     let mut hk = [0.0f64; BINS + 1]; // Σ g (cpre[K] + ∂v/∂a_K)
@@ -568,7 +599,228 @@ pub fn swarm_loss(
             *o = pv * (g - dot);
         }
     }
-    value
+}
+
+/// Settings of the sampled loss ([`sampled_loss`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SampledConfig {
+    /// β of the deployed rule `r̃ = v/b' + ε/β` (ε standard logistic).
+    pub beta: f32,
+    /// Noise samples per step.
+    pub samples: u32,
+}
+
+impl SampledConfig {
+    /// Checks β > 0 and at least two samples (the baseline leaves one out).
+    pub fn is_valid(&self) -> bool {
+        self.beta.is_finite() && self.beta > 0.0 && self.samples >= 2
+    }
+}
+
+/// A standard logistic draw from a uniform of 53 bits.
+fn logistic(rng: &mut dyn RngCore) -> f64 {
+    let u = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    (u / (1.0 - u)).ln()
+}
+
+/// The objective of the DEPLOYED randomised marginal-value rule
+/// (`crate::formica::RandomisedMarginal`) and an unbiased estimate of its gradient, from
+/// `samples` draws of every robot's own noise.
+///
+/// Per sample every robot fills its knapsack greedily (the core's order: key
+/// `min(1, r + ε/β)` descending, then value `b·key`, then index; only tasks with key > 0 and
+/// b ≤ C), and the sample's objective `O = Σ_j max_i b_ij x_ij / Σ C` is recorded. The
+/// returned loss is `−mean O`. The gradient is the score-function (perturbed optimiser)
+/// identity for `r̃ = r + ε/β`: `∂E[O]/∂r_ij = β E[O · tanh(ε_ij/2)]` (`tanh(ε/2) = −(ln p)'`
+/// of the logistic density), with O replaced by its part that depends on robot i,
+/// `U_i = Σ_j x_ij Δ_ij` with `Δ_ij = ∂E_j/∂π_ij` at the sampled take frequencies of the
+/// others (robots are independent, so `E[O | x_i] = U_i + const`), and a leave-one-out
+/// baseline: unbiased up to the estimate of the others' frequencies, and with the variance of
+/// robot i's own choices only. Then `∂r/∂v = 1/x` and the tables' backward as in
+/// [`swarm_loss`]. Not a deterministic function of the logits, so it has no finite-difference
+/// check; `tests` checks the estimator against an exact expectation instead.
+pub fn sampled_loss(
+    cfg: &SampledConfig,
+    input: &SwarmInput,
+    logits: &[f64],
+    rng: &mut dyn RngCore,
+    scratch: &mut SwarmScratch,
+    dlogits: Option<&mut [f64]>,
+) -> f64 {
+    let (nr, t) = (input.robots, input.tasks);
+    let m = nr * t;
+    let beta = f64::from(cfg.beta);
+    let ns = cfg.samples.max(2) as usize;
+    let sc = scratch;
+    values(input, logits, sc);
+    let cap_total: f64 = input.capacity.iter().sum::<f64>().max(f64::MIN_POSITIVE);
+    sc.eps.clear();
+    sc.eps.resize(ns * m, 0.0);
+    sc.taken.clear();
+    sc.taken.resize(ns * m, false);
+    let mut cand: Vec<(f64, f64, usize)> = Vec::with_capacity(t);
+    let mut best = vec![0.0f64; t];
+    let mut total = 0.0;
+    for smp in 0..ns {
+        let (eps, taken) = (
+            &mut sc.eps[smp * m..(smp + 1) * m],
+            &mut sc.taken[smp * m..(smp + 1) * m],
+        );
+        best.fill(0.0);
+        for i in 0..nr {
+            let c = input.capacity[i];
+            cand.clear();
+            for j in 0..t {
+                let idx = i * t + j;
+                let b = input.bids[idx];
+                if !(b > 0.0 && b <= c) {
+                    continue;
+                }
+                let e = logistic(rng);
+                eps[idx] = e;
+                let key = (sc.r[idx] + e / beta).min(1.0);
+                if key > 0.0 {
+                    cand.push((key, b * key, j));
+                }
+            }
+            cand.sort_by(|a, b| {
+                b.0.total_cmp(&a.0)
+                    .then(b.1.total_cmp(&a.1))
+                    .then(a.2.cmp(&b.2))
+            });
+            let mut used = 0.0;
+            for &(_, _, j) in &cand {
+                let b = input.bids[i * t + j];
+                if used + b <= c {
+                    used += b;
+                    taken[i * t + j] = true;
+                    best[j] = best[j].max(b);
+                }
+            }
+        }
+        total += best.iter().sum::<f64>();
+    }
+    let loss = -total / (ns as f64 * cap_total);
+    let Some(dl) = dlogits else {
+        return loss;
+    };
+    // take frequencies q and the marginal gains Δ = ∂E/∂π at q
+    for (k, q) in sc.pi.iter_mut().enumerate() {
+        *q = (0..ns).filter(|&smp| sc.taken[smp * m + k]).count() as f64 / ns as f64;
+    }
+    expected_objective(input, &sc.pi, &mut sc.prefix, &mut sc.gpi);
+    // U_i per sample, leave-one-out baselines, score-function estimate
+    let mut u = vec![0.0f64; ns];
+    sc.gv.iter_mut().for_each(|g| *g = 0.0);
+    let scale = -beta / (cap_total * (ns as f64));
+    for i in 0..nr {
+        let row = i * t..(i + 1) * t;
+        for (smp, us) in u.iter_mut().enumerate() {
+            *us = row
+                .clone()
+                .filter(|&k| sc.taken[smp * m + k])
+                .map(|k| sc.gpi[k])
+                .sum();
+        }
+        let sum: f64 = u.iter().sum();
+        for (smp, &us) in u.iter().enumerate() {
+            let w = us - (sum - us) / (ns as f64 - 1.0);
+            if w == 0.0 {
+                continue;
+            }
+            for k in row.clone() {
+                let e = sc.eps[smp * m + k];
+                if e != 0.0 {
+                    sc.gv[k] += scale * w * (0.5 * e).tanh();
+                }
+            }
+        }
+        for k in row {
+            let x = input.normalised[k];
+            sc.gv[k] = if x > 0.0 { sc.gv[k] / x } else { 0.0 };
+        }
+    }
+    backward_values(input, sc, dl);
+    loss
+}
+
+/// The sampled loss as a [`Phase2Loss`]: every real robot, `samples` draws per step from the
+/// trainer's robot stream; `value` uses a fixed stream (deterministic reports).
+#[derive(Debug, Clone)]
+pub struct Sampled {
+    /// Settings.
+    pub cfg: SampledConfig,
+    scratch: SwarmScratch,
+    logits: Vec<f64>,
+    grad: Vec<f64>,
+}
+
+impl Sampled {
+    /// A sampled loss with these settings.
+    pub fn new(cfg: SampledConfig) -> Self {
+        Self {
+            cfg,
+            scratch: SwarmScratch::default(),
+            logits: Vec::new(),
+            grad: Vec::new(),
+        }
+    }
+}
+
+impl Phase2Loss for Sampled {
+    fn name(&self) -> &'static str {
+        "sampled"
+    }
+
+    fn step(
+        &mut self,
+        ctx: &Phase2Context<'_>,
+        logits: &[f32],
+        dlogits: &mut [f32],
+        rng: &mut dyn RngCore,
+    ) -> Phase2Step {
+        let input = SwarmInput::from_context(ctx);
+        self.logits.clear();
+        self.logits.extend(logits.iter().map(|&z| f64::from(z)));
+        self.grad.resize(self.logits.len(), 0.0);
+        let loss = sampled_loss(
+            &self.cfg,
+            &input,
+            &self.logits,
+            rng,
+            &mut self.scratch,
+            Some(&mut self.grad),
+        );
+        for (o, &g) in dlogits.iter_mut().zip(&self.grad) {
+            *o = g as f32;
+        }
+        Phase2Step {
+            loss,
+            lambda: 0.0,
+            usage: 0.0,
+        }
+    }
+
+    /// The sampled objective with 4 × `samples` draws of a fixed stream.
+    fn value(&mut self, ctx: &Phase2Context<'_>, logits: &[f32]) -> f64 {
+        use rand::SeedableRng;
+        let input = SwarmInput::from_context(ctx);
+        self.logits.clear();
+        self.logits.extend(logits.iter().map(|&z| f64::from(z)));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+        let cfg = SampledConfig {
+            samples: self.cfg.samples.saturating_mul(4),
+            ..self.cfg
+        };
+        sampled_loss(
+            &cfg,
+            &input,
+            &self.logits,
+            &mut rng,
+            &mut self.scratch,
+            None,
+        )
+    }
 }
 
 /// The swarm loss as a [`Phase2Loss`]: every real robot of the training scenario each step.

@@ -1,13 +1,19 @@
 //! The two-phase trainer of the density model (paper §3.4, Algorithm 1; SPEC.md §5;
-//! docs/training.md): Phase 1 supervised cross-entropy against empirical bid histograms,
-//! Phase 2 decision-focused through a pluggable [`Phase2Loss`] (the paper's TAR by default),
-//! both with Adam, one fresh training scenario per step.
+//! docs/training.md): Phase 1 supervised cross-entropy against per-task targets
+//! ([`Phase1Target`]: the empirical bid histograms of the paper, or the equilibrium
+//! accepted-bid distributions of the [`crate::mfe`] teacher for `--preset best`), Phase 2
+//! decision-focused through a pluggable [`Phase2Loss`] (the paper's TAR, or the swarm loss of
+//! [`crate::swarm_loss`]), both with Adam.
 //!
-//! Scenarios: step i of Phase 1 is scenario i of `Domain::Train` and seed `seed`, step i of
-//! Phase 2 is scenario `steps1 + i`; the validation set is scenarios `VALIDATION_BASE + v`
-//! of the same domain and seed, never used for a step. Evaluation uses `Domain::Eval`, so
-//! training never sees an evaluation scenario. Everything is single-threaded with a fixed
-//! order of operations: the same config gives the same checkpoint bytes.
+//! Scenarios: with histogram targets step i of Phase 1 is scenario i of `Domain::Train` and
+//! seed `seed`; with teacher targets it is pool scenario `i mod pool` (the targets of the
+//! `pool` scenarios 0…pool−1 are computed once, before the steps). Step i of Phase 2 is
+//! scenario `s₁ + i`, s₁ the number of distinct Phase 1 scenarios; the validation set is
+//! scenarios `VALIDATION_BASE + v` of the same domain and seed, never used for a step.
+//! Evaluation uses `Domain::Eval`, so training never sees an evaluation scenario. The steps
+//! are single-threaded with a fixed order of operations (the teacher parallelises over its
+//! virtual robots with a split-independent result): the same config gives the same
+//! checkpoint bytes.
 //!
 //! Cost per step (paper shape, T = 64): ≈ 0.5 M multiply-adds forward and ≈ 1 M backward;
 //! measured figures are in docs/training.md (`formica-host train --bench`).
@@ -15,8 +21,10 @@
 use crate::checkpoint::Checkpoint;
 use crate::formica::DeployRule;
 use crate::loss::{cross_entropy, Phase2Context, Phase2Loss, Tar, TarConfig};
+use crate::mfe::{equilibrium_targets, MfeConfig, MfeError};
 use crate::nn::{features_into, Net, NnError, Workspace};
 use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
+use crate::swarm_loss::{Sampled, SampledConfig, Swarm, SwarmConfig};
 use formica_core::density::histogram;
 use formica_core::grid::{Density, BINS};
 use formica_core::model::{Shape, PAPER_SHAPE};
@@ -35,6 +43,9 @@ pub const VALIDATION_BASE: u64 = 1 << 40;
 pub enum TrainPreset {
     /// The paper's Algorithm 1 with our readings of its open points (docs/training.md).
     Paper,
+    /// Equilibrium teacher targets, the swarm loss and the marginal-value rule
+    /// (docs/training.md, "The `best` preset").
+    Best,
 }
 
 /// Adam's constants.
@@ -60,6 +71,23 @@ impl AdamConfig {
     };
 }
 
+/// What Phase 1 fits the densities to.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Phase1Target {
+    /// Per task, the histogram of b'_ij over all N robots of the step's scenario (paper
+    /// §3.4, SPEC.md §2): one fresh scenario per step.
+    Histogram,
+    /// Per task, the equilibrium distribution F_j of ONE robot's accepted normalised bid
+    /// (bin 0 also holds "not taken"), [`crate::mfe::equilibrium_targets`], on a pool of
+    /// training scenarios computed once and cycled through.
+    Equilibrium {
+        /// Scenarios in the pool (at most the Phase 1 steps are used).
+        pool: u32,
+        /// The teacher's Frank–Wolfe settings.
+        mfe: MfeConfig,
+    },
+}
+
 /// Phase 1: supervised cross-entropy.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Phase1Config {
@@ -67,6 +95,18 @@ pub struct Phase1Config {
     pub steps: u32,
     /// Learning rate α.
     pub lr: f32,
+    /// The targets.
+    pub target: Phase1Target,
+}
+
+impl Phase1Config {
+    /// Distinct training scenarios Phase 1 uses (indices 0…n−1); Phase 2 starts after them.
+    pub fn scenarios(&self) -> u32 {
+        match self.target {
+            Phase1Target::Histogram => self.steps,
+            Phase1Target::Equilibrium { pool, .. } => pool.min(self.steps),
+        }
+    }
 }
 
 /// Which loss Phase 2 minimises. Add a variant (and its [`Phase2Loss`]) to plug in another.
@@ -74,6 +114,12 @@ pub struct Phase1Config {
 pub enum Phase2LossConfig {
     /// The paper's Task Allocation Regret of one random robot per step.
     Tar(TarConfig),
+    /// The exact expected swarm objective under the soft marginal-value policy of every robot
+    /// ([`crate::swarm_loss`]).
+    Swarm(SwarmConfig),
+    /// The sampled objective of the deployed randomised marginal rule with a score-function
+    /// gradient ([`crate::swarm_loss::sampled_loss`]).
+    Sampled(SampledConfig),
 }
 
 impl Phase2LossConfig {
@@ -81,6 +127,8 @@ impl Phase2LossConfig {
     pub fn build(&self) -> Box<dyn Phase2Loss> {
         match self {
             Phase2LossConfig::Tar(c) => Box::new(Tar::new(*c)),
+            Phase2LossConfig::Swarm(c) => Box::new(Swarm::new(*c)),
+            Phase2LossConfig::Sampled(c) => Box::new(Sampled::new(*c)),
         }
     }
 }
@@ -134,6 +182,7 @@ impl TrainConfig {
                 phase1: Phase1Config {
                     steps: 400,
                     lr: 3e-3,
+                    target: Phase1Target::Histogram,
                 },
                 phase2: Phase2Config {
                     steps: 1200,
@@ -146,6 +195,32 @@ impl TrainConfig {
                     level: TarConfig::PAPER.level,
                     shift: TarConfig::PAPER.shift,
                 }),
+                validation: 16,
+            },
+            TrainPreset::Best => Self {
+                preset,
+                seed,
+                scenario: ScenarioParams::preset(Preset::Small),
+                shape: PAPER_SHAPE,
+                phase1: Phase1Config {
+                    steps: 400,
+                    lr: 3e-3,
+                    target: Phase1Target::Equilibrium {
+                        pool: 64,
+                        mfe: MfeConfig::fast(),
+                    },
+                },
+                phase2: Phase2Config {
+                    steps: 1200,
+                    lr: 1e-3,
+                    loss: Phase2LossConfig::Swarm(SwarmConfig::BEST),
+                    ce_anchor: 0.0,
+                },
+                adam: AdamConfig::DEFAULT,
+                deploy: DeployRule::RandomisedMarginal {
+                    beta: SwarmConfig::BEST.beta,
+                    seed: 0,
+                },
                 validation: 16,
             },
         }
@@ -186,11 +261,39 @@ impl TrainConfig {
                     return bad("TAR: q_h in [0, 1], Δb' finite");
                 }
             }
+            Phase2LossConfig::Swarm(c) => {
+                if !c.is_valid() {
+                    return bad("swarm loss: β must be finite and > 0");
+                }
+            }
+            Phase2LossConfig::Sampled(c) => {
+                if !c.is_valid() {
+                    return bad("sampled loss: β must be finite and > 0, at least 2 samples");
+                }
+            }
+        }
+        if let Phase1Target::Equilibrium { pool, mfe } = &self.phase1.target {
+            if *pool == 0 && self.phase1.steps > 0 {
+                return bad("teacher pool must hold at least one scenario");
+            }
+            if mfe.check().is_err() {
+                return bad("teacher (MFE) settings");
+            }
         }
         match self.deploy {
             DeployRule::Quantile(r) => {
                 if r.check().is_err() {
                     return bad("deployment quantile rule");
+                }
+            }
+            DeployRule::Marginal { sigma, .. } => {
+                if !(sigma.is_finite() && sigma >= 0.0) {
+                    return bad("deployment noise σ must be finite and ≥ 0");
+                }
+            }
+            DeployRule::RandomisedMarginal { beta, .. } => {
+                if !pos(beta) {
+                    return bad("deployment β must be finite and > 0");
                 }
             }
         }
@@ -210,6 +313,9 @@ pub enum TrainError {
     /// A generated scenario was refused by the core.
     #[error("scenario: {0}")]
     Core(#[from] formica_core::Error),
+    /// The equilibrium teacher failed on a training scenario.
+    #[error("teacher: {0}")]
+    Teacher(#[from] MfeError),
     /// The loss became NaN or infinite.
     #[error("phase {phase} step {step}: loss is not finite ({loss})")]
     Diverged {
@@ -271,6 +377,8 @@ pub struct TrainSummary {
 /// Wall times of a run (never stored in the checkpoint: they would break reproducibility).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Timing {
+    /// Teacher targets (the Phase 1 pool and the validation set), seconds.
+    pub teacher: f64,
     /// Phase 1 steps, seconds.
     pub phase1: f64,
     /// Phase 2 steps, seconds.
@@ -363,7 +471,7 @@ impl Sample {
         Ok(Self { data, bids, feats })
     }
 
-    /// The Phase 1 targets: per task, the histogram of b'_ij over all N robots.
+    /// The paper's Phase 1 targets: per task, the histogram of b'_ij over all N robots.
     fn targets(&self, out: &mut Vec<f32>) -> Result<(), TrainError> {
         let core = self.data.core()?;
         let (n, t) = (self.data.robots.len(), self.data.tasks.len());
@@ -376,6 +484,19 @@ impl Sample {
         }
         Ok(())
     }
+
+    /// The Phase 1 targets of `target` for this scenario (`T × B`).
+    fn targets_for(&self, target: &Phase1Target, out: &mut Vec<f32>) -> Result<(), TrainError> {
+        match target {
+            Phase1Target::Histogram => self.targets(out),
+            Phase1Target::Equilibrium { mfe, .. } => {
+                let d = equilibrium_targets(&self.data, mfe)?;
+                out.clear();
+                d.iter().for_each(|x| out.extend_from_slice(x));
+                Ok(())
+            }
+        }
+    }
 }
 
 fn seeded(seed: u64, tag: u64) -> ChaCha8Rng {
@@ -386,21 +507,42 @@ fn seeded(seed: u64, tag: u64) -> ChaCha8Rng {
 const INIT_STREAM: u64 = u64::MAX;
 const ROBOT_STREAM: u64 = u64::MAX - 1;
 
+/// Training scenarios with their Phase 1 targets (the teacher's pool, or the validation set).
+struct Targeted {
+    samples: Vec<Sample>,
+    targets: Vec<Vec<f32>>,
+}
+
+impl Targeted {
+    /// Scenarios `base + 0 … base + n − 1` with the targets of `target`.
+    fn new(cfg: &TrainConfig, base: u64, n: u32) -> Result<Self, TrainError> {
+        let mut out = Self {
+            samples: Vec::with_capacity(n as usize),
+            targets: Vec::with_capacity(n as usize),
+        };
+        for v in 0..u64::from(n) {
+            let s = Sample::new(&cfg.scenario, cfg.seed, base + v)?;
+            let mut t = Vec::new();
+            s.targets_for(&cfg.phase1.target, &mut t)?;
+            out.samples.push(s);
+            out.targets.push(t);
+        }
+        Ok(out)
+    }
+}
+
 /// Mean validation losses of `params`.
 fn validate(
-    cfg: &TrainConfig,
+    val: &Targeted,
     net: &Net,
     params: &[f32],
     loss2: &mut dyn Phase2Loss,
     ws: &mut Workspace<f32>,
 ) -> Result<(f64, f64), TrainError> {
     let (mut ce, mut l2) = (0.0, 0.0);
-    let mut targets = Vec::new();
-    for v in 0..cfg.validation {
-        let s = Sample::new(&cfg.scenario, cfg.seed, VALIDATION_BASE + u64::from(v))?;
+    for (s, targets) in val.samples.iter().zip(&val.targets) {
         net.forward(params, &s.feats, ws);
-        s.targets(&mut targets)?;
-        ce += f64::from(cross_entropy(ws.logits(), &targets, BINS, None));
+        ce += f64::from(cross_entropy(ws.logits(), targets, BINS, None));
         let core = s.data.core()?;
         let ctx = Phase2Context {
             scenario: &s.data,
@@ -410,17 +552,14 @@ fn validate(
         };
         l2 += loss2.value(&ctx, ws.logits());
     }
-    let n = f64::from(cfg.validation.max(1));
+    let n = val.samples.len().max(1) as f64;
     Ok((ce / n, l2 / n))
 }
 
-/// Mean cross-entropy of the AMF density against the validation histograms.
-fn amf_cross_entropy(cfg: &TrainConfig) -> Result<f64, TrainError> {
+/// Mean cross-entropy of the AMF density against the validation targets.
+fn amf_cross_entropy(val: &Targeted) -> Result<f64, TrainError> {
     let mut total = 0.0;
-    let mut targets = Vec::new();
-    for v in 0..cfg.validation {
-        let s = Sample::new(&cfg.scenario, cfg.seed, VALIDATION_BASE + u64::from(v))?;
-        s.targets(&mut targets)?;
+    for (s, targets) in val.samples.iter().zip(&val.targets) {
         let core = s.data.core()?;
         let t = s.data.tasks.len();
         for (task, rho) in s.data.tasks.iter().zip(targets.chunks_exact(BINS)) {
@@ -434,7 +573,7 @@ fn amf_cross_entropy(cfg: &TrainConfig) -> Result<f64, TrainError> {
             total += ce / t as f64;
         }
     }
-    Ok(total / f64::from(cfg.validation.max(1)))
+    Ok(total / val.samples.len().max(1) as f64)
 }
 
 /// Trains a model. `progress` sees every phase start and step.
@@ -458,9 +597,18 @@ pub fn train(
     let mut timing = Timing::default();
 
     let t0 = Instant::now();
+    let val = Targeted::new(cfg, VALIDATION_BASE, cfg.validation)?;
+    let pool = match cfg.phase1.target {
+        Phase1Target::Histogram => None,
+        Phase1Target::Equilibrium { .. } => Some(Targeted::new(cfg, 0, cfg.phase1.scenarios())?),
+    };
+    if pool.is_some() {
+        timing.teacher = t0.elapsed().as_secs_f64();
+    }
+    let t0 = Instant::now();
     (summary.cross_entropy[0], summary.phase2_loss[0]) =
-        validate(cfg, &net, &params, &mut *loss2, &mut ws)?;
-    summary.amf_cross_entropy = amf_cross_entropy(cfg)?;
+        validate(&val, &net, &params, &mut *loss2, &mut ws)?;
+    summary.amf_cross_entropy = amf_cross_entropy(&val)?;
     timing.validation += t0.elapsed().as_secs_f64();
 
     // Phase 1
@@ -473,11 +621,21 @@ pub fn train(
     let mut targets = Vec::new();
     let mut dlogits = Vec::new();
     for step in 0..cfg.phase1.steps {
-        let s = Sample::new(&cfg.scenario, cfg.seed, u64::from(step))?;
-        s.targets(&mut targets)?;
+        let fresh;
+        let (s, tg): (&Sample, &[f32]) = match &pool {
+            Some(p) => {
+                let k = step as usize % p.samples.len().max(1);
+                (&p.samples[k], &p.targets[k])
+            }
+            None => {
+                fresh = Sample::new(&cfg.scenario, cfg.seed, u64::from(step))?;
+                fresh.targets(&mut targets)?;
+                (&fresh, &targets)
+            }
+        };
         net.forward(&params, &s.feats, &mut ws);
         dlogits.resize(ws.logits().len(), 0.0);
-        let loss = cross_entropy(ws.logits(), &targets, BINS, Some(&mut dlogits));
+        let loss = cross_entropy(ws.logits(), tg, BINS, Some(&mut dlogits));
         let loss = f64::from(loss);
         if !loss.is_finite() {
             return Err(TrainError::Diverged {
@@ -503,7 +661,7 @@ pub fn train(
 
     let t0 = Instant::now();
     (summary.cross_entropy[1], summary.phase2_loss[1]) =
-        validate(cfg, &net, &params, &mut *loss2, &mut ws)?;
+        validate(&val, &net, &params, &mut *loss2, &mut ws)?;
     timing.validation += t0.elapsed().as_secs_f64();
 
     // Phase 2
@@ -518,7 +676,7 @@ pub fn train(
     let mut last_lambda = 0.0;
     let mut danchor = Vec::new();
     for step in 0..cfg.phase2.steps {
-        let index = u64::from(cfg.phase1.steps) + u64::from(step);
+        let index = u64::from(cfg.phase1.scenarios()) + u64::from(step);
         let s = Sample::new(&cfg.scenario, cfg.seed, index)?;
         net.forward(&params, &s.feats, &mut ws);
         let core = s.data.core()?;
@@ -532,7 +690,7 @@ pub fn train(
         let out = loss2.step(&ctx, ws.logits(), &mut dlogits, &mut robot_rng);
         let anchor = cfg.phase2.ce_anchor;
         if anchor > 0.0 {
-            s.targets(&mut targets)?;
+            s.targets_for(&cfg.phase1.target, &mut targets)?;
             danchor.resize(dlogits.len(), 0.0);
             cross_entropy(ws.logits(), &targets, BINS, Some(&mut danchor));
             for (d, a) in dlogits.iter_mut().zip(&danchor) {
@@ -564,7 +722,7 @@ pub fn train(
 
     let t0 = Instant::now();
     (summary.cross_entropy[2], summary.phase2_loss[2]) =
-        validate(cfg, &net, &params, &mut *loss2, &mut ws)?;
+        validate(&val, &net, &params, &mut *loss2, &mut ws)?;
     timing.validation += t0.elapsed().as_secs_f64();
     summary.lambda = last_lambda;
     timing.total = start.elapsed().as_secs_f64();
@@ -805,6 +963,47 @@ mod tests {
         assert_eq!(a.checkpoint.to_bytes(), b.checkpoint.to_bytes());
         let c = train(&short(4), &mut |_| {}).unwrap();
         assert_ne!(a.checkpoint.weights, c.checkpoint.weights);
+    }
+
+    #[test]
+    fn short_best_run_lowers_both_losses() {
+        let mut c = TrainConfig::preset(TrainPreset::Best, 3);
+        c.phase1.steps = 60;
+        c.phase2.steps = 60;
+        c.validation = 4;
+        if let Phase1Target::Equilibrium { pool, mfe } = &mut c.phase1.target {
+            *pool = 8;
+            mfe.iterations = 6;
+        }
+        let a = train(&c, &mut |_| {}).unwrap();
+        let s = a.checkpoint.summary;
+        println!("{s:?} {:?}", a.timing);
+        assert!(
+            s.cross_entropy[1] < s.cross_entropy[0] - 1.0,
+            "Phase 1 must fit the teacher: {:?}",
+            s.cross_entropy
+        );
+        assert!(
+            s.phase2_loss[2] < s.phase2_loss[1] - 0.01,
+            "Phase 2 must raise the expected objective: {:?}",
+            s.phase2_loss
+        );
+        // the checkpoint deploys the randomised marginal rule and allocates
+        let back = Checkpoint::from_bytes(&a.checkpoint.to_bytes()).unwrap();
+        assert!(matches!(
+            back.config.deploy,
+            DeployRule::RandomisedMarginal { .. }
+        ));
+        let policy = crate::formica::policy_from_checkpoint(&back).unwrap();
+        let scn = generate(&c.scenario, Domain::Eval, 1, 0);
+        let (alloc, _) = policy.allocate(&scn).unwrap();
+        let bids = scn.bid_matrix();
+        let t = scn.tasks.len();
+        for (i, tasks) in alloc.per_robot.iter().enumerate() {
+            let used: f32 = tasks.iter().map(|&j| bids[i * t + usize::from(j)]).sum();
+            assert!(used <= scn.robots[i].capacity * (1.0 + 1e-6));
+        }
+        assert!(alloc.per_robot.iter().any(|x| !x.is_empty()));
     }
 
     #[test]

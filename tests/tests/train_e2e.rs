@@ -7,7 +7,7 @@
 use formica_core::model::PaperModel;
 use formica_core::{decide, Choice, DensityCompetition, Scratch};
 use formica_host::checkpoint::{Checkpoint, CheckpointError};
-use formica_host::formica::{load_policy, model_from_checkpoint, objective, DeployRule};
+use formica_host::formica::{load_policy, model_from_checkpoint, objective};
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
 use formica_host::train::{train, TrainConfig, TrainPreset};
 use std::path::PathBuf;
@@ -48,7 +48,7 @@ fn trained_model_loads_and_decides_end_to_end() {
     let policy = load_policy(&path).expect("the formica policy loads");
     assert_eq!(policy.name(), "formica");
     assert!(policy.communication_free());
-    let DeployRule::Quantile(rule) = back.config.deploy;
+    let rule = back.config.deploy.quantile().expect("paper preset: a quantile rule");
     let params = ScenarioParams::preset(Preset::Small);
     for i in 0..5 {
         let scn = generate(&params, Domain::Eval, 1, i);

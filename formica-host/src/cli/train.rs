@@ -1,16 +1,32 @@
 //! `formica-host train`: the two-phase training of the density model (paper Algorithm 1,
 //! SPEC.md §5, docs/training.md). Every hyper-parameter is an option; `--preset` gives the
-//! starting values and any option given overrides them.
+//! starting values (`paper`: histograms, TAR, quantile rule; `best`: equilibrium teacher,
+//! swarm loss, marginal-value rule) and any option given overrides them. An option of a loss
+//! or rule the preset does not use is an error.
 
 use crate::checkpoint::Checkpoint;
 use crate::formica::DeployRule;
+use crate::loss::TarConfig;
 use crate::loss::{BetaUnits, HClamp, LossWeight, Normalisation, TakeCap};
+use crate::swarm_loss::{LambdaGrad, SampledConfig, SwarmConfig};
 use crate::train::{
-    bench, train, write_csv, write_svg, Phase2LossConfig, Progress, TrainConfig, TrainPreset,
+    bench, train, write_csv, write_svg, Phase1Target, Phase2LossConfig, Progress, TrainConfig,
+    TrainPreset,
 };
-use anyhow::Context;
+use anyhow::{bail, Context};
 use formica_core::quantile::QuantileRule;
 use std::path::PathBuf;
+
+/// A Phase 2 loss by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Phase2LossKind {
+    /// The paper's TAR (`--preset paper`).
+    Tar,
+    /// The expected objective of the soft marginal-value policy (`--preset best`).
+    Swarm,
+    /// The sampled objective of the deployed randomised rule, score-function gradient.
+    Sampled,
+}
 
 /// Arguments of `train`.
 #[derive(Debug, Clone, clap::Args)]
@@ -42,7 +58,8 @@ pub struct TrainArgs {
     /// Phase 2 learning rate (paper: α = 3e-3).
     #[arg(long)]
     pub lr2: Option<f32>,
-    /// Soft-knapsack steepness β (paper: 3.5).
+    /// Steepness β of the Phase 2 loss: TAR's soft knapsack (paper: 3.5, b' units) or the
+    /// swarm loss's soft policy (best: 30, units of v/b).
     #[arg(long)]
     pub beta: Option<f32>,
     /// Quantile level q_h, in training and at deployment (paper: 0.70).
@@ -75,6 +92,36 @@ pub struct TrainArgs {
     /// Weight of the Phase 1 cross-entropy added to the Phase 2 loss (paper: 0).
     #[arg(long)]
     pub ce_anchor: Option<f32>,
+    /// Phase 2 loss instead of the preset's (its settings start at their defaults: TAR the
+    /// paper's, swarm best's, sampled β = best's with 32 samples).
+    #[arg(long, value_enum)]
+    pub phase2_loss: Option<Phase2LossKind>,
+    /// Sampled loss: noise samples per step (default 32).
+    #[arg(long)]
+    pub samples: Option<u32>,
+    /// Swarm loss: how λ_i enters the gradient (best: implicit).
+    #[arg(long, value_enum)]
+    pub lambda_grad: Option<LambdaGrad>,
+    /// Teacher targets: scenarios in the pool, computed once (best: 64).
+    #[arg(long)]
+    pub pool: Option<u32>,
+    /// Teacher targets: Frank–Wolfe iterations (best: 20).
+    #[arg(long)]
+    pub mfe_iterations: Option<usize>,
+    /// Teacher targets: virtual robots, 0 = max(256, 2N) (best: 0).
+    #[arg(long)]
+    pub mfe_virtual: Option<usize>,
+    /// Deploy the marginal-value rule with the robot's own logistic noise on v/b of scale
+    /// 1/B (best: B = the swarm loss's β; with --beta alone the two stay equal).
+    #[arg(long, value_name = "B")]
+    pub deploy_beta: Option<f32>,
+    /// Deploy the deterministic marginal-value rule, optionally with log-normal noise of
+    /// this σ on v (`formica_core::marginal::Noise`; 0: deterministic).
+    #[arg(long, value_name = "SIGMA", conflicts_with = "deploy_beta")]
+    pub noise_sigma: Option<f32>,
+    /// Seed of the robot's own deployment noise (best: 0).
+    #[arg(long)]
+    pub noise_seed: Option<u64>,
     /// Keep Adam's moments from Phase 1 into Phase 2 (default: fresh moments).
     #[arg(long)]
     pub keep_adam: bool,
@@ -98,7 +145,10 @@ pub struct TrainArgs {
 
 impl TrainArgs {
     /// The configuration: the preset, then every option given.
-    pub fn config(&self) -> TrainConfig {
+    ///
+    /// # Errors
+    /// An option that belongs to a loss, target or rule the preset does not use.
+    pub fn config(&self) -> anyhow::Result<TrainConfig> {
         let mut c = TrainConfig::preset(self.preset, self.seed);
         let set = |dst: &mut f32, v: Option<f32>| {
             if let Some(v) = v {
@@ -114,33 +164,138 @@ impl TrainArgs {
         set(&mut c.phase1.lr, self.lr1);
         set(&mut c.phase2.lr, self.lr2);
         set(&mut c.phase2.ce_anchor, self.ce_anchor);
-        let Phase2LossConfig::Tar(t) = &mut c.phase2.loss;
-        set(&mut t.beta, self.beta);
-        set(&mut t.level, self.q_h);
-        set(&mut t.shift, self.shift);
-        set(&mut t.eta, self.eta);
-        set(&mut t.gamma, self.gamma);
-        if let Some(v) = self.normalisation {
-            t.normalisation = v;
-        }
-        if let Some(v) = self.beta_units {
-            t.beta_units = v;
-        }
-        if let Some(v) = self.loss_weight {
-            t.weight = v;
-        }
-        if let Some(v) = self.take_cap {
-            t.take_cap = v;
-        }
-        if let Some(v) = self.h_clamp {
-            t.h_clamp = v;
-        }
-        let DeployRule::Quantile(rule) = &mut c.deploy;
-        if self.q_h.is_some() || self.shift.is_some() {
-            *rule = QuantileRule {
-                level: t.level,
-                shift: t.shift,
+        let tar_only = [
+            ("--q-h", self.q_h.is_some()),
+            ("--shift", self.shift.is_some()),
+            ("--eta", self.eta.is_some()),
+            ("--gamma", self.gamma.is_some()),
+            ("--normalisation", self.normalisation.is_some()),
+            ("--beta-units", self.beta_units.is_some()),
+            ("--loss-weight", self.loss_weight.is_some()),
+            ("--take-cap", self.take_cap.is_some()),
+            ("--h-clamp", self.h_clamp.is_some()),
+        ];
+        if let Some(kind) = self.phase2_loss {
+            c.phase2.loss = match (kind, c.phase2.loss) {
+                (Phase2LossKind::Tar, Phase2LossConfig::Tar(t)) => Phase2LossConfig::Tar(t),
+                (Phase2LossKind::Tar, _) => Phase2LossConfig::Tar(TarConfig::PAPER),
+                (Phase2LossKind::Swarm, Phase2LossConfig::Swarm(w)) => Phase2LossConfig::Swarm(w),
+                (Phase2LossKind::Swarm, _) => Phase2LossConfig::Swarm(SwarmConfig::BEST),
+                (Phase2LossKind::Sampled, Phase2LossConfig::Sampled(w)) => {
+                    Phase2LossConfig::Sampled(w)
+                }
+                (Phase2LossKind::Sampled, _) => Phase2LossConfig::Sampled(SampledConfig {
+                    beta: SwarmConfig::BEST.beta,
+                    samples: 32,
+                }),
             };
+        }
+        if self.samples.is_some() && !matches!(c.phase2.loss, Phase2LossConfig::Sampled(_)) {
+            bail!("--samples is an option of the sampled loss (--phase2-loss sampled)");
+        }
+        match &mut c.phase2.loss {
+            Phase2LossConfig::Tar(t) => {
+                if self.lambda_grad.is_some() {
+                    bail!("--lambda-grad is an option of the swarm loss (--preset best)");
+                }
+                set(&mut t.beta, self.beta);
+                set(&mut t.level, self.q_h);
+                set(&mut t.shift, self.shift);
+                set(&mut t.eta, self.eta);
+                set(&mut t.gamma, self.gamma);
+                if let Some(v) = self.normalisation {
+                    t.normalisation = v;
+                }
+                if let Some(v) = self.beta_units {
+                    t.beta_units = v;
+                }
+                if let Some(v) = self.loss_weight {
+                    t.weight = v;
+                }
+                if let Some(v) = self.take_cap {
+                    t.take_cap = v;
+                }
+                if let Some(v) = self.h_clamp {
+                    t.h_clamp = v;
+                }
+            }
+            Phase2LossConfig::Swarm(w) => {
+                if let Some((name, _)) = tar_only.iter().find(|x| x.1) {
+                    bail!("{name} is an option of the TAR loss (--preset paper)");
+                }
+                set(&mut w.beta, self.beta);
+                if let Some(v) = self.lambda_grad {
+                    w.lambda_grad = v;
+                }
+            }
+            Phase2LossConfig::Sampled(w) => {
+                if let Some((name, _)) = tar_only.iter().find(|x| x.1) {
+                    bail!("{name} is an option of the TAR loss (--preset paper)");
+                }
+                if self.lambda_grad.is_some() {
+                    bail!("--lambda-grad is an option of the swarm loss");
+                }
+                set(&mut w.beta, self.beta);
+                if let Some(v) = self.samples {
+                    w.samples = v;
+                }
+            }
+        }
+        let (q_h, shift) = (self.q_h, self.shift);
+        if let DeployRule::RandomisedMarginal { beta, seed } = c.deploy {
+            if let Some(sigma) = self.noise_sigma {
+                c.deploy = DeployRule::Marginal { sigma, seed };
+            } else if let Some(b) = self.deploy_beta.or(match c.phase2.loss {
+                Phase2LossConfig::Swarm(w) if self.beta.is_some() => Some(w.beta),
+                Phase2LossConfig::Sampled(w) if self.beta.is_some() => Some(w.beta),
+                _ => None,
+            }) {
+                c.deploy = DeployRule::RandomisedMarginal { beta: b, seed };
+            } else {
+                c.deploy = DeployRule::RandomisedMarginal { beta, seed };
+            }
+        }
+        match &mut c.deploy {
+            DeployRule::Quantile(rule) => {
+                if self.noise_sigma.is_some()
+                    || self.noise_seed.is_some()
+                    || self.deploy_beta.is_some()
+                {
+                    bail!("--deploy-beta/--noise-sigma/--noise-seed are options of the marginal rules (--preset best)");
+                }
+                if q_h.is_some() || shift.is_some() {
+                    *rule = QuantileRule {
+                        level: q_h.unwrap_or(rule.level),
+                        shift: shift.unwrap_or(rule.shift),
+                    };
+                }
+            }
+            DeployRule::Marginal { seed, .. } | DeployRule::RandomisedMarginal { seed, .. } => {
+                if let Some(v) = self.noise_seed {
+                    *seed = v;
+                }
+            }
+        }
+        match &mut c.phase1.target {
+            Phase1Target::Histogram => {
+                if self.pool.is_some()
+                    || self.mfe_iterations.is_some()
+                    || self.mfe_virtual.is_some()
+                {
+                    bail!("--pool/--mfe-iterations/--mfe-virtual are options of the teacher targets (--preset best)");
+                }
+            }
+            Phase1Target::Equilibrium { pool, mfe } => {
+                if let Some(v) = self.pool {
+                    *pool = v;
+                }
+                if let Some(v) = self.mfe_iterations {
+                    mfe.iterations = v;
+                }
+                if let Some(v) = self.mfe_virtual {
+                    mfe.virtual_robots = v;
+                }
+            }
         }
         if self.keep_adam {
             c.adam.reset_between_phases = false;
@@ -148,7 +303,7 @@ impl TrainArgs {
         if let Some(v) = self.validation {
             c.validation = v;
         }
-        c
+        Ok(c)
     }
 }
 
@@ -157,7 +312,7 @@ impl TrainArgs {
 /// # Errors
 /// Bad options, a diverging run, or outputs that cannot be written.
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
-    let cfg = args.config();
+    let cfg = args.config()?;
     cfg.check()?;
     if args.bench {
         let r = bench(&cfg, args.bench_repeats)?;
@@ -223,8 +378,8 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     );
     let t = &outcome.timing;
     println!(
-        "wall time {:.3} s (phase 1 {:.3} s, phase 2 {:.3} s, validation {:.3} s)",
-        t.total, t.phase1, t.phase2, t.validation
+        "wall time {:.3} s (teacher targets {:.3} s, phase 1 {:.3} s, phase 2 {:.3} s, validation {:.3} s)",
+        t.total, t.teacher, t.phase1, t.phase2, t.validation
     );
     println!(
         "wrote {} ({} parameters), {}, {}",
