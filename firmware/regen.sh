@@ -3,10 +3,15 @@
 # command, never run by CI (docs/firmware.md, "Inputs").
 #
 #   firmware/regen.sh            expected/<case>.report for every case of inputs/cases.txt,
-#                                from a host run of the same core code (fw-input report)
+#                                from a host run of the same core code: `firmware-sim report`
+#                                for the int8 cases ($FIRMWARE_SIM, else built in the root
+#                                workspace, target dir $FORMICA_TARGET or ../target), and
+#                                fw-input report for the analytic models
 #   firmware/regen.sh --inputs   first inputs/*.bin: small-r{0,5,11} and large-r{0,128} from
 #                                formica-host's presets (builds formica-host, a few minutes),
-#                                bad-reward and bad-crc derived from small-r0
+#                                bad-reward and bad-crc derived from small-r0, and the blob
+#                                inputs/paper-w8a8.fmw copied from tests/golden/
+# Always: inputs/bad-blob.fmw is paper-w8a8.fmw with bit 0 of byte 1000 flipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}"
@@ -22,18 +27,31 @@ if [ "${1:-}" = "--inputs" ]; then
   for k in 0 128; do
     "$bin/fw-gen-inputs" --preset large --seed 0 --index 0 --robot "$k" --out "inputs/large-r$k.bin"
   done
+  cp ../tests/golden/paper-w8a8.fmw inputs/paper-w8a8.fmw
 else
   cargo build --release --quiet -p formica-fw-tools --target "$host"
 fi
+fsim="${FIRMWARE_SIM:-}"
+if [ -z "$fsim" ]; then
+  root_target="${FORMICA_TARGET:-$here/../target}"
+  (cd .. && CARGO_TARGET_DIR="$root_target" cargo build --release --quiet -p firmware-sim)
+  fsim="$root_target/release/firmware-sim"
+fi
+"$bin/fw-input" flip-byte inputs/paper-w8a8.fmw inputs/bad-blob.fmw 1000
 "$bin/fw-input" set-reward inputs/small-r0.bin inputs/bad-reward.bin 7 -1
 "$bin/fw-input" flip-byte inputs/small-r0.bin inputs/bad-crc.bin 100
 mkdir -p expected
-grep -v '^#' inputs/cases.txt | while read -r case profile model input status measure; do
+grep -v '^#' inputs/cases.txt | while read -r case profile model input weights status measure; do
   [ -n "$case" ] || continue
   cap=4096; [ "$profile" = small ] && cap=64
   got=0
-  "$bin/fw-input" report --model "$model" --capacity "$cap" "inputs/$input.bin" \
-    >"expected/$case.report" || got=$?
+  if [ "$model" = int8 ]; then
+    "$fsim" report --weights "inputs/$weights.fmw" --act-bits 8 --capacity "$cap" \
+      "inputs/$input.bin" >"expected/$case.report" || got=$?
+  else
+    "$bin/fw-input" report --model "$model" --capacity "$cap" "inputs/$input.bin" \
+      >"expected/$case.report" || got=$?
+  fi
   [ "$got" = "$status" ] || { echo "regen: $case exits $got, cases.txt says $status" >&2; exit 1; }
   echo "expected/$case.report"
 done

@@ -2,7 +2,7 @@
 # Builds the firmware image and runs it on QEMU's mps2-an386 (Cortex-M4F) with semihosting
 # (docs/firmware.md, "Running").
 #
-#   firmware/run.sh [--profile big|small] [--input FILE] [--model amf-paper|amf-noshift|greedy]
+#   firmware/run.sh [--profile big|small] [--input FILE] [--model amf-paper|amf-noshift|greedy|int8]
 #                   [--weights FILE] [--count] [--save FILE] [--timeout SECONDS]
 #                   [--selftest panic|fault]
 #
@@ -34,10 +34,12 @@ done
 features=()
 case "$profile" in big) ;; small) features+=(small) ;; *) usage ;; esac
 case "$model" in
-  amf-paper) ;; amf-noshift) features+=(amf-noshift) ;; greedy) features+=(greedy) ;; *) usage ;;
+  amf-paper) ;; amf-noshift) features+=(amf-noshift) ;; greedy) features+=(greedy) ;;
+  int8) features+=(int8) ;; *) usage ;;
 esac
 case "$selftest" in '') ;; panic|fault) features+=("selftest-$selftest") ;; *) usage ;; esac
 [ -f "$input" ] || { echo "run.sh: no input $input" >&2; exit 2; }
+[ "$model" != int8 ] || [ -n "$weights" ] || { echo "run.sh: --model int8 needs --weights" >&2; exit 2; }
 
 target_dir="${CARGO_TARGET_DIR:-$here/target}"
 export CARGO_TARGET_DIR="$target_dir"
@@ -48,7 +50,8 @@ feat_arg=()
 
 elf_dir="$target_dir/fw-images"
 mkdir -p "$elf_dir"
-elf="$elf_dir/$profile-$model-$(basename "$input" .bin)${selftest:+-selftest-$selftest}.elf"
+wname=""; [ -n "$weights" ] && wname="-$(basename "$weights" .fmw)"
+elf="$elf_dir/$profile-$model$wname-$(basename "$input" .bin)${selftest:+-selftest-$selftest}.elf"
 cp "$target_dir/thumbv7em-none-eabihf/release/formica-firmware" "$elf"
 
 qemu=(qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic

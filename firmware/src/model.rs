@@ -4,9 +4,11 @@
 //! Now: the analytic mean field `amf` with the paper's quantile rule (SPEC.md §3; report name
 //! `amf-paper`), the same without tempering (feature `amf-noshift`, the rule
 //! `formica_fw_report::NOSHIFT_RULE`: a test model whose ĥ is not 0), or the `greedy` baseline
-//! (ĥ = 0, feature `greedy`). Neither reads [`WEIGHTS`]. The learned int8
-//! model replaces [`Model`], [`NAME`] and [`build`]: `build` then validates [`WEIGHTS`] with
-//! the core's blob check and returns its typed error for a bad blob.
+//! (ĥ = 0, feature `greedy`); these do not read [`WEIGHTS`]. With feature `int8`, the learned
+//! quantised model of the core (`formica_core::quant::PaperQuantModel<i8>`, int8 weights and
+//! activations, report name `formica-w8a8`): `build` parses and validates [`WEIGHTS`] with the
+//! core's own blob check and returns its typed error for a bad blob; the quantile rule is the
+//! blob's deployment rule.
 
 use formica_core::blob::BlobError;
 use formica_core::CompetitionModel;
@@ -14,14 +16,20 @@ use formica_core::CompetitionModel;
 include!(concat!(env!("OUT_DIR"), "/weights.rs"));
 
 /// The model type.
-#[cfg(not(feature = "greedy"))]
+#[cfg(feature = "int8")]
+pub type Model =
+    formica_core::DensityCompetition<formica_core::quant::PaperQuantModel<'static, i8>>;
+/// The model type.
+#[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
 pub type Model = formica_core::DensityCompetition<formica_core::density::Amf>;
 /// The model type.
-#[cfg(feature = "greedy")]
+#[cfg(all(feature = "greedy", not(feature = "int8")))]
 pub type Model = formica_core::Greedy;
 
 /// The model's name in the report (`model <NAME>`).
-pub const NAME: &str = if cfg!(feature = "greedy") {
+pub const NAME: &str = if cfg!(feature = "int8") {
+    formica_core::quant::model_name(8)
+} else if cfg!(feature = "greedy") {
     "greedy"
 } else if cfg!(feature = "amf-noshift") {
     "amf-noshift"
@@ -35,7 +43,13 @@ pub const NAME: &str = if cfg!(feature = "greedy") {
 /// None for the analytic models; the learned model returns the core's [`BlobError`], which
 /// the image reports as `error blob: …`.
 pub fn build() -> Result<Model, BlobError> {
-    #[cfg(not(feature = "greedy"))]
+    #[cfg(feature = "int8")]
+    let model = {
+        let source = formica_core::quant::PaperQuantModel::<i8>::from_bytes(&WEIGHTS)?;
+        let rule = source.rule();
+        formica_core::DensityCompetition { source, rule }
+    };
+    #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
     let model = formica_core::DensityCompetition {
         source: formica_core::density::Amf,
         rule: if cfg!(feature = "amf-noshift") {
@@ -44,7 +58,7 @@ pub fn build() -> Result<Model, BlobError> {
             formica_core::QuantileRule::PAPER
         },
     };
-    #[cfg(feature = "greedy")]
+    #[cfg(all(feature = "greedy", not(feature = "int8")))]
     let model = formica_core::Greedy;
     Ok(model)
 }

@@ -5,13 +5,15 @@
 
 use std::path::Path;
 
+use formica_core::blob::BlobError;
+use formica_core::quant::{model_name, PaperQuantModel};
 use formica_core::{
     decide, Amf, Choice, CompetitionModel, DensityCompetition, Greedy, Scenario, Scratch, Task,
 };
 use formica_fw_report::input::{encode, encoded_len};
 use formica_fw_report::{bid_checksum, h_checksum, Header, Input, Outcome, Report};
 
-/// The analytic models the image can be built with, by report name.
+/// The models the image can be built with, by report name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ModelName {
     /// `amf-paper`: `DensityCompetition::amf_paper()`.
@@ -20,6 +22,9 @@ pub enum ModelName {
     AmfNoShift,
     /// `greedy`: ĥ = 0.
     Greedy,
+    /// `int8` (report name `formica-w8a8`): the core's quantised model
+    /// `PaperQuantModel<i8>` from the weight blob, with the blob's rule (feature `int8`).
+    Int8,
 }
 
 impl ModelName {
@@ -29,6 +34,7 @@ impl ModelName {
             "amf-paper" => Some(Self::AmfPaper),
             "amf-noshift" => Some(Self::AmfNoShift),
             "greedy" => Some(Self::Greedy),
+            "int8" => Some(Self::Int8),
             _ => None,
         }
     }
@@ -39,6 +45,7 @@ impl ModelName {
             Self::AmfPaper => "amf-paper",
             Self::AmfNoShift => "amf-noshift",
             Self::Greedy => "greedy",
+            Self::Int8 => model_name(8),
         }
     }
 }
@@ -85,36 +92,53 @@ pub fn host_report(
     model: ModelName,
     capacity: usize,
 ) -> Result<(String, bool), ToolError> {
+    host_report_weights(bytes, model, capacity, &[])
+}
+
+/// As [`host_report`] for an image that embeds the weight blob `weights` (read by
+/// [`ModelName::Int8`] only, which validates it with the core's blob check).
+///
+/// # Errors
+/// [`ToolError::Capacity`] for a capacity no profile has.
+pub fn host_report_weights(
+    bytes: &[u8],
+    model: ModelName,
+    capacity: usize,
+    weights: &[u8],
+) -> Result<(String, bool), ToolError> {
+    let amf = || Ok(DensityCompetition::amf_paper());
+    let greedy = || Ok(Greedy);
+    let int8 = || {
+        let source = PaperQuantModel::<i8>::from_bytes(weights)?;
+        let rule = source.rule();
+        Ok(DensityCompetition { source, rule })
+    };
     match (model, capacity) {
-        (ModelName::AmfPaper, 64) => {
-            Ok(run::<_, 64>(bytes, model, DensityCompetition::amf_paper()))
-        }
-        (ModelName::AmfPaper, 4096) => Ok(run::<_, 4096>(
-            bytes,
-            model,
-            DensityCompetition::amf_paper(),
-        )),
-        (ModelName::AmfNoShift, 64) => Ok(run::<_, 64>(bytes, model, noshift())),
-        (ModelName::AmfNoShift, 4096) => Ok(run::<_, 4096>(bytes, model, noshift())),
-        (ModelName::Greedy, 64) => Ok(run::<_, 64>(bytes, model, Greedy)),
-        (ModelName::Greedy, 4096) => Ok(run::<_, 4096>(bytes, model, Greedy)),
+        (ModelName::AmfPaper, 64) => Ok(run::<_, 64>(bytes, model, amf)),
+        (ModelName::AmfPaper, 4096) => Ok(run::<_, 4096>(bytes, model, amf)),
+        (ModelName::AmfNoShift, 64) => Ok(run::<_, 64>(bytes, model, noshift)),
+        (ModelName::AmfNoShift, 4096) => Ok(run::<_, 4096>(bytes, model, noshift)),
+        (ModelName::Greedy, 64) => Ok(run::<_, 64>(bytes, model, greedy)),
+        (ModelName::Greedy, 4096) => Ok(run::<_, 4096>(bytes, model, greedy)),
+        (ModelName::Int8, 64) => Ok(run::<_, 64>(bytes, model, int8)),
+        (ModelName::Int8, 4096) => Ok(run::<_, 4096>(bytes, model, int8)),
         (_, c) => Err(ToolError::Capacity(c)),
     }
 }
 
-fn noshift() -> DensityCompetition<Amf> {
-    DensityCompetition {
+fn noshift() -> Result<DensityCompetition<Amf>, BlobError> {
+    Ok(DensityCompetition {
         source: Amf,
         rule: formica_fw_report::NOSHIFT_RULE,
-    }
+    })
 }
 
-/// The image's sequence (src/main.rs `robot`): framing, model, validation, decision, ĥ
-/// checksum, report.
+/// The image's sequence (src/main.rs `robot`): framing, model (`build`, the blob check),
+/// validation, decision, ĥ checksum, report.
 fn run<M: CompetitionModel, const T: usize>(
     bytes: &[u8],
     name: ModelName,
-    mut model: M,
+    build: impl FnOnce() -> Result<M, BlobError>,
 ) -> (String, bool) {
     let mut scratch = Box::new(Scratch::<T>::new());
     let mut out = Choice::<T>::new();
@@ -129,14 +153,17 @@ fn run<M: CompetitionModel, const T: usize>(
         Ok(input) => {
             let h = *input.header();
             tasks = input.tasks().collect();
-            let outcome = match Scenario::new(&tasks, h.world) {
-                Err(e) => Outcome::Core(e),
-                Ok(scn) => match decide(&scn, &h.robot, &mut model, &mut scratch, &mut out) {
+            let outcome = match build() {
+                Err(e) => Outcome::Blob(e),
+                Ok(mut model) => match Scenario::new(&tasks, h.world) {
                     Err(e) => Outcome::Core(e),
-                    Ok(()) => Outcome::Decided {
-                        chosen: out.as_slice(),
-                        b_fnv1a64: bid_checksum(&scn, &scratch),
-                        h_fnv1a64: h_checksum(&scn, &h.robot, &model, &scratch),
+                    Ok(scn) => match decide(&scn, &h.robot, &mut model, &mut scratch, &mut out) {
+                        Err(e) => Outcome::Core(e),
+                        Ok(()) => Outcome::Decided {
+                            chosen: out.as_slice(),
+                            b_fnv1a64: bid_checksum(&scn, &scratch),
+                            h_fnv1a64: h_checksum(&scn, &h.robot, &model, &scratch),
+                        },
                     },
                 },
             };

@@ -3,7 +3,7 @@
 //! case names; and the inputs are the scenarios `inputs/README.md` says they are.
 use std::path::PathBuf;
 
-use formica_fw_tools::{host_report, read_input, ModelName};
+use formica_fw_tools::{host_report, host_report_weights, read_input, ModelName};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -14,6 +14,7 @@ struct Case {
     capacity: usize,
     model: ModelName,
     input: PathBuf,
+    weights: Vec<u8>,
     status: i32,
 }
 
@@ -23,7 +24,7 @@ fn cases() -> Vec<Case> {
         .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
         .map(|l| {
             let f: Vec<&str> = l.split_whitespace().collect();
-            assert_eq!(f.len(), 6, "cases.txt line {l:?}");
+            assert_eq!(f.len(), 7, "cases.txt line {l:?}");
             Case {
                 name: f[0].into(),
                 capacity: match f[1] {
@@ -33,7 +34,11 @@ fn cases() -> Vec<Case> {
                 },
                 model: ModelName::parse(f[2]).unwrap(),
                 input: root().join("inputs").join(format!("{}.bin", f[3])),
-                status: f[4].parse().unwrap(),
+                weights: match f[4] {
+                    "-" => Vec::new(),
+                    w => std::fs::read(root().join("inputs").join(format!("{w}.fmw"))).unwrap(),
+                },
+                status: f[5].parse().unwrap(),
             }
         })
         .collect()
@@ -45,7 +50,7 @@ fn host_reports_equal_the_committed_ones() {
     assert!(cases.len() >= 10);
     for c in cases {
         let bytes = std::fs::read(&c.input).unwrap();
-        let (text, ok) = host_report(&bytes, c.model, c.capacity).unwrap();
+        let (text, ok) = host_report_weights(&bytes, c.model, c.capacity, &c.weights).unwrap();
         let want =
             std::fs::read_to_string(root().join(format!("expected/{}.report", c.name))).unwrap();
         assert_eq!(text, want, "case {}", c.name);

@@ -1,7 +1,7 @@
 //! `fw-input`: the firmware's input files on the host (docs/firmware.md, "Host tools").
 //!
 //! ```text
-//! fw-input report [--model amf-paper|amf-noshift|greedy] [--capacity 64|4096] INPUT   # expected report
+//! fw-input report [--model amf-paper|amf-noshift|greedy|int8] [--weights BLOB] [--capacity 64|4096] INPUT   # expected report
 //! fw-input show INPUT                                                     # header, T
 //! fw-input set-reward INPUT OUTPUT J VALUE   # task J's reward := VALUE, CRC kept valid
 //! fw-input flip-byte INPUT OUTPUT OFFSET     # XOR 0x01 into one byte: breaks the CRC
@@ -10,11 +10,11 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use formica_fw_tools::{host_report, read_input, write_input, ModelName, ToolError};
+use formica_fw_tools::{host_report_weights, read_input, write_input, ModelName, ToolError};
 
 fn usage() -> ToolError {
     ToolError::Usage(
-        "usage: fw-input report [--model amf-paper|amf-noshift|greedy] [--capacity 64|4096] INPUT\n       \
+        "usage: fw-input report [--model amf-paper|amf-noshift|greedy|int8] [--weights BLOB]\n                       [--capacity 64|4096] INPUT\n       \
          fw-input show INPUT\n       fw-input set-reward INPUT OUTPUT J VALUE\n       \
          fw-input flip-byte INPUT OUTPUT OFFSET"
             .into(),
@@ -32,6 +32,7 @@ fn main_() -> Result<bool, ToolError> {
     match args.as_slice() {
         ["report", rest @ ..] => {
             let (mut model, mut capacity, mut input) = (ModelName::AmfPaper, 4096usize, None);
+            let mut weights = Vec::new();
             let mut it = rest.iter();
             while let Some(&a) = it.next() {
                 match a {
@@ -40,12 +41,13 @@ fn main_() -> Result<bool, ToolError> {
                         model = ModelName::parse(m).ok_or_else(usage)?;
                     }
                     "--capacity" => capacity = parse(it.next().ok_or_else(usage)?)?,
+                    "--weights" => weights = std::fs::read(it.next().ok_or_else(usage)?)?,
                     p if input.is_none() && !p.starts_with("--") => input = Some(p),
                     _ => return Err(usage()),
                 }
             }
             let bytes = std::fs::read(input.ok_or_else(usage)?)?;
-            let (text, ok) = host_report(&bytes, model, capacity)?;
+            let (text, ok) = host_report_weights(&bytes, model, capacity, &weights)?;
             print!("{text}");
             Ok(ok)
         }
