@@ -68,20 +68,63 @@ pub struct Frame<'a> {
 }
 
 /// One quantised linear map `y = W x + b` with its requantisation (see
-/// [`crate::quant::layout`] for what each id is).
+/// [`crate::quant::layout`] for what each id is): one byte string holding, in this order, the
+/// `O × I` int8 weights (row-major, one row per output channel), `O` i32 biases (units of input
+/// scale × channel weight scale), `O` u32 multipliers (< 2^24), `O` shifts (1..=62) and, for
+/// residual layers only, `O` u32 multipliers of the residual term; words little-endian.
+/// One slice per linear keeps the validated view small (it lives in a robot's RAM).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct QLinear<'a> {
-    /// `O × I` int8 weights, row-major (one row per output channel).
+    /// The sections, concatenated.
+    pub data: &'a [u8],
+}
+
+/// The sections of a [`QLinear`], split by its shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LinearParts<'a> {
+    /// `O × I` int8 weights.
     pub weight: &'a [u8],
-    /// `O` i32 biases (little-endian), in units of input scale × channel weight scale.
+    /// `O` i32 biases.
     pub bias: &'a [u8],
-    /// `O` u32 requantisation multipliers (< 2^24) of the accumulator.
+    /// `O` u32 multipliers.
     pub mult: &'a [u8],
-    /// `O` shifts (1..=62).
+    /// `O` shifts.
     pub shift: &'a [u8],
-    /// `O` u32 multipliers of the residual term (residual layers only, else empty).
+    /// `O` u32 residual multipliers (empty unless `residual`).
     pub residual: &'a [u8],
+}
+
+/// Bytes of a linear's data: `O·I + 4·O + 4·O + O (+ 4·O with a residual)`.
+pub const fn linear_bytes(inputs: usize, outputs: usize, residual: bool) -> usize {
+    outputs * inputs + 9 * outputs + if residual { 4 * outputs } else { 0 }
+}
+
+impl<'a> QLinear<'a> {
+    /// Splits the data into its sections (short data gives short or empty sections; the blob
+    /// check guarantees the exact length).
+    #[inline(always)]
+    pub fn parts(&self, inputs: usize, outputs: usize, residual: bool) -> LinearParts<'a> {
+        let split = |d: &'a [u8], n: usize| -> (&'a [u8], &'a [u8]) {
+            (d.get(..n).unwrap_or(d), d.get(n..).unwrap_or_default())
+        };
+        let (weight, d) = split(self.data, outputs * inputs);
+        let (bias, d) = split(d, 4 * outputs);
+        let (mult, d) = split(d, 4 * outputs);
+        let (shift, d) = split(d, outputs);
+        let residual = if residual {
+            split(d, 4 * outputs).0
+        } else {
+            &[]
+        };
+        LinearParts {
+            weight,
+            bias,
+            mult,
+            shift,
+            residual,
+        }
+    }
 }
 
 /// The per-block constants and scalar requantisations.
@@ -139,22 +182,6 @@ pub struct Payload<'a> {
     pub blocks: [QBlock<'a>; LAYERS],
     /// Provenance.
     pub provenance: Provenance,
-}
-
-/// Which per-channel section of a linear map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[non_exhaustive]
-pub enum Part {
-    /// The int8 weights.
-    Weight,
-    /// The i32 biases.
-    Bias,
-    /// The multipliers.
-    Multiplier,
-    /// The shifts.
-    Shift,
-    /// The residual multipliers.
-    Residual,
 }
 
 /// Every way [`Blob::parse`] and [`crate::quant::QuantWeights::new`] can refuse a blob.
@@ -219,12 +246,10 @@ pub enum BlobError {
         /// Tensor index ([`crate::quant::layout::TENSOR_NAMES`]).
         tensor: u8,
     },
-    /// A linear map's section has the wrong length.
-    SectionLength {
+    /// A linear map's data has the wrong length.
+    LinearLength {
         /// Linear id ([`crate::quant::layout::LINEAR_NAMES`]).
         linear: u8,
-        /// Which section.
-        part: Part,
         /// Bytes found.
         found: u32,
         /// Bytes the shape calls for.
@@ -274,18 +299,6 @@ pub enum BlobError {
     },
 }
 
-impl fmt::Display for Part {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Part::Weight => "weights",
-            Part::Bias => "biases",
-            Part::Multiplier => "multipliers",
-            Part::Shift => "shifts",
-            Part::Residual => "residual multipliers",
-        })
-    }
-}
-
 impl fmt::Display for BlobError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use crate::quant::layout::linear_name;
@@ -324,14 +337,13 @@ impl fmt::Display for BlobError {
                 "blob scale of {} is not finite and positive",
                 tensor_name(tensor as usize)
             ),
-            BlobError::SectionLength {
+            BlobError::LinearLength {
                 linear,
-                part,
                 found,
                 expected,
             } => write!(
                 f,
-                "{} {part}: {found} bytes, the shape needs {expected}",
+                "{}: {found} bytes, the shape needs {expected}",
                 linear_name(linear as usize)
             ),
             BlobError::InvalidRequant { linear, channel } => write!(
@@ -512,55 +524,73 @@ fn read_requant2(r: &mut Reader<'_>) -> Result<Requant2, ReadError> {
     })
 }
 
-fn read_payload<'a>(r: &mut Reader<'a>) -> Result<Payload<'a>, ReadError> {
-    let shape = read_shape(r)?;
-    let act_bits = r.u8()?;
-    let rule_level = r.f32()?;
-    let rule_shift = r.f32()?;
-    let mut input_inv_scale = [0.0f32; INPUTS];
-    for v in &mut input_inv_scale {
+/// Reads a payload into `p` field by field (in place: no copies of the whole struct).
+fn read_payload<'a>(r: &mut Reader<'a>, p: &mut Payload<'a>) -> Result<(), ReadError> {
+    p.shape = read_shape(r)?;
+    p.act_bits = r.u8()?;
+    p.rule_level = r.f32()?;
+    p.rule_shift = r.f32()?;
+    for v in &mut p.input_inv_scale {
         *v = r.f32()?;
     }
-    let mut act_scale = [0.0f32; ACT_TENSORS];
-    for v in &mut act_scale {
+    for v in &mut p.act_scale {
         *v = r.f32()?;
     }
-    let mut linears = [QLinear::default(); LINEARS];
-    for l in &mut linears {
-        *l = QLinear {
-            weight: r.bytes()?,
-            bias: r.bytes()?,
-            mult: r.bytes()?,
-            shift: r.bytes()?,
-            residual: r.bytes()?,
-        };
+    for l in &mut p.linears {
+        l.data = r.bytes()?;
     }
-    let mut blocks = [QBlock::default(); LAYERS];
-    for b in &mut blocks {
-        *b = QBlock {
-            inducing_q: r.bytes()?,
-            attn_a: read_requant2(r)?,
-            score_b: read_requant(r)?,
-            attn_b: read_requant2(r)?,
-        };
+    for b in &mut p.blocks {
+        b.inducing_q = r.bytes()?;
+        b.attn_a = read_requant2(r)?;
+        b.score_b = read_requant(r)?;
+        b.attn_b = read_requant2(r)?;
     }
-    let provenance = Provenance {
+    p.provenance = Provenance {
         checkpoint_crc: r.u32()?,
         calib_seed: r.u64()?,
         calib_scenarios: r.u32()?,
     };
-    Ok(Payload {
-        shape,
-        act_bits,
-        rule_level,
-        rule_shift,
-        input_inv_scale,
-        act_scale,
-        linears,
-        blocks,
-        provenance,
-    })
+    Ok(())
 }
+
+/// A payload with every field zero or empty.
+const EMPTY_PAYLOAD: Payload<'static> = Payload {
+    shape: Shape {
+        inputs: 0,
+        dim: 0,
+        inducing: 0,
+        heads: 0,
+        ff: 0,
+        head_hidden: 0,
+        bins: 0,
+        layers: 0,
+    },
+    act_bits: 0,
+    rule_level: 0.0,
+    rule_shift: 0.0,
+    input_inv_scale: [0.0; INPUTS],
+    act_scale: [0.0; ACT_TENSORS],
+    linears: [QLinear { data: &[] }; LINEARS],
+    blocks: [QBlock {
+        inducing_q: &[],
+        attn_a: Requant2 {
+            mult_a: 0,
+            mult_b: 0,
+            shift: 0,
+        },
+        score_b: Requant { mult: 0, shift: 0 },
+        attn_b: Requant2 {
+            mult_a: 0,
+            mult_b: 0,
+            shift: 0,
+        },
+    }; LAYERS],
+    provenance: Provenance {
+        checkpoint_crc: 0,
+        calib_seed: 0,
+        calib_scenarios: 0,
+    },
+};
 
 /// A little-endian word of a per-channel section.
 #[inline]
@@ -600,23 +630,16 @@ fn check_linear(p: &Payload<'_>, id: usize) -> Result<(), BlobError> {
         return Err(BlobError::UnsupportedShape);
     };
     let linear = id as u8;
-    let len = |part, found: &[u8], expected: usize| {
-        if found.len() == expected {
-            Ok(())
-        } else {
-            Err(BlobError::SectionLength {
-                linear,
-                part,
-                found: sat_u32(found.len()),
-                expected: sat_u32(expected),
-            })
-        }
-    };
-    len(Part::Weight, l.weight, spec.weight_bytes())?;
-    len(Part::Bias, l.bias, spec.word_bytes())?;
-    len(Part::Multiplier, l.mult, spec.word_bytes())?;
-    len(Part::Shift, l.shift, spec.outputs)?;
-    len(Part::Residual, l.residual, spec.residual_bytes())?;
+    let residual = spec.residual_bytes() > 0;
+    let expected = linear_bytes(spec.inputs, spec.outputs, residual);
+    if l.data.len() != expected {
+        return Err(BlobError::LinearLength {
+            linear,
+            found: sat_u32(l.data.len()),
+            expected: sat_u32(expected),
+        });
+    }
+    let l = l.parts(spec.inputs, spec.outputs, residual);
     let amax = act_max(p.act_bits);
     let rows = l
         .weight
@@ -709,6 +732,7 @@ impl<'a> Blob<'a> {
     /// assert_eq!(Blob::parse(b"FMW"), Err(BlobError::Truncated { offset: 0 }));
     /// assert_eq!(Blob::parse(b"PNG\x89...."), Err(BlobError::BadMagic));
     /// ```
+    #[inline(never)]
     pub fn parse(bytes: &'a [u8]) -> Result<Self, BlobError> {
         if bytes.len() < MAGIC.len() {
             return Err(if MAGIC.starts_with(bytes) {
@@ -746,8 +770,12 @@ impl<'a> Blob<'a> {
         if stored != computed {
             return Err(BlobError::CrcMismatch { stored, computed });
         }
+        let mut blob = Self {
+            payload: EMPTY_PAYLOAD,
+            crc: computed,
+        };
         let mut pr = Reader::new(frame.payload);
-        let payload = read_payload(&mut pr).map_err(|e| match e {
+        read_payload(&mut pr, &mut blob.payload).map_err(|e| match e {
             ReadError::Eof(at) => BlobError::PayloadTruncated {
                 offset: sat_u32(at),
             },
@@ -760,11 +788,8 @@ impl<'a> Blob<'a> {
                 count: sat_u32(pr.rest()),
             });
         }
-        check_payload(&payload)?;
-        Ok(Self {
-            payload,
-            crc: computed,
-        })
+        check_payload(&blob.payload)?;
+        Ok(blob)
     }
 
     /// The decoded payload.

@@ -461,15 +461,14 @@ pub fn export_with_ranges(
     for (a, s) in act_scale.iter_mut().zip(&q.scales) {
         *a = *s as f32;
     }
+    let data: Vec<Vec<u8>> = q
+        .linears
+        .iter()
+        .map(|b| [&b.weight[..], &b.bias, &b.mult, &b.shift, &b.residual].concat())
+        .collect();
     let mut linears = [QLinear::default(); LINEARS];
-    for (l, b) in linears.iter_mut().zip(&q.linears) {
-        *l = QLinear {
-            weight: &b.weight,
-            bias: &b.bias,
-            mult: &b.mult,
-            shift: &b.shift,
-            residual: &b.residual,
-        };
+    for (l, d) in linears.iter_mut().zip(&data) {
+        *l = QLinear { data: d };
     }
     let mut blocks = [QBlock::default(); LAYERS];
     for ((b, iq), (aa, sb, ab)) in blocks.iter_mut().zip(&q.inducing).zip(&q.blocks) {

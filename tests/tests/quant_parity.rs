@@ -15,11 +15,13 @@
 //!
 //! Plus determinism: the same checkpoint and seed export the same bytes.
 
-use formica_core::blob::{Blob, Payload};
+use formica_core::blob::{Blob, LinearParts, Payload};
 use formica_core::fixed::{EXP2_COARSE, EXP2_FINE};
 use formica_core::grid::BINS;
 use formica_core::model::{features, Shape, INPUTS, LAYERS, PAPER_SHAPE};
-use formica_core::quant::layout::{act, block_linear, block_tensor, op, HEAD1, HEAD2, HEAD_U, X0};
+use formica_core::quant::layout::{
+    act, block_linear, block_tensor, linear_spec, op, Kind, HEAD1, HEAD2, HEAD_U, LINEARS, X0,
+};
 use formica_core::quant::{Activation, QuantModel};
 use formica_core::quantile::{quantile, QuantileRule};
 use formica_core::{DensitySource, Scenario, Task, World};
@@ -89,9 +91,15 @@ impl<'a> Reference<'a> {
         v.clamp(-self.amax, self.amax)
     }
 
+    /// The sections of linear `id`.
+    fn parts(&self, id: usize) -> LinearParts<'a> {
+        let spec = linear_spec(&self.p.shape, id).unwrap();
+        self.p.linears[id].parts(spec.inputs, spec.outputs, spec.kind == Kind::Residual)
+    }
+
     /// Accumulators `W x + b` of linear `id`.
     fn acc(&self, id: usize, x: &[i128]) -> Vec<i128> {
-        let l = &self.p.linears[id];
+        let l = self.parts(id);
         let i = x.len();
         let o = l.shift.len();
         (0..o)
@@ -105,7 +113,7 @@ impl<'a> Reference<'a> {
     }
 
     fn linear(&self, id: usize, x: &[i128], relu: bool) -> Vec<i128> {
-        let l = &self.p.linears[id];
+        let l = self.parts(id);
         self.acc(id, x)
             .iter()
             .enumerate()
@@ -117,7 +125,7 @@ impl<'a> Reference<'a> {
     }
 
     fn linear_res(&self, id: usize, u: &[i128], h: &[i128]) -> Vec<i128> {
-        let l = &self.p.linears[id];
+        let l = self.parts(id);
         self.acc(id, u)
             .iter()
             .enumerate()
@@ -134,7 +142,7 @@ impl<'a> Reference<'a> {
 
     /// A linear whose outputs are Q.12 log2 units (the logits and the `a.score` rows).
     fn log2_rows(&self, id: usize, x: &[i128]) -> Vec<i128> {
-        let l = &self.p.linears[id];
+        let l = self.parts(id);
         self.acc(id, x)
             .iter()
             .enumerate()
@@ -388,10 +396,11 @@ fn random_blob(r: &mut SplitMix, act_bits: u8) -> Vec<u8> {
     let body = serde_payload_bytes(TINY).unwrap().to_vec();
     let base: Payload<'_> = serde_payload(&body).unwrap();
     let amax: i64 = if act_bits == 8 { 127 } else { 32767 };
-    let mut owned: Vec<[Vec<u8>; 5]> = Vec::new();
-    for l in &base.linears {
-        let o = l.shift.len();
-        let i = l.weight.len() / o;
+    let mut owned: Vec<Vec<u8>> = Vec::new();
+    for id in 0..LINEARS {
+        let spec = linear_spec(&base.shape, id).unwrap();
+        let (o, i) = (spec.outputs, spec.inputs);
+        let has_residual = spec.kind == Kind::Residual;
         let mut w = Vec::new();
         let mut b = Vec::new();
         let (mut m, mut s, mut res) = (Vec::new(), Vec::new(), Vec::new());
@@ -426,11 +435,11 @@ fn random_blob(r: &mut SplitMix, act_bits: u8) -> Vec<u8> {
             } else {
                 r.range(20, 36)
             } as u8);
-            if !l.residual.is_empty() {
+            if has_residual {
                 res.extend((r.range(0, (1 << 24) - 1) as u32).to_le_bytes());
             }
         }
-        owned.push([w, b, m, s, res]);
+        owned.push([w, b, m, s, res].concat());
     }
     let mut inducing = Vec::new();
     for _ in 0..LAYERS {
@@ -450,11 +459,7 @@ fn random_blob(r: &mut SplitMix, act_bits: u8) -> Vec<u8> {
     let mut p = base;
     p.act_bits = act_bits;
     for (l, o) in p.linears.iter_mut().zip(&owned) {
-        l.weight = &o[0];
-        l.bias = &o[1];
-        l.mult = &o[2];
-        l.shift = &o[3];
-        l.residual = &o[4];
+        l.data = o;
     }
     for (b, v) in p.blocks.iter_mut().zip(&inducing) {
         b.inducing_q = v;

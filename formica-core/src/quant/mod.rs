@@ -35,7 +35,7 @@ pub mod layout;
 use core::fmt;
 use core::marker::PhantomData;
 
-use crate::blob::{le_u32, Blob, BlobError, QBlock, QLinear};
+use crate::blob::{le_u32, Blob, BlobError, LinearParts, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
@@ -160,7 +160,10 @@ fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i64 {
 
 /// One row of a linear map: its weights, bias, multiplier and shift.
 #[inline(always)]
-fn rows<'a>(l: &QLinear<'a>, inputs: usize) -> impl Iterator<Item = (&'a [u8], i32, Requant)> + 'a {
+fn rows<'a>(
+    l: &LinearParts<'a>,
+    inputs: usize,
+) -> impl Iterator<Item = (&'a [u8], i32, Requant)> + 'a {
     l.weight
         .chunks_exact(inputs)
         .zip(l.bias.chunks_exact(4))
@@ -186,7 +189,8 @@ fn linear<A: Activation, const I: usize, const O: usize>(
     relu: bool,
 ) -> [A; O] {
     let mut y = [A::default(); O];
-    for (yo, (w, b, r)) in y.iter_mut().zip(rows(l, I)) {
+    let l = l.parts(I, O, false);
+    for (yo, (w, b, r)) in y.iter_mut().zip(rows(&l, I)) {
         let v = r.apply(i64::from(dot(w, x).wrapping_add(b)));
         *yo = A::sat(if relu { v.max(0) } else { v });
     }
@@ -201,10 +205,11 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
     h: &[A; O],
 ) -> [A; O] {
     let mut y = [A::default(); O];
+    let l = l.parts(I, O, true);
     for ((yo, hv), ((w, b, r), res)) in y
         .iter_mut()
         .zip(h)
-        .zip(rows(l, I).zip(l.residual.chunks_exact(4)))
+        .zip(rows(&l, I).zip(l.residual.chunks_exact(4)))
     {
         let r2 = Requant2 {
             mult_a: r.mult,
@@ -228,7 +233,8 @@ fn log2_row<A: Activation>(w: &[u8], b: i32, r: &Requant, x: &[A]) -> i64 {
 #[inline]
 fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i32; BINS] {
     let mut y = [0i32; BINS];
-    for (yo, (w, b, r)) in y.iter_mut().zip(rows(l, I)) {
+    let l = l.parts(I, BINS, false);
+    for (yo, (w, b, r)) in y.iter_mut().zip(rows(&l, I)) {
         *yo = log2_row(w, b, &r, x) as i32;
     }
     y
@@ -380,6 +386,7 @@ impl<
     ///
     /// # Errors
     /// Every [`BlobError`].
+    #[inline(never)]
     pub fn from_bytes(bytes: &'a [u8]) -> core::result::Result<Self, BlobError> {
         Self::new(Blob::parse(bytes)?)
     }
@@ -396,13 +403,7 @@ impl<
 
     #[inline(always)]
     fn lin(&self, id: usize) -> &QLinear<'a> {
-        const EMPTY: QLinear<'static> = QLinear {
-            weight: &[],
-            bias: &[],
-            mult: &[],
-            shift: &[],
-            residual: &[],
-        };
+        const EMPTY: QLinear<'static> = QLinear { data: &[] };
         self.blob.payload().linears.get(id).unwrap_or(&EMPTY)
     }
 
@@ -512,6 +513,10 @@ impl<
     /// rounded once) and the task enters with weight 1 (2^15); otherwise it enters with
     /// weight `2^(s − max)`. At the end `att = round(acc · 2^8 / den)` (exact division,
     /// half up) and `a.h = requant(q_I, att)`.
+    ///
+    /// Not inlined: its O(M·D) working arrays then live in its own stack frame, released
+    /// when it returns, instead of widening the caller's.
+    #[inline(never)]
     pub fn prepare(&self, scn: &Scenario<'_>, state: &mut QState<A, D, M>) {
         let dh = D / H;
         for layer in 0..LAYERS {
@@ -531,10 +536,11 @@ impl<
             let mut mx = [[i64::MIN / 2; H]; M];
             let mut den = [[0i64; H]; M];
             let mut acc = [[0i64; D]; M];
+            let score_parts = score_l.parts(D, M * H, false);
             for task in scn.tasks() {
                 let x = self.through(state, layer, scn, task);
                 let v: [A; D] = linear(value_l, &x, false);
-                let mut scores = rows(score_l, D);
+                let mut scores = rows(&score_parts, D);
                 for ((mxm, denm), accm) in mx.iter_mut().zip(&mut den).zip(&mut acc) {
                     let heads = accm
                         .chunks_exact_mut(dh)
@@ -716,6 +722,7 @@ impl<
     ///
     /// # Errors
     /// Every [`BlobError`].
+    #[inline(never)]
     pub fn from_bytes(bytes: &'a [u8]) -> core::result::Result<Self, BlobError> {
         Ok(Self::new(QuantWeights::from_bytes(bytes)?))
     }
