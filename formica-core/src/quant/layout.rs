@@ -337,14 +337,22 @@ mod tests {
     fn specs_chain_tensors_and_match_the_float_layout() {
         for id in 0..LINEARS {
             let s = linear_spec(&PAPER_SHAPE, id).unwrap();
-            let f = float_source(&PAPER_SHAPE, id).unwrap();
-            assert_eq!(
-                (s.inputs, s.outputs),
-                (f.inputs, f.outputs),
-                "{}",
-                linear_name(id)
-            );
+            match float_source(&PAPER_SHAPE, id) {
+                Some(f) => assert_eq!(
+                    (s.inputs, s.outputs),
+                    (f.inputs, f.outputs),
+                    "{}",
+                    linear_name(id)
+                ),
+                None => {
+                    // the folded scores: D → M·H, in Q.12 log2 units
+                    assert_eq!((s.inputs, s.outputs), (16, 16), "{}", linear_name(id));
+                    assert_eq!(s.kind, Kind::Logits);
+                    assert_eq!((id - 1) % BLOCK_LINEARS, op::A_SCORE);
+                }
+            }
         }
+        assert_eq!(linear_name(block_linear(0, op::A_SCORE)), "isab0.a.score");
         assert!(linear_spec(&PAPER_SHAPE, LINEARS).is_none());
         // the names follow the id arithmetic
         assert_eq!(linear_name(block_linear(1, op::B_FF2)), "isab1.b.ff2");
