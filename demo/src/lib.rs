@@ -8,8 +8,8 @@
 //!    `mfe` (when the registry has it), `milp` (HiGHS, [`DEMO_MILP_TIME_LIMIT`] s per
 //!    scenario by default) and `auction`;
 //! 3. **evaluate large**: [`DemoConfig::large_scenarios`] scenarios of the large preset with
-//!    the same methods except the MILP (on with [`DemoConfig::large_milp`]) and `mfe` (on
-//!    with [`DemoConfig::large_mfe`]);
+//!    the same methods except the MILP (on with [`DemoConfig::large_milp`]); `mfe` runs there
+//!    unless [`DemoConfig::large_mfe`] is off (about 5 s per 256 × 4096 scenario);
 //! 4. **figures**: paired per-scenario ratio histograms (paper Fig. 1) for small and large,
 //!    allocation maps of small scenario 0 for FORMICA, greedy and the MILP
 //!    (`formica_host::plots`);
@@ -67,7 +67,8 @@ pub struct DemoConfig {
     pub milp_time_limit: f64,
     /// Run the MILP at the large preset too.
     pub large_milp: bool,
-    /// Run `mfe` at the large preset too (when the build has it).
+    /// Run `mfe` at the large preset too (when the build has it; on in [`DemoConfig::full`],
+    /// off in [`DemoConfig::quick`]).
     pub large_mfe: bool,
     /// More registry methods for the small evaluation (e.g. `milp-cbc`).
     pub extra_methods: Vec<String>,
@@ -87,7 +88,7 @@ pub struct DemoConfig {
 
 impl DemoConfig {
     /// The full demo: the presets' training steps, 100 small and 20 large scenarios, MILP at
-    /// 2 s (small only), export calibrated on 16 + 16 scenarios with 16-bit activations (the
+    /// 2 s (small only), `mfe` at both scales, export calibrated on 16 + 16 scenarios with 16-bit activations (the
     /// exporter's default), 10 small and 2 large simulated scenarios.
     pub fn full(out: impl Into<PathBuf>) -> Self {
         Self {
@@ -100,7 +101,7 @@ impl DemoConfig {
             large_scenarios: 20,
             milp_time_limit: DEMO_MILP_TIME_LIMIT,
             large_milp: false,
-            large_mfe: false,
+            large_mfe: true,
             extra_methods: Vec::new(),
             calib_scenarios: 16,
             act_bits: 16,
@@ -112,7 +113,8 @@ impl DemoConfig {
     }
 
     /// A smoke run: 20 + 20 training steps, 3 small and 3 large scenarios, MILP at 0.5 s,
-    /// calibration on 2 + 2 scenarios, 3 small and 1 large simulated scenario.
+    /// no `mfe` at the large preset, calibration on 2 + 2 scenarios, 3 small and 1 large
+    /// simulated scenario.
     pub fn quick(out: impl Into<PathBuf>) -> Self {
         Self {
             steps: Some((20, 20)),
@@ -120,6 +122,7 @@ impl DemoConfig {
             small_scenarios: 3,
             large_scenarios: 3,
             milp_time_limit: 0.5,
+            large_mfe: false,
             calib_scenarios: 2,
             sim_small: 3,
             sim_large: 1,
@@ -377,7 +380,9 @@ fn methods(ctx: &mut Ctx<'_>, large: bool, has_best: bool) -> Vec<String> {
             METHODS.join(", ")
         ));
     } else if large && !cfg.large_mfe {
-        ctx.omit("`mfe` (large): off by default at the large preset (`--large-mfe`)".into());
+        ctx.omit(
+            "`mfe` (large): off (`--quick` or `--no-large-mfe`; `--large-mfe` turns it on)".into(),
+        );
     }
     if large && !cfg.large_milp {
         ctx.omit(

@@ -3,7 +3,8 @@
 //!
 //! ```text
 //! formica-demo [--out DIR] [--quick] [--seed S] [--eval-seed S] [--small-scenarios N]
-//!              [--large-scenarios N] [--milp-time-limit SECS] [--large-milp] [--large-mfe]
+//!              [--large-scenarios N] [--milp-time-limit SECS] [--large-milp]
+//!              [--large-mfe | --no-large-mfe]
 //!              [--steps1 N --steps2 N] [--calib-scenarios N] [--act-bits 8|16]
 //!              [--sim-small N] [--sim-large N] [--extra-methods LIST] [--jobs N]
 //! ```
@@ -49,9 +50,12 @@ struct Args {
     /// Also run the MILP at the large preset (minutes per scenario).
     #[arg(long)]
     large_milp: bool,
-    /// Also run `mfe` at the large preset.
-    #[arg(long)]
+    /// Run `mfe` at the large preset even with --quick (on by default otherwise).
+    #[arg(long, conflicts_with = "no_large_mfe")]
     large_mfe: bool,
+    /// No `mfe` at the large preset (about 5 s per scenario).
+    #[arg(long)]
+    no_large_mfe: bool,
     /// More registry methods for the small evaluation, comma-separated (e.g. milp-cbc).
     #[arg(long, value_delimiter = ',', value_name = "LIST")]
     extra_methods: Vec<String>,
@@ -88,7 +92,7 @@ fn main() -> anyhow::Result<()> {
     cfg.large_scenarios = a.large_scenarios.unwrap_or(cfg.large_scenarios);
     cfg.milp_time_limit = a.milp_time_limit.unwrap_or(cfg.milp_time_limit);
     cfg.large_milp = a.large_milp;
-    cfg.large_mfe = a.large_mfe;
+    cfg.large_mfe = (cfg.large_mfe || a.large_mfe) && !a.no_large_mfe;
     cfg.extra_methods = a.extra_methods;
     cfg.calib_scenarios = a.calib_scenarios.unwrap_or(cfg.calib_scenarios);
     cfg.act_bits = a.act_bits.unwrap_or(cfg.act_bits);
