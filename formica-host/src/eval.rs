@@ -406,7 +406,7 @@ impl EvalReport {
             o.insert("conflicts".into(), arr(&conflicts));
             o.insert("wasted_capacity".into(), arr(&wasted));
             o.insert("seconds".into(), arr(&seconds));
-            if name == "milp" {
+            if name.starts_with("milp") {
                 let b = self.column(k, |r| r.info.bound);
                 let g = self.column(k, |r| r.info.gap);
                 let gaps = flat(&g);

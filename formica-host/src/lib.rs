@@ -18,7 +18,7 @@ pub mod loss;
 pub mod methods;
 pub mod metrics;
 pub mod mfe;
-#[cfg(feature = "milp")]
+#[cfg(any(feature = "milp", feature = "cbc"))]
 pub mod milp;
 pub mod nn;
 pub mod plots;

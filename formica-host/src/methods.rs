@@ -7,6 +7,8 @@
 //! | `formica` | core `decide` with a learned model loaded from `--model PATH`      | no     |
 //! | `formica-paper` | the same with a second model, `--paper-model PATH` (the demo's paper preset beside the best one) | no |
 //! | `milp`    | exact multiple-knapsack MILP with HiGHS ([`crate::milp`])          | central|
+//! | `milp-cbc`| the same MILP with CBC, the paper's solver (`crate::milp::cbc`)    | central|
+//! | `milp-cbc-cpu` | `milp-cbc` with its time limit on CBC's CPU clock             | central|
 //! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
 //! | `mfe`     | mean-field equilibrium: each robot computes it from the task list and plays its own mixed best response ([`crate::mfe`]) | no |
 //!
@@ -25,11 +27,14 @@ pub const METHODS: &[&str] = &[
     "amf",
     "greedy",
     "milp",
+    "milp-cbc",
+    "milp-cbc-cpu",
     "auction",
     "mfe",
 ];
 
-/// Settings of the MILP baseline (see [`crate::milp`]).
+/// Settings of the MILP baselines `milp` (HiGHS) and `milp-cbc(-cpu)` (CBC uses `time_limit` and
+/// `rel_gap` only, one thread, never a warm start; see `crate::milp::cbc`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MilpOptions {
     /// Wall-clock limit per scenario, seconds (HiGHS `time_limit`).
@@ -95,6 +100,11 @@ pub enum MethodError {
     /// `milp` asked for in a build without the `milp` feature.
     #[error("method `milp`: this build has no HiGHS (enable the `milp` feature)")]
     MilpDisabled,
+    /// `milp-cbc` or `milp-cbc-cpu` asked for in a build without the `cbc` feature.
+    #[error(
+        "methods `milp-cbc`, `milp-cbc-cpu`: this build has no CBC (enable the `cbc` feature)"
+    )]
+    CbcDisabled,
     /// The learned model could not be loaded.
     #[error("method `formica`: cannot load model: {0}")]
     Model(String),
@@ -104,7 +114,7 @@ pub enum MethodError {
 ///
 /// # Errors
 /// [`MethodError`] for an unknown name, `formica` without `--model` or with a model file
-/// that does not load, and `milp` without the `milp` feature.
+/// that does not load, `milp` without the `milp` feature and `milp-cbc(-cpu)` without `cbc`.
 ///
 /// # Examples
 /// ```
@@ -124,6 +134,8 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "auction" => Ok(Box::new(AuctionPolicy)),
         "mfe" => Ok(Box::new(crate::mfe::MfePolicy::default())),
         "milp" => milp(opts),
+        "milp-cbc" => milp_cbc(opts, false),
+        "milp-cbc-cpu" => milp_cbc(opts, true),
         "formica" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
             crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
@@ -147,6 +159,24 @@ fn milp(opts: &MethodOptions) -> Result<Box<dyn Policy>, MethodError> {
 #[cfg(not(feature = "milp"))]
 fn milp(_opts: &MethodOptions) -> Result<Box<dyn Policy>, MethodError> {
     Err(MethodError::MilpDisabled)
+}
+
+#[cfg(feature = "cbc")]
+fn milp_cbc(opts: &MethodOptions, cpu_clock: bool) -> Result<Box<dyn Policy>, MethodError> {
+    use crate::milp::cbc::{CbcClock, CbcPolicy};
+    Ok(Box::new(CbcPolicy {
+        options: opts.milp,
+        clock: if cpu_clock {
+            CbcClock::Cpu
+        } else {
+            CbcClock::Elapsed
+        },
+    }))
+}
+
+#[cfg(not(feature = "cbc"))]
+fn milp_cbc(_opts: &MethodOptions, _cpu_clock: bool) -> Result<Box<dyn Policy>, MethodError> {
+    Err(MethodError::CbcDisabled)
 }
 
 #[cfg(test)]
@@ -177,5 +207,14 @@ mod tests {
         ));
         #[cfg(feature = "milp")]
         assert_eq!(policy_by_name("milp", &opts).expect("built").name(), "milp");
+        for name in ["milp-cbc", "milp-cbc-cpu"] {
+            #[cfg(feature = "cbc")]
+            assert_eq!(policy_by_name(name, &opts).expect("built").name(), name);
+            #[cfg(not(feature = "cbc"))]
+            assert!(matches!(
+                policy_by_name(name, &opts),
+                Err(MethodError::CbcDisabled)
+            ));
+        }
     }
 }

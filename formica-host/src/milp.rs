@@ -1,12 +1,13 @@
-//! Baseline `milp`: the exact multiple-knapsack optimum with HiGHS (SPEC.md §6), behind the
-//! `milp` feature.
+//! The exact multiple-knapsack MILP (SPEC.md §6): the model and the validation shared by its
+//! two backends, and the baseline `milp` with HiGHS (feature `milp`). The baseline
+//! `milp-cbc` solves the same model with CBC, the paper's solver, in [`cbc`] (feature `cbc`).
 //!
-//! Model: maximise Σ_ij b_ij x_ij subject to Σ_j b_ij x_ij ≤ C_i for every robot i,
-//! Σ_i x_ij ≤ 1 for every task j, x_ij ∈ {0, 1}. Variables with b_ij > C_i are dropped (they
-//! can never be 1), so the model has N + T rows and at most N·T binary columns (about one
-//! million at the large preset: nearly every pair fits there).
+//! Model ([`build_model`]): maximise Σ_ij b_ij x_ij subject to Σ_j b_ij x_ij ≤ C_i for every
+//! robot i, Σ_i x_ij ≤ 1 for every task j, x_ij ∈ {0, 1}. Variables with b_ij > C_i are
+//! dropped (they can never be 1), so the model has N + T rows and at most N·T binary columns
+//! (about one million at the large preset: nearly every pair fits there).
 //!
-//! Solver settings ([`MilpOptions`]): a wall-clock `time_limit` (default 10 s), HiGHS's
+//! HiGHS settings ([`MilpOptions`]): a wall-clock `time_limit` (default 10 s), HiGHS's
 //! relative gap `mip_rel_gap` (HiGHS default 1e-4 unless set), `threads` = 1 (many scenarios
 //! are solved at once under rayon; since HiGHS 1.2 every calling thread has its own scheduler,
 //! so concurrent instances do not share workers), a fixed `random_seed`, and optionally a
@@ -16,27 +17,151 @@
 //! HiGHS never proves optimality here at the default gap: the LP relaxation is Σ_i C_i
 //! (weights equal values, so every robot fills up fractionally), and closing the gap is a
 //! subset-sum search. The time limit therefore always binds and the incumbent depends on the
-//! machine's load (TOOLCHAIN.md, FINDINGS.md). A short limit without the warm start
-//! (`--milp-time-limit 1 --no-milp-warm-start`) is the CBC-like run.
+//! machine's load (TOOLCHAIN.md, FINDINGS.md). A short HiGHS run does not reproduce the
+//! paper's 7.22 (docs/foundation-results.md); `milp-cbc` does.
 //!
-//! The returned columns are validated before anything is reported: every value within 1e-6
-//! of 0 or 1 (HiGHS's integrality tolerance), then rounded; no task twice; every capacity
-//! within [`crate::metrics::CAPACITY_REL_TOL`]. A failure is an error, not a repaired
-//! solution. [`RunInfo`] carries the incumbent (recomputed from the validated columns in
-//! f64), HiGHS's dual bound (`mip_dual_bound`), the gap (bound − incumbent) / incumbent, the
-//! HiGHS status and the wall time (model build + solve).
+//! The returned columns are validated ([`validate`]) before anything is reported: every
+//! value within 1e-6 of 0 or 1 (HiGHS's and CBC's integrality tolerance), then rounded; no
+//! task twice; every capacity within [`crate::metrics::CAPACITY_REL_TOL`]. A failure is an
+//! error, not a repaired solution. [`RunInfo`] carries the incumbent (recomputed from the
+//! validated columns in f64), the solver's dual bound (HiGHS: `mip_dual_bound`), the gap
+//! (bound − incumbent) / incumbent, the solver status and the wall time (model build +
+//! solve).
 
+#[cfg(feature = "cbc")]
+pub mod cbc;
+
+#[cfg(feature = "milp")]
 use crate::auction::sequential_auction;
+#[cfg(feature = "milp")]
 use crate::methods::MilpOptions;
 use crate::metrics::within_capacity;
-use crate::policy::{Allocation, Policy, PolicyError, RunInfo};
+use crate::policy::{Allocation, PolicyError};
+#[cfg(feature = "milp")]
+use crate::policy::{Policy, RunInfo};
 use crate::scenario::ScenarioData;
+#[cfg(feature = "milp")]
 use highs::{ColProblem, HighsModelStatus, HighsOptionValue, HighsSolutionStatus, Model, Sense};
 
 /// Integrality tolerance on the returned column values.
-const INTEGRALITY_TOL: f64 = 1e-6;
+pub const INTEGRALITY_TOL: f64 = 1e-6;
+
+/// The MILP of one scenario, independent of the solver: its columns and capacities.
+#[derive(Debug, Clone)]
+pub struct KnapsackModel {
+    /// Robots N.
+    pub robots: usize,
+    /// Tasks T.
+    pub tasks: usize,
+    /// C_i of every robot.
+    pub capacities: Vec<f32>,
+    /// (robot, task) of every column, robot-major: the pairs with 0 < b_ij ≤ C_i.
+    pub columns: Vec<(u32, u32)>,
+    /// Column of pair (i, j) at `i·T + j`, `u32::MAX` where the pair was dropped.
+    pub column_of: Vec<u32>,
+}
+
+/// Checks the scenario and the bid matrix and builds the model's columns (pairs with
+/// b_ij > C_i or b_ij ≤ 0 dropped).
+///
+/// # Errors
+/// The core's validation errors for a bad scenario or robot, [`PolicyError::Other`] when
+/// `bids` is not N·T long.
+pub fn build_model(scn: &ScenarioData, bids: &[f32]) -> Result<KnapsackModel, PolicyError> {
+    let core = scn.core()?;
+    for r in &scn.robots {
+        r.check(core.world())?;
+    }
+    let (n, t) = (scn.robots.len(), scn.tasks.len());
+    if bids.len() != n * t {
+        return Err(PolicyError::Other(format!(
+            "bid matrix has {} entries, expected {}",
+            bids.len(),
+            n * t
+        )));
+    }
+    let capacities: Vec<f32> = scn.robots.iter().map(|r| r.capacity).collect();
+    let mut columns = Vec::new();
+    let mut column_of = vec![u32::MAX; n * t];
+    for (i, &c) in capacities.iter().enumerate() {
+        for j in 0..t {
+            let b = bids[i * t + j];
+            if b > 0.0 && b <= c {
+                column_of[i * t + j] = columns.len() as u32;
+                columns.push((i as u32, j as u32));
+            }
+        }
+    }
+    Ok(KnapsackModel {
+        robots: n,
+        tasks: t,
+        capacities,
+        columns,
+        column_of,
+    })
+}
+
+/// Validates a solver's column values against `model` and returns the allocation and its
+/// objective Σ b_ij x_ij (f64 from the f32 bids): every value binary within
+/// [`INTEGRALITY_TOL`], no task twice, every capacity within
+/// [`crate::metrics::CAPACITY_REL_TOL`].
+///
+/// # Errors
+/// [`PolicyError::Solver`] (prefixed with `solver`) naming the first violation; a wrong
+/// number of values is one too.
+pub fn validate(
+    model: &KnapsackModel,
+    bids: &[f32],
+    values: &[f64],
+    solver: &str,
+) -> Result<(Allocation, f64), PolicyError> {
+    let fail = |what: String| PolicyError::Solver(format!("{solver}: {what}"));
+    let (n, t) = (model.robots, model.tasks);
+    if values.len() != model.columns.len() {
+        return Err(fail(format!(
+            "{} column values for {} columns",
+            values.len(),
+            model.columns.len()
+        )));
+    }
+    let mut per_robot = vec![Vec::new(); n];
+    let mut load = vec![0.0f64; n];
+    let mut owner = vec![u32::MAX; t];
+    let mut incumbent = 0.0;
+    for (&v, &(i, j)) in values.iter().zip(&model.columns) {
+        let on = if (v - 1.0).abs() <= INTEGRALITY_TOL {
+            true
+        } else if v.abs() <= INTEGRALITY_TOL {
+            false
+        } else {
+            return Err(fail(format!("x[{i},{j}] = {v} is not binary")));
+        };
+        if !on {
+            continue;
+        }
+        let (iu, ju) = (i as usize, j as usize);
+        if owner[ju] != u32::MAX {
+            return Err(fail(format!(
+                "task {j} assigned to robots {} and {i}",
+                owner[ju]
+            )));
+        }
+        owner[ju] = i;
+        let b = f64::from(bids[iu * t + ju]);
+        load[iu] += b;
+        incumbent += b;
+        per_robot[iu].push(j as u16);
+    }
+    for (i, (&l, &c)) in load.iter().zip(&model.capacities).enumerate() {
+        if !within_capacity(l, f64::from(c)) {
+            return Err(fail(format!("robot {i} load {l} above its capacity {c}")));
+        }
+    }
+    Ok((Allocation { per_robot }, incumbent))
+}
 
 /// What one MILP solve produced.
+#[cfg(feature = "milp")]
 #[derive(Debug, Clone)]
 pub struct MilpSolution {
     /// The validated allocation of the incumbent.
@@ -55,6 +180,7 @@ pub struct MilpSolution {
     pub columns: usize,
 }
 
+#[cfg(feature = "milp")]
 impl MilpSolution {
     /// (bound − incumbent) / incumbent, if both exist and the incumbent is positive.
     pub fn gap(&self) -> Option<f64> {
@@ -63,10 +189,12 @@ impl MilpSolution {
     }
 }
 
+#[cfg(feature = "milp")]
 fn solver(what: &str) -> PolicyError {
     PolicyError::Solver(format!("HiGHS: {what}"))
 }
 
+#[cfg(feature = "milp")]
 fn set_option<V: HighsOptionValue>(
     model: &mut Model,
     name: &str,
@@ -77,47 +205,30 @@ fn set_option<V: HighsOptionValue>(
         .map_err(|_| solver(&format!("cannot set option {name}")))
 }
 
-/// Solves the multiple-knapsack MILP of `scn` with row-major bids `bids`.
+/// Solves the multiple-knapsack MILP of `scn` with row-major bids `bids` with HiGHS.
 ///
 /// # Errors
 /// [`PolicyError::NoSolution`] when HiGHS returns no incumbent within its limits,
 /// [`PolicyError::Solver`] when HiGHS fails or returns a solution that does not validate,
 /// and the core's validation errors for a bad scenario.
+#[cfg(feature = "milp")]
 pub fn solve(
     scn: &ScenarioData,
     bids: &[f32],
     opts: &MilpOptions,
 ) -> Result<MilpSolution, PolicyError> {
-    let core = scn.core()?;
-    for r in &scn.robots {
-        r.check(core.world())?;
-    }
-    let (n, t) = (scn.robots.len(), scn.tasks.len());
-    if bids.len() != n * t {
-        return Err(PolicyError::Other(format!(
-            "bid matrix has {} entries, expected {}",
-            bids.len(),
-            n * t
-        )));
-    }
-    let caps: Vec<f32> = scn.robots.iter().map(|r| r.capacity).collect();
+    let km = build_model(scn, bids)?;
+    let (n, t) = (km.robots, km.tasks);
+    let caps = &km.capacities;
+    let cols = &km.columns;
 
     let mut pb = ColProblem::new();
     let cap_rows: Vec<_> = caps.iter().map(|&c| pb.add_row(..=f64::from(c))).collect();
     let task_rows: Vec<_> = (0..t).map(|_| pb.add_row(..=1.0)).collect();
-    // (robot, task) of every column, and the column of every admissible pair.
-    let mut cols: Vec<(u32, u32)> = Vec::new();
-    let mut col_of = vec![u32::MAX; n * t];
-    for i in 0..n {
-        for j in 0..t {
-            let b = bids[i * t + j];
-            if b > 0.0 && b <= caps[i] {
-                let b = f64::from(b);
-                col_of[i * t + j] = cols.len() as u32;
-                cols.push((i as u32, j as u32));
-                pb.add_integer_column(b, 0.0..=1.0, [(cap_rows[i], b), (task_rows[j], 1.0)]);
-            }
-        }
+    for &(i, j) in cols {
+        let (i, j) = (i as usize, j as usize);
+        let b = f64::from(bids[i * t + j]);
+        pb.add_integer_column(b, 0.0..=1.0, [(cap_rows[i], b), (task_rows[j], 1.0)]);
     }
     if cols.is_empty() {
         // Nothing fits anywhere: the optimum is the empty allocation, proved.
@@ -147,12 +258,12 @@ pub fn solve(
 
     let mut warm_start = None;
     if opts.warm_start {
-        let (start, _) = sequential_auction(bids, t, &caps);
+        let (start, _) = sequential_auction(bids, t, caps);
         let mut x = vec![0.0f64; cols.len()];
         let mut value = 0.0;
         for (i, tasks) in start.per_robot.iter().enumerate() {
             for &j in tasks {
-                let c = col_of[i * t + usize::from(j)];
+                let c = km.column_of[i * t + usize::from(j)];
                 if let Some(v) = x.get_mut(c as usize) {
                     *v = 1.0;
                     value += f64::from(bids[i * t + usize::from(j)]);
@@ -181,53 +292,9 @@ pub fn solve(
     }
     let highs_objective = solved.objective_value();
     let values = solved.get_solution();
-    let values = values.columns();
-    if values.len() != cols.len() {
-        return Err(solver(&format!(
-            "{} column values for {} columns",
-            values.len(),
-            cols.len()
-        )));
-    }
-
-    // Validate: binary, each task at most once, every capacity respected.
-    let mut per_robot = vec![Vec::new(); n];
-    let mut load = vec![0.0f64; n];
-    let mut owner = vec![u32::MAX; t];
-    let mut incumbent = 0.0;
-    for (&v, &(i, j)) in values.iter().zip(&cols) {
-        let on = if (v - 1.0).abs() <= INTEGRALITY_TOL {
-            true
-        } else if v.abs() <= INTEGRALITY_TOL {
-            false
-        } else {
-            return Err(solver(&format!("x[{i},{j}] = {v} is not binary")));
-        };
-        if !on {
-            continue;
-        }
-        let (iu, ju) = (i as usize, j as usize);
-        if owner[ju] != u32::MAX {
-            return Err(solver(&format!(
-                "task {j} assigned to robots {} and {i}",
-                owner[ju]
-            )));
-        }
-        owner[ju] = i;
-        let b = f64::from(bids[iu * t + ju]);
-        load[iu] += b;
-        incumbent += b;
-        per_robot[iu].push(j as u16);
-    }
-    for (i, (&l, &c)) in load.iter().zip(&caps).enumerate() {
-        if !within_capacity(l, f64::from(c)) {
-            return Err(solver(&format!(
-                "robot {i} load {l} above its capacity {c}"
-            )));
-        }
-    }
+    let (allocation, incumbent) = validate(&km, bids, values.columns(), "HiGHS")?;
     Ok(MilpSolution {
-        allocation: Allocation { per_robot },
+        allocation,
         incumbent,
         highs_objective,
         dual_bound,
@@ -238,12 +305,14 @@ pub fn solve(
 }
 
 /// The `milp` method as a [`Policy`] (centralised: it sees every bid).
+#[cfg(feature = "milp")]
 #[derive(Debug, Clone, Copy)]
 pub struct MilpPolicy {
     /// Solver settings.
     pub options: MilpOptions,
 }
 
+#[cfg(feature = "milp")]
 impl Policy for MilpPolicy {
     fn name(&self) -> &str {
         "milp"
@@ -275,25 +344,13 @@ impl Policy for MilpPolicy {
     }
 }
 
+/// Helpers shared by the tests of both backends.
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::auction::AuctionPolicy;
-    use crate::metrics::evaluate;
-    use crate::policy::CorePolicy;
-    use crate::scenario::{generate, Domain, Preset, ScenarioParams};
-    use formica_core::{Greedy, Robot, Task, World};
-
-    fn short(time_limit: f64, warm_start: bool) -> MilpOptions {
-        MilpOptions {
-            time_limit,
-            warm_start,
-            ..MilpOptions::default()
-        }
-    }
+pub(crate) mod testing {
+    use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
 
     /// Best Σ b x by trying every assignment of each task to nobody or one robot.
-    fn brute_force(scn: &ScenarioData, bids: &[f32]) -> f64 {
+    pub(crate) fn brute_force(scn: &ScenarioData, bids: &[f32]) -> f64 {
         let (n, t) = (scn.robots.len(), scn.tasks.len());
         let mut best = 0.0f64;
         let mut code = vec![0usize; t]; // 0 = nobody, k = robot k − 1
@@ -330,9 +387,8 @@ mod tests {
         }
     }
 
-    #[test]
-    fn tiny_instances_match_brute_force() {
-        // 3 robots, 6 tasks on a 40 × 30 field: 4^6 = 4096 assignments to enumerate.
+    /// Tiny scenario `s`: 3 robots, 6 tasks on a 40 × 30 field, 4^6 = 4096 assignments.
+    pub(crate) fn tiny(s: u64) -> ScenarioData {
         let p = ScenarioParams {
             robots: 3,
             tasks: 6,
@@ -341,8 +397,32 @@ mod tests {
             clusters: 2,
             ..ScenarioParams::preset(Preset::Small)
         };
+        generate(&p, Domain::Eval, 5, s)
+    }
+}
+
+#[cfg(all(test, feature = "milp"))]
+mod tests {
+    use super::testing::{brute_force, tiny};
+    use super::*;
+    use crate::auction::AuctionPolicy;
+    use crate::metrics::evaluate;
+    use crate::policy::CorePolicy;
+    use crate::scenario::{generate, Domain, Preset, ScenarioParams};
+    use formica_core::{Greedy, Robot, Task, World};
+
+    fn short(time_limit: f64, warm_start: bool) -> MilpOptions {
+        MilpOptions {
+            time_limit,
+            warm_start,
+            ..MilpOptions::default()
+        }
+    }
+
+    #[test]
+    fn tiny_instances_match_brute_force() {
         for s in 0..4 {
-            let scn = generate(&p, Domain::Eval, 5, s);
+            let scn = tiny(s);
             let bids = scn.bid_matrix();
             let exact = brute_force(&scn, &bids);
             let sol = solve(&scn, &bids, &short(5.0, false)).expect("solvable");
