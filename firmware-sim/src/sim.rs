@@ -17,7 +17,9 @@
 //! - believed robots N': every robot decides as if the swarm had N' robots (int8 and float);
 //! - position noise S: every robot sees every task position plus its own N(0, S²) noise per
 //!   axis (clipped to the workspace), draws independent per robot; objective with the true
-//!   bids (int8 only: the float model would need a set-level pass per robot).
+//!   bids, without the capacity check (a robot fills its knapsack with the bids it perceives;
+//!   the share of robots over capacity in true bids is reported); int8 only (the float model
+//!   would need a set-level pass per robot).
 //!
 //! Random draws come from ChaCha8 seeded by SplitMix64 of (seed, scenario, fault, size), so
 //! the same seed gives the same numbers.
@@ -68,6 +70,9 @@ pub struct FaultPoint {
     pub objective_float_ratio: Option<f64>,
     /// Mean objective of the int8 swarm under the fault.
     pub objective_quant_mean: f64,
+    /// Share of robots whose true load exceeds their capacity (position noise: a robot fills
+    /// its knapsack with the bids it perceives).
+    pub over_capacity_share: f64,
 }
 
 /// The fault curves.
@@ -232,6 +237,27 @@ fn objective(data: &ScenarioData, bids: &[f32], per_robot: &[Vec<u16>]) -> Resul
     Ok(evaluate(data, bids, &alloc)?.objective)
 }
 
+/// `Σ_j max_i b_ij x_ij` without the capacity check (SPEC.md §6), and how many robots carry
+/// more than their capacity in true bids.
+fn objective_unchecked(data: &ScenarioData, bids: &[f32], per_robot: &[Vec<u16>]) -> (f64, usize) {
+    let t = data.tasks.len();
+    let mut best = vec![0.0f64; t];
+    let mut over = 0;
+    for (i, (tasks, robot)) in per_robot.iter().zip(&data.robots).enumerate() {
+        let mut load = 0.0f64;
+        for &j in tasks {
+            let b = f64::from(bids[i * t + usize::from(j)]);
+            load += b;
+            best[usize::from(j)] = best[usize::from(j)].max(b);
+        }
+        over += usize::from(!formica_host::metrics::within_capacity(
+            load,
+            f64::from(robot.capacity),
+        ));
+    }
+    (best.iter().sum(), over)
+}
+
 fn disagreements(a: &[Vec<u16>], b: &[Vec<u16>], tasks: usize) -> (usize, usize) {
     let mut pairs = 0;
     let mut robots = 0;
@@ -304,6 +330,7 @@ pub fn simulate<A: Activation>(
     let mut bel_abs = vec![Vec::new(); cfg.believed_robots.len()];
     let mut noise_q = vec![Vec::new(); cfg.position_noise.len()];
     let mut noise_abs = vec![Vec::new(); cfg.position_noise.len()];
+    let mut noise_over = vec![Vec::new(); cfg.position_noise.len()];
     for i in 0..u64::from(cfg.scenarios) {
         let data = generate(&params, Domain::Eval, cfg.seed, i);
         let bids = data.bid_matrix();
@@ -396,9 +423,10 @@ pub fn simulate<A: Activation>(
                     me: *r,
                 })
                 .collect();
-            let oq = objective(&data, &bids, &chosen(&swarm.round(&v)?))?;
+            let (oq, over) = objective_unchecked(&data, &bids, &chosen(&swarm.round(&v)?));
             noise_q[k].push(ratio(oq, obj_q));
             noise_abs[k].push(oq);
+            noise_over[k].push(over as f64 / n.max(1) as f64);
         }
     }
     let point = |size: f64, q: &[f64], f: Option<&[f64]>, abs: &[f64]| FaultPoint {
@@ -406,6 +434,7 @@ pub fn simulate<A: Activation>(
         objective_quant_ratio: mean(q),
         objective_float_ratio: f.map(mean),
         objective_quant_mean: mean(abs),
+        over_capacity_share: 0.0,
     };
     for (k, &s) in cfg.dropout.iter().enumerate() {
         faults
@@ -418,9 +447,9 @@ pub fn simulate<A: Activation>(
             .push(point(f64::from(s), &bel_q[k], Some(&bel_f[k]), &bel_abs[k]));
     }
     for (k, &s) in cfg.position_noise.iter().enumerate() {
-        faults
-            .position_noise
-            .push(point(s, &noise_q[k], None, &noise_abs[k]));
+        let mut p = point(s, &noise_q[k], None, &noise_abs[k]);
+        p.over_capacity_share = mean(&noise_over[k]);
+        faults.position_noise.push(p);
     }
     let of: Vec<f64> = rows.iter().map(|r| r.objective_float).collect();
     let oq: Vec<f64> = rows.iter().map(|r| r.objective_quant).collect();
