@@ -48,7 +48,11 @@ fn trained_model_loads_and_decides_end_to_end() {
     let policy = load_policy(&path).expect("the formica policy loads");
     assert_eq!(policy.name(), "formica");
     assert!(policy.communication_free());
-    let rule = back.config.deploy.quantile().expect("paper preset: a quantile rule");
+    let rule = back
+        .config
+        .deploy
+        .quantile()
+        .expect("paper preset: a quantile rule");
     let params = ScenarioParams::preset(Preset::Small);
     for i in 0..5 {
         let scn = generate(&params, Domain::Eval, 1, i);
