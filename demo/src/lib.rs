@@ -15,6 +15,8 @@
 //!    (`formica_host::plots`);
 //! 5. **export** the headline model (best, else paper) to `weights.fmw`
 //!    (`formica_host::export`: int8 weights, activations of [`DemoConfig::act_bits`] bits);
+//!    the blob holds a quantile rule only, so a model deploying another rule (the `best`
+//!    preset's marginal value) goes in with [`DemoConfig::fallback_rule`], said in the summary;
 //! 6. **simulate** the swarm of independent quantised cores against the float model at both
 //!    scales (`firmware_sim::sim::simulate`): decision agreement, objective float vs int8;
 //! 7. **summary.md**: the Table 1 / Table 2 shaped tables of every method, the parity table,
@@ -27,6 +29,7 @@
 
 use clap::ValueEnum;
 use firmware_sim::sim::{simulate, SimConfig, SimError, SimReport};
+use formica_core::quantile::QuantileRule;
 use formica_host::calibrate::CalibConfig;
 use formica_host::checkpoint::{Checkpoint, CheckpointError};
 use formica_host::eval::{self, EvalConfig, EvalError, EvalReport};
@@ -76,6 +79,11 @@ pub struct DemoConfig {
     pub calib_scenarios: u32,
     /// Activation width of the exported blob (8 or 16; weights are int8 either way).
     pub act_bits: u8,
+    /// The quantile rule written into the blob when it cannot hold the exported model's own
+    /// deployment rule (the `best` preset's marginal-value rule): q_h = 0.70, Δb' = 0 by
+    /// default, the paper's level without its shift, because with Δb' = 1.6 every ĥ clamps to
+    /// 0 (as for AMF, SPEC.md §3) and the parity check would compare greedy with greedy.
+    pub fallback_rule: QuantileRule,
     /// Simulated small scenarios (0: none).
     pub sim_small: u32,
     /// Simulated large scenarios (0: none).
@@ -105,6 +113,10 @@ impl DemoConfig {
             extra_methods: Vec::new(),
             calib_scenarios: 16,
             act_bits: 16,
+            fallback_rule: QuantileRule {
+                level: 0.70,
+                shift: 0.0,
+            },
             sim_small: 10,
             sim_large: 2,
             jobs: None,
@@ -241,6 +253,8 @@ pub struct DemoOutcome {
     pub export: ExportReport,
     /// Preset of the exported (and simulated) model.
     pub exported: String,
+    /// The rule written into the blob instead of the model's own, if any.
+    pub export_rule: Option<QuantileRule>,
     /// Simulation reports (small, then large), as run.
     pub sims: Vec<SimReport>,
     /// Everything that was left out, in words.
@@ -712,39 +726,40 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
         allocation_maps(c, headline, headline_label, &opts)
     })?;
 
-    // 5. export: the headline model; if the blob cannot hold its deployment rule (an
-    // `ExportError::Config`), the paper model, with the reason under "Left out"
-    let candidates: Vec<&Trained> = best.iter().chain(std::iter::once(&paper)).collect();
+    // 5. export: the headline model with its own deployment rule; if the blob cannot hold
+    // that rule (an `ExportError::Config`: the blob holds a quantile rule only), the same
+    // network with `DemoConfig::fallback_rule`, named under "Left out"
+    let exported = best.as_ref().unwrap_or(&paper);
     let weights = ctx.path("weights.fmw");
-    let (exported, export) = ctx.stage("export", |c| {
+    let (export, export_rule) = ctx.stage("export", |c| {
         let mut ec = ExportConfig::for_bits(cfg.act_bits);
         ec.calib = CalibConfig {
             scenarios: cfg.calib_scenarios,
             ..CalibConfig::default()
         };
-        let mut done = None;
-        for (k, m) in candidates.iter().enumerate() {
-            match export_file(&m.path, &weights, &ec) {
-                Ok(r) => {
-                    done = Some((*m, r));
-                    break;
-                }
-                Err(ExportError::Config(why)) if k + 1 < candidates.len() => c.omit(format!(
-                    "the `{}` model in the blob: {why}; weights.fmw and the firmware-sim \
-                     table are the `paper` model's",
-                    m.preset
-                )),
-                Err(e) => return Err(e.into()),
+        let (r, rule) = match export_file(&exported.path, &weights, &ec) {
+            Ok(r) => (r, None),
+            Err(ExportError::Config(why)) => {
+                let rule = cfg.fallback_rule;
+                c.omit(format!(
+                    "the `{}` model's own deployment rule in the blob: {why}. weights.fmw \
+                     holds its network with the quantile rule q_h = {}, Δb' = {} instead \
+                     (`--export-rule`), so the firmware-sim table checks the int8 network, not \
+                     the deployed `{}` policy",
+                    exported.preset, rule.level, rule.shift, exported.preset
+                ));
+                ec.rule = Some(rule);
+                (export_file(&exported.path, &weights, &ec)?, Some(rule))
             }
-        }
-        let (m, r) = done.ok_or_else(|| DemoError::Config("no model to export".into()))?;
+            Err(e) => return Err(e.into()),
+        };
         c.say(&format!(
             "   export {}: {} bytes, CRC-32 {:#010x}",
-            m.preset, r.bytes, r.crc
+            exported.preset, r.bytes, r.crc
         ));
         let path = c.path("export.json");
         write(&path, &serde_json::to_string_pretty(&r).unwrap_or_default())?;
-        Ok((m, r))
+        Ok((r, rule))
     })?;
     let exported_preset = exported.preset.clone();
 
@@ -787,6 +802,7 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
         large,
         export,
         exported: exported_preset,
+        export_rule,
         sims,
         omitted: ctx.omitted,
         files: ctx.files,
@@ -863,8 +879,13 @@ fn commands(cfg: &DemoConfig, o: &DemoOutcome) -> String {
     let exported = &o.exported;
     let _ = writeln!(
         s,
-        "formica-host export --model {out}/model-{exported}.ckpt --out {out}/weights.fmw --calib-scenarios {} --act-bits {}",
-        cfg.calib_scenarios, cfg.act_bits
+        "formica-host export --model {out}/model-{exported}.ckpt --out {out}/weights.fmw --calib-scenarios {} --act-bits {}{}",
+        cfg.calib_scenarios,
+        cfg.act_bits,
+        o.export_rule.map_or(String::new(), |r| format!(
+            " --rule-level {} --rule-shift {}",
+            r.level, r.shift
+        ))
     );
     for r in &o.sims {
         let _ = writeln!(
@@ -983,9 +1004,17 @@ fn summary(
         let e = &o.export;
         let _ = writeln!(
             s,
-            "[weights.fmw](weights.fmw) (the `{}` model): {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios ([export.json](export.json)). \
+            "[weights.fmw](weights.fmw) (the `{}` model{}): {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios ([export.json](export.json)). \
              Every robot is an independent core with its own copy of the blob; scenarios are `Domain::Eval`, unseen in training and calibration.\n",
-            o.exported, e.bytes, e.act_bits, e.crc, e.ranges.scenarios
+            o.exported,
+            o.export_rule.map_or(String::new(), |r| format!(
+                "'s network with the quantile rule q_h = {}, Δb' = {}, see Left out",
+                r.level, r.shift
+            )),
+            e.bytes,
+            e.act_bits,
+            e.crc,
+            e.ranges.scenarios
         );
         let _ = writeln!(
             s,
@@ -1012,6 +1041,20 @@ fn summary(
                 r.scale,
                 r.scale
             );
+        }
+        for r in &o.sims {
+            if r.objective_float_mean == 0.0 || r.h_max_abs_err_lsb == 0.0 {
+                let _ = writeln!(
+                    s,
+                    "\n**Caveat ({}):** {} — this check compares two trivial decisions and says little about the int8 path.",
+                    r.scale,
+                    if r.objective_float_mean == 0.0 {
+                        "the exported model takes no task at all (objective 0)"
+                    } else {
+                        "ĥ is identical in float and int8 on every task (typically every ĥ clamps to 0, so both sides are greedy)"
+                    }
+                );
+            }
         }
         let _ = writeln!(
             s,

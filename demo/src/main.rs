@@ -6,7 +6,8 @@
 //!              [--large-scenarios N] [--milp-time-limit SECS] [--large-milp]
 //!              [--large-mfe | --no-large-mfe]
 //!              [--steps1 N --steps2 N] [--calib-scenarios N] [--act-bits 8|16]
-//!              [--sim-small N] [--sim-large N] [--extra-methods LIST] [--jobs N]
+//!              [--export-rule LEVEL,SHIFT] [--sim-small N] [--sim-large N]
+//!              [--extra-methods LIST] [--jobs N]
 //! ```
 
 use clap::Parser;
@@ -65,6 +66,10 @@ struct Args {
     /// Activation width of the exported blob, 8 or 16 (weights are int8 either way) [16].
     #[arg(long)]
     act_bits: Option<u8>,
+    /// Quantile rule `LEVEL,SHIFT` for the blob when it cannot hold the model's own rule
+    /// (the best preset's marginal-value rule) [0.7,0].
+    #[arg(long, value_parser = parse_rule, value_name = "LEVEL,SHIFT")]
+    export_rule: Option<(f32, f32)>,
     /// Simulated small scenarios, 0 for none [10; quick 3].
     #[arg(long)]
     sim_small: Option<u32>,
@@ -74,6 +79,21 @@ struct Args {
     /// Evaluation worker threads [one per core].
     #[arg(long)]
     jobs: Option<usize>,
+}
+
+/// `LEVEL,SHIFT` with a level in [0, 1] and a finite shift.
+fn parse_rule(s: &str) -> Result<(f32, f32), String> {
+    let (l, r) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected LEVEL,SHIFT, got `{s}`"))?;
+    let level: f32 = l.trim().parse().map_err(|e| format!("level `{l}`: {e}"))?;
+    let shift: f32 = r.trim().parse().map_err(|e| format!("shift `{r}`: {e}"))?;
+    if !(0.0..=1.0).contains(&level) || !shift.is_finite() {
+        return Err(format!(
+            "level must be in [0, 1] and shift finite, got {level}, {shift}"
+        ));
+    }
+    Ok((level, shift))
 }
 
 fn main() -> anyhow::Result<()> {
@@ -96,6 +116,9 @@ fn main() -> anyhow::Result<()> {
     cfg.extra_methods = a.extra_methods;
     cfg.calib_scenarios = a.calib_scenarios.unwrap_or(cfg.calib_scenarios);
     cfg.act_bits = a.act_bits.unwrap_or(cfg.act_bits);
+    if let Some((level, shift)) = a.export_rule {
+        cfg.fallback_rule = formica_core::quantile::QuantileRule { level, shift };
+    }
     cfg.sim_small = a.sim_small.unwrap_or(cfg.sim_small);
     cfg.sim_large = a.sim_large.unwrap_or(cfg.sim_large);
     cfg.jobs = a.jobs.or(cfg.jobs);
