@@ -1058,7 +1058,12 @@ fn summary(
         }
         let _ = writeln!(
             s,
-            "\nLSB = 2^-8 of normalised bid. The simulated scenarios are the first ones of the evaluation above (same seed), so the float objective is that of the exported model's row there, over those scenarios.\n"
+            "\nLSB = 2^-8 of normalised bid. The simulated scenarios are the first ones of the evaluation above (same seed){}.\n",
+            if o.export_rule.is_none() {
+                ", so the float objective is that of the exported model's row there, over those scenarios"
+            } else {
+                "; the float side decides with the blob's rule, not the model's own, so its objective differs from the evaluation's row"
+            }
         );
     }
 
