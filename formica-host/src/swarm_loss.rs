@@ -921,6 +921,8 @@ mod tests {
     #[test]
     fn marginal_value_matches_the_core() {
         use formica_core::marginal::marginal_value;
+        // the error that matters is relative to the bid (ĥ = b − v): both compute the same
+        // integral, the core in f32
         let mut worst = 0.0f64;
         for seed in 0..30 {
             let p = density(seed, if seed % 2 == 0 { 4.0 } else { 12.0 });
@@ -930,19 +932,16 @@ mod tests {
                     let x = 0.01f32 * 1.05f32.powi(i);
                     let host = marginal_value_f64(&p, f64::from(x), robots);
                     let core = f64::from(marginal_value(&d, x, robots));
-                    let err = (host - core).abs() / core.abs().max(1e-30);
-                    // f32 core: a relative bound, or an absolute one far below the bid
-                    if core > 1e-20 * f64::from(x) {
-                        worst = worst.max(err.min((host - core).abs() / f64::from(x) * 1e3));
-                    }
+                    let err = (host - core).abs() / f64::from(x);
+                    worst = worst.max(err);
                     assert!(
-                        err < 2e-4 || (host - core).abs() < 1e-6 * f64::from(x),
+                        err < 1e-5,
                         "seed {seed} N {robots} x {x}: host {host} core {core}"
                     );
                 }
             }
         }
-        println!("worst relative difference host f64 vs core f32: {worst:.2e}");
+        println!("worst |host f64 − core f32| / b': {worst:.2e}");
     }
 
     #[test]
