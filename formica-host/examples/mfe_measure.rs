@@ -1,11 +1,15 @@
 //! Measures the mean-field equilibrium rules against greedy (docs/mean-field-equilibrium.md
 //! §6): `mfe` (robot-side Frank–Wolfe, mixed), the deterministic marginal-value rule over the
-//! binned equilibrium F_j, that rule with the robot's own log-normal noise for several σ,
-//! and greedy; objective Σ_j max_i b_ij x_ij by `formica_host::metrics::evaluate`.
+//! binned equilibrium F_j (core `decide` with `MarginalValue`), that rule with the robot's own
+//! perturbations (`v:σ`: `Noise` on the value, `h:σ`: `Jitter` on ĥ), and greedy; objective
+//! Σ_j max_i b_ij x_ij by `formica_host::metrics::evaluate`, Domain::Eval, seed 1 (or
+//! `MFE_SEED`); `MFE_CELLS` overrides the DP's capacity cells.
 //!
 //! ```text
 //! cargo run --release -p formica-host --no-default-features --example mfe_measure -- \
-//!     small 100 [iterations] [M] [sigmas comma-separated]
+//!     small 100 [iterations] [M, 0 = auto] [rules, e.g. v:0.03,h:0.25]
+//! cargo run --release -p formica-host --no-default-features --example mfe_measure -- \
+//!     teacher 300 [M] [K]          # speed of the Phase 1 teacher targets
 //! ```
 
 use formica_core::marginal::Noise;
@@ -23,8 +27,45 @@ fn stats(xs: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// `teacher N [M] [K]`: wall time of `equilibrium_targets` on N training scenarios
+/// (`MfeConfig::fast()` unless M, K are given).
+fn teacher(args: &[String]) -> anyhow::Result<()> {
+    let n: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(300);
+    let mut config = MfeConfig::fast();
+    if let Some(m) = args.get(3).and_then(|s| s.parse().ok()) {
+        config.virtual_robots = m;
+    }
+    if let Some(k) = args.get(4).and_then(|s| s.parse().ok()) {
+        config.iterations = k;
+    }
+    let params = ScenarioParams::preset(Preset::Small);
+    let scns: Vec<_> = (0..n)
+        .map(|i| generate(&params, Domain::Train, 0, i))
+        .collect();
+    let t0 = Instant::now();
+    let targets: Vec<Vec<formica_core::grid::Density>> = {
+        use rayon::prelude::*;
+        scns.par_iter()
+            .map(|s| formica_host::mfe::equilibrium_targets(s, &config))
+            .collect::<Result<_, _>>()?
+    };
+    let wall = t0.elapsed().as_secs_f64();
+    let bins = targets.iter().flatten().count();
+    println!(
+        "teacher: {n} small scenarios ({bins} task targets), M={} K={}: {wall:.2} s wall on {} threads ({:.1} ms/scenario)",
+        config.virtual_robots_for(params.robots),
+        config.iterations,
+        rayon::current_num_threads(),
+        1e3 * wall / n as f64
+    );
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("teacher") {
+        return teacher(&args);
+    }
     let preset = match args.get(1).map(String::as_str) {
         Some("large") => Preset::Large,
         _ => Preset::Small,
@@ -37,19 +78,39 @@ fn main() -> anyhow::Result<()> {
     if let Some(m) = args.get(4).and_then(|s| s.parse().ok()) {
         config.virtual_robots = m;
     }
-    let sigmas: Vec<f32> = args
+    // kind:σ[:seed]
+    // MFE_CELLS: capacity cells of the DP (default 500)
+    if let Some(c) = std::env::var("MFE_CELLS").ok().and_then(|s| s.parse().ok()) {
+        config.cells = c;
+    }
+    let rules: Vec<(char, f32, u64)> = args
         .get(5)
-        .map(|s| s.split(',').filter_map(|x| x.parse().ok()).collect())
-        .unwrap_or_else(|| vec![0.25, 0.5, 1.0]);
+        .map_or("v:0.03,h:0.25", String::as_str)
+        .split(',')
+        .filter_map(|r| {
+            let mut it = r.split(':');
+            let k = it.next()?.chars().next()?;
+            let s = it.next()?.parse().ok()?;
+            Some((k, s, it.next().and_then(|x| x.parse().ok()).unwrap_or(0)))
+        })
+        .collect();
+    // MFE_SEED: the scenario seed (default 1; a second seed checks rules tuned on seed 1)
+    let scenario_seed: u64 = std::env::var("MFE_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
     let params = ScenarioParams::preset(preset);
     let mut names = vec!["greedy".to_string(), "mfe".into(), "det".into()];
-    names.extend(sigmas.iter().map(|s| format!("det+noise{s}")));
+    names.extend(rules.iter().map(|(k, s, seed)| match k {
+        'h' => format!("det+jitter{s}/{seed}"),
+        _ => format!("det+noise{s}/{seed}"),
+    }));
     let mut obj: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
     let mut secs: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
     let (mut eq_secs, mut jv, mut gaps) = (Vec::new(), Vec::new(), Vec::new());
     let greedy = CorePolicy::new("greedy", Greedy);
     for i in 0..count {
-        let scn = generate(&params, Domain::Eval, 1, i);
+        let scn = generate(&params, Domain::Eval, scenario_seed, i);
         let bids = scn.bid_matrix();
         let score =
             |a: &Allocation| -> anyhow::Result<f64> { Ok(evaluate(&scn, &bids, a)?.objective) };
@@ -93,18 +154,20 @@ fn main() -> anyhow::Result<()> {
         let t0 = Instant::now();
         let dens = eq.densities();
         let td = t0.elapsed().as_secs_f64();
-        let noises = std::iter::once(Noise::NONE)
-            .chain(sigmas.iter().map(|&sigma| Noise { sigma, seed: 0 }));
-        for (c, noise) in noises.enumerate() {
+        let variants = std::iter::once(('v', 0.0, 0)).chain(rules.iter().copied());
+        for (c, (kind, sigma, seed)) in variants.enumerate() {
             let t0 = Instant::now();
-            let a = MfeDetPolicy::with_densities(&scn, dens.clone(), noise)?;
+            let a = match kind {
+                'h' => MfeDetPolicy::with_jitter(&scn, dens.clone(), sigma, seed)?,
+                _ => MfeDetPolicy::with_densities(&scn, dens.clone(), Noise { sigma, seed })?,
+            };
             secs[2 + c].push(te + td + t0.elapsed().as_secs_f64());
             obj[2 + c].push(score(&a)?);
         }
     }
     let g = obj[0].clone();
     println!(
-        "== {preset:?}, {count} scenarios (Eval, seed 1), K={} M={}",
+        "== {preset:?}, {count} scenarios (Eval, seed {scenario_seed}), K={} M={}",
         config.iterations,
         config.virtual_robots_for(params.robots)
     );

@@ -57,7 +57,7 @@ pub use policy::{equilibrium_targets, MfeDetPolicy, MfePolicy, ServedDensities};
 /// Settings of the Frank–Wolfe run.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MfeConfig {
-    /// Virtual robots M; 0 picks `max(256, 2N)`.
+    /// Virtual robots M; 0 picks `max(512, 2N)`.
     pub virtual_robots: usize,
     /// Frank–Wolfe steps K (iterates 0…K).
     pub iterations: usize,
@@ -86,11 +86,12 @@ impl Default for MfeConfig {
 }
 
 impl MfeConfig {
-    /// A cheaper run for teacher targets: K = 20, M auto (docs/mean-field-equilibrium.md
-    /// measures both).
+    /// A cheaper run for teacher targets: M = 256 (K = 40), about 2.5× faster than the
+    /// default at the small preset with nearly the same targets
+    /// (docs/mean-field-equilibrium.md §7 measures both, and M = 128, K = 20).
     pub fn fast() -> Self {
         Self {
-            iterations: 20,
+            virtual_robots: 256,
             ..Self::default()
         }
     }
@@ -100,7 +101,7 @@ impl MfeConfig {
         if self.virtual_robots > 0 {
             self.virtual_robots
         } else {
-            (2 * robots as usize).max(256)
+            (2 * robots as usize).max(512)
         }
     }
 

@@ -24,7 +24,7 @@ use crate::policy::{Allocation, Policy, PolicyError, RunInfo, HOST_MAX_TASKS};
 use crate::scenario::ScenarioData;
 use formica_core::decide::DensitySource;
 use formica_core::grid::Density;
-use formica_core::marginal::{MarginalValue, Noise};
+use formica_core::marginal::{Jitter, MarginalValue, Noise};
 use formica_core::{decide_prepared, Choice, Scenario, Scratch};
 use std::time::Instant;
 
@@ -195,12 +195,38 @@ impl MfeDetPolicy {
         densities: Vec<Density>,
         noise: Noise,
     ) -> Result<Allocation, PolicyError> {
-        let core = scn.core()?;
-        let mut model = MarginalValue {
+        let model = MarginalValue {
             source: ServedDensities(densities),
             noise,
         };
-        formica_core::CompetitionModel::prepare(&mut model, &core)?;
+        Self::with_model(scn, model)
+    }
+
+    /// The rule with densities already computed and the robot's own [`Jitter`] of σ `sigma`
+    /// on ĥ (instead of [`Noise`] on the value).
+    ///
+    /// # Errors
+    /// The core's validation errors.
+    pub fn with_jitter(
+        scn: &ScenarioData,
+        densities: Vec<Density>,
+        sigma: f32,
+        seed: u64,
+    ) -> Result<Allocation, PolicyError> {
+        let model = Jitter {
+            inner: MarginalValue::new(ServedDensities(densities)),
+            sigma,
+            seed,
+        };
+        Self::with_model(scn, model)
+    }
+
+    fn with_model<M: formica_core::CompetitionModel>(
+        scn: &ScenarioData,
+        mut model: M,
+    ) -> Result<Allocation, PolicyError> {
+        let core = scn.core()?;
+        model.prepare(&core)?;
         let mut scratch = Box::new(Scratch::<HOST_MAX_TASKS>::new());
         let mut out = Box::new(Choice::<HOST_MAX_TASKS>::new());
         let mut per_robot = Vec::with_capacity(scn.robots.len());
