@@ -7,13 +7,14 @@
 //! ```
 //!
 //! counts exactly the instructions of [`decision_marker_int8`] or [`decision_marker_f32`]:
-//! a full `formica_core::decide` (set-level pass, T density evaluations, quantile rule,
+//! a full `formica_core::decide` (set-level pass, T density evaluations, the blob's rule,
 //! knapsack) of robot 0 of evaluation scenario 0, nothing of the setup. The model is built
 //! (and the blob validated) before, as on a robot that decides repeatedly.
 
 use formica_core::model::PaperModel;
+use formica_core::quant::rule::Deployed;
 use formica_core::quant::{Activation, PaperQuantModel};
-use formica_core::{decide, Choice, DensityCompetition, Robot, Scenario, Scratch};
+use formica_core::{decide, Choice, Robot, Scenario, Scratch};
 use std::hint::black_box;
 
 /// One int8 decision (not inlined: callgrind's collection toggles on its name).
@@ -21,7 +22,7 @@ use std::hint::black_box;
 pub fn decision_marker_int8<A: Activation, const T: usize>(
     scn: &Scenario<'_>,
     me: &Robot,
-    model: &mut DensityCompetition<PaperQuantModel<'_, A>>,
+    model: &mut Deployed<PaperQuantModel<'_, A>>,
     scratch: &mut Scratch<T>,
     out: &mut Choice<T>,
 ) -> formica_core::Result<()> {
@@ -33,7 +34,7 @@ pub fn decision_marker_int8<A: Activation, const T: usize>(
 pub fn decision_marker_f32<S: AsRef<[f32]>, const T: usize>(
     scn: &Scenario<'_>,
     me: &Robot,
-    model: &mut DensityCompetition<PaperModel<S>>,
+    model: &mut Deployed<PaperModel<S>>,
     scratch: &mut Scratch<T>,
     out: &mut Choice<T>,
 ) -> formica_core::Result<()> {

@@ -19,8 +19,9 @@ use firmware_sim::report::{report_text, Image};
 use firmware_sim::sim::{simulate, SimConfig, SimReport};
 use firmware_sim::swarm::{BlobCopies, Swarm};
 use formica_core::blob::Blob;
+use formica_core::quant::rule::Deployed;
 use formica_core::quant::{Activation, PaperQuantModel, QState};
-use formica_core::{Choice, DensityCompetition, Scratch};
+use formica_core::{Choice, Scratch};
 use formica_host::checkpoint::Checkpoint;
 use formica_host::formica::model_from_checkpoint;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
@@ -292,9 +293,7 @@ fn bench_int8<A: Activation>(blob: &[u8], args: &BenchArgs) -> anyhow::Result<()
         return Ok(());
     }
     let scn = data.core()?;
-    let source = PaperQuantModel::<A>::from_bytes(blob)?;
-    let rule = source.rule();
-    let mut model = DensityCompetition { source, rule };
+    let mut model = PaperQuantModel::<A>::from_bytes(blob)?.deployed();
     let mut scratch = Box::new(Scratch::<4096>::new());
     let mut out = Box::new(Choice::<4096>::new());
     let start = Instant::now();
@@ -321,10 +320,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
             let rule = Blob::parse(&blob)
                 .map_err(|e| anyhow::anyhow!("weights: {e}"))?
                 .rule();
-            let mut model = DensityCompetition {
-                source: model_from_checkpoint(&ckpt)?,
-                rule,
-            };
+            let mut model = Deployed::new(model_from_checkpoint(&ckpt)?, rule);
             let data = generate(&ScenarioParams::preset(args.scale), Domain::Eval, 1, 0);
             let scn = data.core()?;
             let mut scratch = Box::new(Scratch::<4096>::new());
@@ -343,7 +339,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
 }
 
 fn memory_of<A: Activation>(blob: &[u8]) {
-    type M<'a, A> = DensityCompetition<PaperQuantModel<'a, A>>;
+    type M<'a, A> = Deployed<PaperQuantModel<'a, A>>;
     println!("activations: {} bits", A::BITS);
     println!("blob (flash): {} bytes", blob.len());
     println!("model incl. state (RAM): {} bytes", size_of::<M<'_, A>>());

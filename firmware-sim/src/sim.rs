@@ -1,11 +1,13 @@
 //! The comparison of the int8 swarm with the float model (issue 4), and the fault curves.
 //!
 //! Per scenario (`Domain::Eval`, unseen in training and calibration):
-//! - the float reference: the checkpoint's weights in the core's f32 streaming model through
-//!   the blob's quantile rule (the exporter copies the checkpoint's unless told otherwise), prepared once (every robot would compute the same
+//! - the float reference: the checkpoint's weights in the core's f32 streaming model under
+//!   the blob's deployment rule (the exporter copies the checkpoint's unless told otherwise),
+//!   the densities computed once per task (every robot would compute the same
 //!   set-level pass), each robot deciding with `decide_prepared`;
 //! - the int8 swarm: every core decides on its own ([`crate::swarm`]);
-//! - per task: the ĥ error, in units of [`H_LSB`] of normalised bid (ĥ' = ĥ · ℓ / R̄);
+//! - per (robot, task): the ĥ error, in units of [`H_LSB`] of normalised bid (ĥ' = ĥ·ℓ/R̄;
+//!   the marginal rules make ĥ depend on the robot's own bid);
 //! - decision agreement over the N·T (robot, task) pairs: the share of pairs with the same
 //!   x_ij in both;
 //! - the global objective Σ_j max_i b_ij x_ij (SPEC.md §6, `formica_host::metrics`) of both.
@@ -24,11 +26,12 @@
 //! Random draws come from ChaCha8 seeded by SplitMix64 of (seed, scenario, fault, size), so
 //! the same seed gives the same numbers.
 
-use crate::swarm::{BlobCopies, Decision, RobotView, Swarm};
+use crate::swarm::{BlobCopies, Decision, Recorder, RobotView, Swarm};
+use formica_core::quant::rule::Deployed;
 use formica_core::quant::Activation;
-use formica_core::{decide_prepared, Choice, CompetitionModel, Scratch, Task};
+use formica_core::{decide_prepared, Choice, CompetitionModel, DensitySource, Scratch, Task};
 use formica_host::checkpoint::Checkpoint;
-use formica_host::formica::{model_from_checkpoint, PerTask};
+use formica_host::formica::{model_from_checkpoint, PerTaskDensity};
 use formica_host::metrics::evaluate;
 use formica_host::policy::Allocation;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
@@ -120,10 +123,8 @@ pub struct SimReport {
     pub act_bits: u8,
     /// Blob payload CRC-32.
     pub weights_crc: u32,
-    /// Quantile level q_h of the rule both sides use (the blob's).
-    pub rule_level: f32,
-    /// Shift Δb' of that rule.
-    pub rule_shift: f32,
+    /// The rule both sides use (the blob's), as text.
+    pub rule: String,
     /// Whether the checkpoint's own deployment rule is the same.
     pub rule_is_checkpoints: bool,
     /// Share of (robot, task) pairs decided alike.
@@ -203,30 +204,27 @@ pub fn views(data: &ScenarioData) -> Vec<RobotView> {
         .collect()
 }
 
-/// The float model's decisions and ĥ for every robot (the model prepared once).
-fn float_round<C: CompetitionModel + Clone>(
-    model: &C,
+/// The float model's decisions and ĥ of every robot: the model under the blob's rule over
+/// per-task cached densities, prepared once (every robot would compute the same set-level
+/// pass and densities; the rule may still depend on the robot and its bid).
+#[allow(clippy::type_complexity)]
+fn float_round<S: DensitySource + Clone>(
+    model: &Deployed<PerTaskDensity<S>>,
     data: &ScenarioData,
     world: formica_core::World,
-) -> Result<(Vec<Vec<u16>>, Vec<f32>), SimError> {
+) -> Result<(Vec<Vec<u16>>, Vec<Vec<f32>>), SimError> {
     let core = formica_core::Scenario::new(&data.tasks, world)?;
-    let mut m = PerTask::new(model.clone());
+    let mut m = Recorder::new(model.clone());
     m.prepare(&core)?;
     let mut scratch = Box::new(Scratch::<{ crate::swarm::CAPACITY }>::new());
     let mut out = Box::new(Choice::<{ crate::swarm::CAPACITY }>::new());
     let mut per_robot = Vec::with_capacity(data.robots.len());
+    let mut h = Vec::with_capacity(data.robots.len());
     for r in &data.robots {
         decide_prepared(&core, r, &m, &mut scratch, &mut out)?;
         per_robot.push(out.to_vec());
+        h.push(m.h());
     }
-    let any = data.robots.first().copied().unwrap_or(formica_core::Robot {
-        x: 0.0,
-        y: 0.0,
-        capacity: 1.0,
-    });
-    let h = (0..core.len())
-        .map(|j| m.competing_bid(&core, j, &any, 0.0))
-        .collect();
     Ok((per_robot, h))
 }
 
@@ -314,10 +312,7 @@ pub fn simulate<A: Activation>(
     // both sides decide with the blob's rule (the deployment); the checkpoint's is recorded
     let ckpt_rule = formica_host::export::checkpoint_rule(ckpt);
     let rule = parsed.rule();
-    let float = formica_core::DensityCompetition {
-        source: model_from_checkpoint(ckpt)?,
-        rule,
-    };
+    let float = Deployed::new(PerTaskDensity::new(model_from_checkpoint(ckpt)?), rule);
     let mut rows = Vec::new();
     let (mut pairs, mut robots_diff) = (0usize, 0usize);
     let (mut h_max, mut h_sum, mut h_count, mut h_zero_same) = (0.0f64, 0.0f64, 0usize, 0usize);
@@ -345,8 +340,8 @@ pub fn simulate<A: Activation>(
         pairs += p;
         robots_diff += r;
         let mut scn_h_max = 0.0f64;
-        for d in &decisions {
-            for (hq, hf) in d.h.iter().zip(&h_f) {
+        for (d, hf_robot) in decisions.iter().zip(&h_f) {
+            for (hq, hf) in d.h.iter().zip(hf_robot) {
                 let e = (f64::from(*hq) - f64::from(*hf)).abs() * to_norm / H_LSB;
                 scn_h_max = scn_h_max.max(e);
                 h_sum += e;
@@ -464,8 +459,7 @@ pub fn simulate<A: Activation>(
         seed: cfg.seed,
         act_bits: A::BITS,
         weights_crc: parsed.crc(),
-        rule_level: rule.level,
-        rule_shift: rule.shift,
+        rule: format!("{rule:?}"),
         rule_is_checkpoints: Some(rule) == ckpt_rule,
         decision_agreement: 1.0 - pairs as f64 / total_pairs as f64,
         pair_disagreements: pairs,

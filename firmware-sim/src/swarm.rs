@@ -9,10 +9,9 @@
 //! their own memory, so the result does not depend on the thread count.
 
 use formica_core::blob::BlobError;
+use formica_core::quant::rule::Deployed;
 use formica_core::quant::{Activation, PaperQuantModel};
-use formica_core::{
-    decide, Choice, CompetitionModel, DensityCompetition, Robot, Scenario, Scratch, Task, World,
-};
+use formica_core::{decide, Choice, CompetitionModel, Robot, Scenario, Scratch, Task, World};
 use rayon::prelude::*;
 use std::cell::RefCell;
 
@@ -74,8 +73,8 @@ impl<C: CompetitionModel> CompetitionModel for Recorder<C> {
     }
 }
 
-/// The robot's model: the quantised density model through the blob's quantile rule.
-pub type QuantCompetition<'b, A> = DensityCompetition<PaperQuantModel<'b, A>>;
+/// The robot's model: the quantised density model under the blob's deployment rule.
+pub type QuantCompetition<'b, A> = Deployed<PaperQuantModel<'b, A>>;
 
 /// One robot's decision.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,10 +101,8 @@ impl<'b, A: Activation> RobotCore<'b, A> {
     /// # Errors
     /// The core's [`BlobError`].
     pub fn new(blob: &'b [u8]) -> Result<Self, BlobError> {
-        let source = PaperQuantModel::<A>::from_bytes(blob)?;
-        let rule = source.rule();
         Ok(Self {
-            model: Recorder::new(DensityCompetition { source, rule }),
+            model: Recorder::new(PaperQuantModel::<A>::from_bytes(blob)?.deployed()),
             scratch: Box::new(Scratch::new()),
             choice: Box::new(Choice::new()),
         })

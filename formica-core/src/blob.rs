@@ -6,7 +6,7 @@
 //! The file is the postcard encoding of a [`Frame`]: the magic `FMWQ` (4 raw bytes), the format
 //! version (varint u16, [`VERSION`]), the payload (varint length + bytes) and the CRC-32
 //! ([`crate::crc`]) of the payload bytes (4 bytes, little-endian). The payload is the postcard
-//! encoding of a [`Payload`]: the model shape, the activation width, the quantile rule, the
+//! encoding of a [`Payload`]: the model shape, the activation width, the deployment rule, the
 //! input and activation scales, then per linear map its int8 weights and its per-channel i32
 //! biases, requantisation multipliers, shifts and residual multipliers, then per ISAB block its
 //! inducing queries and the scalar requantisations of its attentions, then the provenance.
@@ -21,7 +21,8 @@
 //! 2. CRC-32 of the payload (so every single-bit error is refused here at the latest);
 //! 3. payload decoding (canonical, complete);
 //! 4. content: a shape the model supports and within the core's limits ([`MAX_DIM`] …), an
-//!    activation width of 8 or 16 bits, a valid quantile rule, finite positive scales, every
+//!    activation width of 8 or 16 bits, a known and valid deployment rule, finite positive
+//!    scales, every
 //!    section of the exact length its shape calls for, every multiplier below 2^24 with a
 //!    shift in 1..=62 ([`crate::fixed`]), and every accumulator bounded:
 //!    `Σ_i |w_oi| · A_max + |b_o| ≤ i32::MAX` for each output channel, so the integer path
@@ -37,7 +38,7 @@ use crate::crc::crc32;
 use crate::fixed::{Requant, Requant2};
 use crate::model::{Shape, INPUTS, LAYERS};
 use crate::quant::layout::{linear_spec, tensor_name, ACT_TENSORS, LINEARS};
-use crate::quantile::QuantileRule;
+use crate::quant::rule::BlobRule;
 
 /// The file magic.
 pub const MAGIC: [u8; 4] = *b"FMWQ";
@@ -164,10 +165,8 @@ pub struct Payload<'a> {
     pub shape: Shape,
     /// Activation width: 8 (i8) or 16 (i16) bits.
     pub act_bits: u8,
-    /// Quantile level q_h of the deployment rule.
-    pub rule_level: f32,
-    /// Shift Δb' of the deployment rule.
-    pub rule_shift: f32,
+    /// The deployment rule ([`crate::quant::rule`]).
+    pub rule: BlobRule,
     /// `1 / s_i` of each input feature: `φ_q = round(φ · inv)` (the one float step before
     /// the integer path, docs/quantization.md).
     pub input_inv_scale: [f32; INPUTS],
@@ -234,8 +233,13 @@ pub enum BlobError {
         /// Bits found.
         bits: u8,
     },
-    /// The quantile rule is out of range.
+    /// The deployment rule's parameters are out of range.
     InvalidRule,
+    /// A deployment rule this core does not know.
+    UnknownRule {
+        /// Its tag.
+        tag: u32,
+    },
     /// An input scale that is not finite and positive.
     InvalidInputScale {
         /// Feature index.
@@ -328,7 +332,8 @@ impl fmt::Display for BlobError {
             BlobError::UnsupportedActivation { bits } => {
                 write!(f, "blob activation width {bits} bits (8 or 16 supported)")
             }
-            BlobError::InvalidRule => f.write_str("blob quantile rule is out of range"),
+            BlobError::InvalidRule => f.write_str("blob deployment rule is out of range"),
+            BlobError::UnknownRule { tag } => write!(f, "blob deployment rule {tag} is unknown"),
             BlobError::InvalidInputScale { input } => {
                 write!(f, "blob input scale {input} is not finite and positive")
             }
@@ -396,6 +401,7 @@ impl core::error::Error for BlobError {}
 enum ReadError {
     Eof(usize),
     Varint(usize),
+    Rule(u32),
 }
 
 /// A strict postcard reader over borrowed bytes.
@@ -528,8 +534,21 @@ fn read_requant2(r: &mut Reader<'_>) -> Result<Requant2, ReadError> {
 fn read_payload<'a>(r: &mut Reader<'a>, p: &mut Payload<'a>) -> Result<(), ReadError> {
     p.shape = read_shape(r)?;
     p.act_bits = r.u8()?;
-    p.rule_level = r.f32()?;
-    p.rule_shift = r.f32()?;
+    p.rule = match r.u32()? {
+        0 => BlobRule::Quantile {
+            level: r.f32()?,
+            shift: r.f32()?,
+        },
+        1 => BlobRule::Marginal {
+            sigma: r.f32()?,
+            seed: r.u64()?,
+        },
+        2 => BlobRule::RandomisedMarginal {
+            beta: r.f32()?,
+            seed: r.u64()?,
+        },
+        tag => return Err(ReadError::Rule(tag)),
+    };
     for v in &mut p.input_inv_scale {
         *v = r.f32()?;
     }
@@ -566,8 +585,7 @@ const EMPTY_PAYLOAD: Payload<'static> = Payload {
         layers: 0,
     },
     act_bits: 0,
-    rule_level: 0.0,
-    rule_shift: 0.0,
+    rule: BlobRule::PAPER,
     input_inv_scale: [0.0; INPUTS],
     act_scale: [0.0; ACT_TENSORS],
     linears: [QLinear { data: &[] }; LINEARS],
@@ -675,11 +693,7 @@ fn check_payload(p: &Payload<'_>) -> Result<(), BlobError> {
     if p.act_bits != 8 && p.act_bits != 16 {
         return Err(BlobError::UnsupportedActivation { bits: p.act_bits });
     }
-    let rule = QuantileRule {
-        level: p.rule_level,
-        shift: p.rule_shift,
-    };
-    if rule.check().is_err() {
+    if !p.rule.is_valid() {
         return Err(BlobError::InvalidRule);
     }
     let usable = |v: f32| v.is_finite() && v > 0.0;
@@ -749,6 +763,7 @@ impl<'a> Blob<'a> {
             ReadError::Varint(at) => BlobError::BadVarint {
                 offset: sat_u32(at),
             },
+            ReadError::Rule(tag) => BlobError::UnknownRule { tag },
         };
         let magic = r.array::<4>().map_err(frame_err)?;
         if magic != MAGIC {
@@ -782,6 +797,7 @@ impl<'a> Blob<'a> {
             ReadError::Varint(at) => BlobError::BadVarint {
                 offset: sat_u32(at),
             },
+            ReadError::Rule(tag) => BlobError::UnknownRule { tag },
         })?;
         if pr.rest() > 0 {
             return Err(BlobError::PayloadTrailing {
@@ -808,11 +824,8 @@ impl<'a> Blob<'a> {
     }
 
     /// The deployment rule (validated).
-    pub fn rule(&self) -> QuantileRule {
-        QuantileRule {
-            level: self.payload.rule_level,
-            shift: self.payload.rule_shift,
-        }
+    pub fn rule(&self) -> BlobRule {
+        self.payload.rule
     }
 
     /// The payload's CRC-32 (identifies the blob).

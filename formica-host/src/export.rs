@@ -37,6 +37,7 @@ use formica_core::quant::layout::{
     act, block_tensor, float_source, linear_name, linear_spec, tensor_name, Kind, ACT_TENSORS,
     BLOCK_LINEARS, EMBED, LINEARS,
 };
+use formica_core::quant::rule::BlobRule;
 use formica_core::quantile::QuantileRule;
 use std::path::Path;
 
@@ -51,7 +52,8 @@ pub struct ExportConfig {
     pub headroom: f64,
     /// Factor on the calibrated range of every input feature.
     pub input_headroom: f64,
-    /// Deployment rule to write instead of the checkpoint's (`None`: the checkpoint's).
+    /// A quantile rule to write instead of the checkpoint's deployment rule (`None`: the
+    /// checkpoint's own, whichever kind).
     pub rule: Option<QuantileRule>,
 }
 
@@ -415,7 +417,7 @@ fn quantise(
 pub fn export_weights(
     shape: &Shape,
     weights: &[f32],
-    rule: QuantileRule,
+    rule: BlobRule,
     checkpoint_crc: u32,
     cfg: &ExportConfig,
 ) -> Result<(Vec<u8>, ExportReport), ExportError> {
@@ -425,8 +427,8 @@ pub fn export_weights(
             cfg.act_bits
         )));
     }
-    if rule.check().is_err() {
-        return Err(ExportError::Config(format!("quantile rule {rule:?}")));
+    if !rule.is_valid() {
+        return Err(ExportError::Config(format!("deployment rule {rule:?}")));
     }
     let usable = |h: f64| h.is_finite() && h > 0.0;
     if !usable(cfg.headroom) || !usable(cfg.input_headroom) {
@@ -451,7 +453,7 @@ pub fn export_weights(
 pub fn export_with_ranges(
     shape: &Shape,
     weights: &[f32],
-    rule: QuantileRule,
+    rule: BlobRule,
     checkpoint_crc: u32,
     cfg: &ExportConfig,
     ranges: Ranges,
@@ -482,8 +484,7 @@ pub fn export_with_ranges(
     let payload = Payload {
         shape: *shape,
         act_bits: cfg.act_bits,
-        rule_level: rule.level,
-        rule_shift: rule.shift,
+        rule,
         input_inv_scale: q.input_inv,
         act_scale,
         linears,
@@ -554,11 +555,18 @@ pub fn encode_payload(payload: &Payload<'_>) -> Vec<u8> {
     postcard::to_stdvec(payload).unwrap_or_default()
 }
 
-/// The checkpoint's deployment rule if it is a quantile rule (the only kind a blob holds).
-pub fn checkpoint_rule(ckpt: &Checkpoint) -> Option<QuantileRule> {
+/// The checkpoint's deployment rule as a blob rule (`None` for a rule the robot cannot run).
+pub fn checkpoint_rule(ckpt: &Checkpoint) -> Option<BlobRule> {
     #[allow(unreachable_patterns)]
     match ckpt.config.deploy {
-        DeployRule::Quantile(r) => Some(r),
+        DeployRule::Quantile(r) => Some(BlobRule::Quantile {
+            level: r.level,
+            shift: r.shift,
+        }),
+        DeployRule::Marginal { sigma, seed } => Some(BlobRule::Marginal { sigma, seed }),
+        DeployRule::RandomisedMarginal { beta, seed } => {
+            Some(BlobRule::RandomisedMarginal { beta, seed })
+        }
         _ => None,
     }
 }
@@ -574,9 +582,13 @@ pub fn export_checkpoint(
     cfg: &ExportConfig,
 ) -> Result<(Vec<u8>, ExportReport), ExportError> {
     ckpt.check()?;
-    let rule = cfg.rule.or(checkpoint_rule(ckpt)).ok_or_else(|| {
+    let quantile = cfg.rule.map(|r| BlobRule::Quantile {
+        level: r.level,
+        shift: r.shift,
+    });
+    let rule = quantile.or(checkpoint_rule(ckpt)).ok_or_else(|| {
         ExportError::Config(
-            "the blob holds a quantile rule; this checkpoint deploys another (give --rule-level and --rule-shift)"
+            "this checkpoint deploys a rule the robot cannot run (give --rule-level and --rule-shift)"
                 .into(),
         )
     })?;

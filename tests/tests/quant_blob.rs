@@ -6,6 +6,7 @@
 use formica_core::blob::{Blob, BlobError, Payload, MAGIC};
 use formica_core::quant::layout::linear_spec;
 use formica_core::quant::layout::{block_linear, op, HEAD2, LINEARS};
+use formica_core::quant::rule::BlobRule;
 use formica_core::quant::{PaperQuantModel, QuantWeights};
 use formica_host::export::{encode_payload, frame, serde_payload, serde_payload_bytes};
 
@@ -95,8 +96,41 @@ fn each_content_check_has_its_own_error() {
         Err(BlobError::UnsupportedActivation { bits: 4 })
     );
     assert_eq!(
-        with_payload(|p| p.rule_level = 1.5),
+        with_payload(|p| p.rule = BlobRule::Quantile {
+            level: 1.5,
+            shift: 0.0
+        }),
         Err(BlobError::InvalidRule)
+    );
+    assert_eq!(
+        with_payload(|p| p.rule = BlobRule::RandomisedMarginal {
+            beta: -1.0,
+            seed: 0
+        }),
+        Err(BlobError::InvalidRule)
+    );
+    // every rule the format has round-trips
+    for rule in [
+        BlobRule::PAPER,
+        BlobRule::Marginal {
+            sigma: 0.25,
+            seed: 9,
+        },
+        BlobRule::RandomisedMarginal {
+            beta: 100.0,
+            seed: u64::MAX,
+        },
+    ] {
+        assert_eq!(with_payload(|p| p.rule = rule), Ok(()));
+    }
+    // an unknown rule tag (the varint after the 8 shape varints and the width byte; the
+    // tiny shape's fields are all below 128, one byte each)
+    let mut body = payload_of(TINY);
+    assert_eq!(body[9], 0, "the quantile rule's tag");
+    body[9] = 7;
+    assert_eq!(
+        Blob::parse(&frame(&body)).err(),
+        Some(BlobError::UnknownRule { tag: 7 })
     );
     assert_eq!(
         with_payload(|p| p.input_inv_scale[3] = f32::NAN),

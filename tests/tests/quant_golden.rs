@@ -9,8 +9,7 @@
 use formica_core::model::LAYERS;
 use formica_core::quant::{Activation, QuantModel};
 use formica_core::{
-    decide_prepared, Choice, CompetitionModel, DensityCompetition, Robot, Scenario, Scratch, Task,
-    World,
+    decide_prepared, Choice, CompetitionModel, Robot, Scenario, Scratch, Task, World,
 };
 use serde_json::Value;
 
@@ -71,12 +70,12 @@ fn check_case<
         })
         .collect();
     let scn = Scenario::new(&tasks, world).expect("scenario");
-    let source = QuantModel::<A, D, M, H, F, G>::from_bytes(blob).expect("blob");
-    let rule = source.rule();
-    let mut model = DensityCompetition { source, rule };
+    let mut model = QuantModel::<A, D, M, H, F, G>::from_bytes(blob)
+        .expect("blob")
+        .deployed();
     model.prepare(&scn).expect("prepare");
     // the state: every key then every value of each block, as i64 little-endian
-    let q = &model.source;
+    let q = model.source();
     let mut state = Vec::new();
     for l in 0..LAYERS {
         for rows in [q.state().keys(l), q.state().values(l)]

@@ -22,6 +22,7 @@ use formica_core::model::{features, Shape, INPUTS, LAYERS, PAPER_SHAPE};
 use formica_core::quant::layout::{
     act, block_linear, block_tensor, linear_spec, op, Kind, HEAD1, HEAD2, HEAD_U, LINEARS, X0,
 };
+use formica_core::quant::rule::BlobRule;
 use formica_core::quant::{Activation, QuantModel};
 use formica_core::quantile::{quantile, QuantileRule};
 use formica_core::{DensitySource, Scenario, Task, World};
@@ -647,15 +648,15 @@ fn same_seed_same_bytes() {
     let w = formica_host::cli::golden::seeded_weights(PAPER_SHAPE, 9, 1.0).unwrap();
     let mut cfg = formica_host::export::ExportConfig::for_bits(16);
     cfg.calib.scenarios = 2;
-    let a = formica_host::export::export_weights(&PAPER_SHAPE, &w, QuantileRule::PAPER, 1, &cfg)
+    let a = formica_host::export::export_weights(&PAPER_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
         .unwrap()
         .0;
-    let b = formica_host::export::export_weights(&PAPER_SHAPE, &w, QuantileRule::PAPER, 1, &cfg)
+    let b = formica_host::export::export_weights(&PAPER_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
         .unwrap()
         .0;
     assert_eq!(a, b);
     cfg.calib.seed = 1;
-    let c = formica_host::export::export_weights(&PAPER_SHAPE, &w, QuantileRule::PAPER, 1, &cfg)
+    let c = formica_host::export::export_weights(&PAPER_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
         .unwrap()
         .0;
     assert_ne!(a, c, "another calibration seed gives other scales");

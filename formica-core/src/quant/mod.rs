@@ -31,6 +31,7 @@
 //! Per task nothing is stored: O(1) scalars, and O(M·D + D·F + D·G + G·B) time.
 
 pub mod layout;
+pub mod rule;
 
 use core::fmt;
 use core::marker::PhantomData;
@@ -44,8 +45,8 @@ use crate::fixed::{
 use crate::grid::{Density, BINS};
 use crate::model::{features, Shape, INPUTS, LAYERS};
 use crate::problem::{Scenario, Task};
-use crate::quantile::QuantileRule;
 use layout::{block_linear, op, EMBED, HEAD1, HEAD2};
+use rule::{BlobRule, Deployed};
 
 mod sealed {
     pub trait Sealed {}
@@ -397,7 +398,7 @@ impl<
     }
 
     /// The blob's deployment rule.
-    pub fn rule(&self) -> QuantileRule {
+    pub fn rule(&self) -> BlobRule {
         self.blob.rule()
     }
 
@@ -679,8 +680,8 @@ impl<
 }
 
 /// A per-core quantised model: validated weights plus this core's own [`QState`]. It is a
-/// [`DensitySource`], so `DensityCompetition { source: model, rule: model.rule() }` is the
-/// robot's `CompetitionModel`.
+/// [`DensitySource`]; under the blob's rule ([`QuantModel::deployed`], a
+/// [`rule::Deployed`]) it is the robot's `CompetitionModel`.
 #[derive(Debug, Clone)]
 pub struct QuantModel<
     'a,
@@ -738,8 +739,14 @@ impl<
     }
 
     /// The blob's deployment rule.
-    pub fn rule(&self) -> QuantileRule {
+    pub fn rule(&self) -> BlobRule {
         self.weights.rule()
+    }
+
+    /// This model under the blob's rule: the robot's competition model.
+    pub fn deployed(self) -> Deployed<Self> {
+        let rule = self.rule();
+        Deployed::new(self, rule)
     }
 
     /// See [`QuantWeights::trace`].

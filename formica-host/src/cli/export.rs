@@ -31,7 +31,8 @@ pub struct ExportArgs {
     /// Factor on every calibrated input-feature range [16-bit: 2, 8-bit: 1.25].
     #[arg(long)]
     pub input_headroom: Option<f64>,
-    /// Quantile level q_h of the deployment rule written into the blob [the checkpoint's].
+    /// Write the quantile rule with this level q_h into the blob instead of the checkpoint's
+    /// rule [the checkpoint's].
     #[arg(long, requires = "rule_shift")]
     pub rule_level: Option<f32>,
     /// Shift Δb' of the deployment rule written into the blob [the checkpoint's].

@@ -14,7 +14,8 @@
 //!
 //! The float model is a seeded initialisation (`Net::init`, seed 7, weights × 1.5 so that the
 //! densities are far from uniform) unless `--model` names a checkpoint; the blobs carry the
-//! rule q_h = 0.9, Δb' = 0 so that ĥ is non-zero and the quantile path is exercised.
+//! rule q_h = 0.5, Δb' = 0 so that ĥ is non-zero, the quantile path is exercised and robots
+//! still take tasks.
 
 use crate::calibrate::CalibConfig;
 use crate::checkpoint::crc32;
@@ -23,9 +24,9 @@ use crate::nn::Net;
 use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
 use anyhow::Context;
 use formica_core::model::{Shape, INPUTS, LAYERS, PAPER_SHAPE};
+use formica_core::quant::rule::BlobRule;
 use formica_core::quant::{Activation, QuantModel};
-use formica_core::quantile::QuantileRule;
-use formica_core::{decide_prepared, Choice, CompetitionModel, DensityCompetition, Scratch};
+use formica_core::{decide_prepared, Choice, CompetitionModel, Scratch};
 use rand::SeedableRng;
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -43,7 +44,7 @@ pub const TINY_SHAPE: Shape = Shape {
 };
 
 /// The rule written into the golden blobs.
-pub const GOLDEN_RULE: QuantileRule = QuantileRule {
+pub const GOLDEN_RULE: BlobRule = BlobRule::Quantile {
     level: 0.5,
     shift: 0.0,
 };
@@ -123,11 +124,9 @@ pub fn case<
     data: &ScenarioData,
 ) -> anyhow::Result<Value> {
     let scn = data.core()?;
-    let source = QuantModel::<A, D, M, H, F, G>::from_bytes(blob)?;
-    let rule = source.rule();
-    let mut model = DensityCompetition { source, rule };
+    let mut model = QuantModel::<A, D, M, H, F, G>::from_bytes(blob)?.deployed();
     model.prepare(&scn)?;
-    let q = &model.source;
+    let q = model.source();
     let mut state = Vec::new();
     for l in 0..LAYERS {
         for rows in [q.state().keys(l), q.state().values(l)]
@@ -244,7 +243,7 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
         "format": 1,
         "generator": "cargo run -p formica-host --no-default-features --release -- golden --out tests/golden",
         "model": args.model.as_ref().map_or("seeded: Net::init(seed 7) x 1.5".to_string(), |p| p.display().to_string()),
-        "rule": {"level": GOLDEN_RULE.level, "shift": GOLDEN_RULE.shift},
+        "rule": format!("{GOLDEN_RULE:?}"),
         "blobs": blobs,
     });
     let path = args.out.join("vectors.json");

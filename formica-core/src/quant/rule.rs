@@ -1,0 +1,292 @@
+//! The deployment rule a weight blob carries, and the competition model it makes of a density
+//! source (docs/weights-format.md, "Rule"): how the robot turns a predicted density into its
+//! competing-bid estimate ĥ, the same code for the int8 model and for the float model it is
+//! compared with.
+//!
+//! - [`BlobRule::Quantile`]: `ĥ'_j = max(0, Q_j(q_h) − Δb')` ([`crate::DensityCompetition`],
+//!   SPEC.md §3; the paper's rule);
+//! - [`BlobRule::Marginal`]: the density is the accepted-bid distribution and the knapsack
+//!   value the marginal value `v = ∫ F^(N−1)` with the robot's own log-normal noise
+//!   ([`crate::marginal::MarginalValue`], [`crate::marginal::Noise`]);
+//! - [`BlobRule::RandomisedMarginal`]: the marginal value with the robot's own logistic
+//!   perturbation of the ratio, `r̃ = v/b' + ε_kj/β`, `ĥ = b·(1 − min(1, r̃))` (ĥ = b for
+//!   `r̃ ≤ 0`), `ε_kj` a standard logistic draw from a SplitMix64 stream keyed by the seed, the
+//!   robot's position bits ([`crate::marginal::robot_seed`]) and the task index, 53-bit
+//!   uniform, `ln(u/(1−u))` in f64 through `libm`. This is the rule of formica-host's `best`
+//!   preset (`formica_host::formica::RandomisedMarginal`), written out here so that a robot
+//!   can run it without std; the two agree up to the last bit of `ln` (`libm` here, the
+//!   platform's there).
+//!
+//! Cost per task: one density (the source's) plus O(B) for the rule.
+
+use crate::decide::{CompetitionModel, DensityCompetition, DensitySource};
+use crate::error::{Error, Result};
+use crate::grid::{Density, BINS};
+use crate::marginal::{marginal_value, robot_seed, MarginalValue, Noise};
+use crate::problem::{Robot, Scenario};
+use crate::quantile::QuantileRule;
+
+/// The rule a blob deploys.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum BlobRule {
+    /// The quantile rule.
+    Quantile {
+        /// Level q_h ∈ [0, 1].
+        level: f32,
+        /// Shift Δb' (normalised units).
+        shift: f32,
+    },
+    /// The marginal value with log-normal noise (σ = 0: deterministic).
+    Marginal {
+        /// σ ≥ 0.
+        sigma: f32,
+        /// Seed of the robot's own stream.
+        seed: u64,
+    },
+    /// The marginal value with a logistic perturbation of the ratio.
+    RandomisedMarginal {
+        /// Steepness β > 0.
+        beta: f32,
+        /// Seed of the robot's own stream.
+        seed: u64,
+    },
+}
+
+impl BlobRule {
+    /// The paper's quantile rule.
+    pub const PAPER: Self = BlobRule::Quantile {
+        level: QuantileRule::PAPER.level,
+        shift: QuantileRule::PAPER.shift,
+    };
+
+    /// Whether the parameters are in range (level in [0, 1] and a finite shift; σ finite and
+    /// ≥ 0; β finite and > 0).
+    pub fn is_valid(&self) -> bool {
+        match *self {
+            BlobRule::Quantile { level, shift } => QuantileRule { level, shift }.check().is_ok(),
+            BlobRule::Marginal { sigma, .. } => sigma.is_finite() && sigma >= 0.0,
+            BlobRule::RandomisedMarginal { beta, .. } => beta.is_finite() && beta > 0.0,
+        }
+    }
+
+    /// Postcard variant index (the wire tag).
+    pub const fn tag(&self) -> u32 {
+        match self {
+            BlobRule::Quantile { .. } => 0,
+            BlobRule::Marginal { .. } => 1,
+            BlobRule::RandomisedMarginal { .. } => 2,
+        }
+    }
+}
+
+/// The marginal value with a logistic perturbation of the ratio (module header).
+#[derive(Debug, Clone, Copy)]
+pub struct RandomisedMarginal<S> {
+    /// The accepted-bid densities.
+    pub source: S,
+    /// Steepness β > 0.
+    pub beta: f32,
+    /// Seed.
+    pub seed: u64,
+}
+
+const fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A standard logistic draw for stream `key`, counter `j` (53-bit uniform in (0, 1)).
+///
+/// ```
+/// use formica_core::quant::rule::logistic_draw;
+/// let (a, b) = (logistic_draw(1, 0), logistic_draw(1, 1));
+/// assert!(a.is_finite() && b.is_finite() && a != b);
+/// assert_eq!(logistic_draw(1, 0), a); // a pure function of (key, j)
+/// ```
+pub fn logistic_draw(key: u64, j: u64) -> f64 {
+    let bits = mix64(key ^ mix64(j)) >> 11;
+    let u = (bits as f64 + 0.5) / (1u64 << 53) as f64;
+    libm::log(u / (1.0 - u))
+}
+
+impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
+    /// Checks β ([`Error::InvalidParameter`]), then prepares the source.
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        if !(self.beta.is_finite() && self.beta > 0.0) {
+            return Err(Error::InvalidParameter);
+        }
+        self.source.prepare(scn)
+    }
+
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        let mut d: Density = [0.0; BINS];
+        self.source.density(scn, j, &mut d);
+        let x = bid * scn.to_normalised();
+        if x.is_nan() || x <= 0.0 {
+            return bid;
+        }
+        let v = marginal_value(&d, x, scn.world().robots);
+        let key = robot_seed(self.seed, robot);
+        let r = f64::from(v / x) + logistic_draw(key, j as u64) / f64::from(self.beta);
+        if r.is_nan() || r <= 0.0 {
+            return bid;
+        }
+        (f64::from(bid) * (1.0 - r.min(1.0))) as f32
+    }
+}
+
+/// The competition model of a [`BlobRule`] over a density source.
+#[derive(Debug, Clone, Copy)]
+pub enum Deployed<S> {
+    /// [`BlobRule::Quantile`].
+    Quantile(DensityCompetition<S>),
+    /// [`BlobRule::Marginal`].
+    Marginal(MarginalValue<S>),
+    /// [`BlobRule::RandomisedMarginal`].
+    RandomisedMarginal(RandomisedMarginal<S>),
+}
+
+impl<S> Deployed<S> {
+    /// The competition model of `rule` over `source`.
+    pub fn new(source: S, rule: BlobRule) -> Self {
+        match rule {
+            BlobRule::Quantile { level, shift } => Deployed::Quantile(DensityCompetition {
+                source,
+                rule: QuantileRule { level, shift },
+            }),
+            BlobRule::Marginal { sigma, seed } => Deployed::Marginal(MarginalValue {
+                source,
+                noise: Noise { sigma, seed },
+            }),
+            BlobRule::RandomisedMarginal { beta, seed } => {
+                Deployed::RandomisedMarginal(RandomisedMarginal { source, beta, seed })
+            }
+        }
+    }
+
+    /// The density source.
+    pub fn source(&self) -> &S {
+        match self {
+            Deployed::Quantile(m) => &m.source,
+            Deployed::Marginal(m) => &m.source,
+            Deployed::RandomisedMarginal(m) => &m.source,
+        }
+    }
+}
+
+impl<S: DensitySource> CompetitionModel for Deployed<S> {
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        match self {
+            Deployed::Quantile(m) => m.prepare(scn),
+            Deployed::Marginal(m) => m.prepare(scn),
+            Deployed::RandomisedMarginal(m) => m.prepare(scn),
+        }
+    }
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        match self {
+            Deployed::Quantile(m) => m.competing_bid(scn, j, robot, bid),
+            Deployed::Marginal(m) => m.competing_bid(scn, j, robot, bid),
+            Deployed::RandomisedMarginal(m) => m.competing_bid(scn, j, robot, bid),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::density::Amf;
+    use crate::problem::{Task, World};
+
+    #[test]
+    fn rules_check_their_ranges() {
+        assert!(BlobRule::PAPER.is_valid());
+        assert!(!BlobRule::Quantile {
+            level: 1.5,
+            shift: 0.0
+        }
+        .is_valid());
+        assert!(BlobRule::Marginal {
+            sigma: 0.0,
+            seed: 1
+        }
+        .is_valid());
+        assert!(!BlobRule::Marginal {
+            sigma: -1.0,
+            seed: 1
+        }
+        .is_valid());
+        assert!(!BlobRule::RandomisedMarginal { beta: 0.0, seed: 1 }.is_valid());
+        assert_eq!(BlobRule::RandomisedMarginal { beta: 1.0, seed: 1 }.tag(), 2);
+    }
+
+    #[test]
+    fn deployed_matches_the_wrapped_models() {
+        let tasks = [
+            Task {
+                x: 30.0,
+                y: 0.0,
+                reward: 10.0,
+            },
+            Task {
+                x: 200.0,
+                y: 150.0,
+                reward: 20.0,
+            },
+        ];
+        let world = World {
+            width: 300.0,
+            height: 200.0,
+            robots: 4,
+            eps: 0.5,
+        };
+        let scn = Scenario::new(&tasks, world).unwrap();
+        let me = Robot {
+            x: 10.0,
+            y: 10.0,
+            capacity: 0.5,
+        };
+        let mut q = Deployed::new(Amf, BlobRule::PAPER);
+        q.prepare(&scn).unwrap();
+        let direct = DensityCompetition::amf_paper();
+        assert_eq!(
+            q.competing_bid(&scn, 1, &me, 0.3),
+            direct.competing_bid(&scn, 1, &me, 0.3)
+        );
+        let mut m = Deployed::new(
+            Amf,
+            BlobRule::Marginal {
+                sigma: 0.0,
+                seed: 0,
+            },
+        );
+        m.prepare(&scn).unwrap();
+        let mv = MarginalValue::new(Amf);
+        assert_eq!(
+            m.competing_bid(&scn, 0, &me, 0.3),
+            mv.competing_bid(&scn, 0, &me, 0.3)
+        );
+        // the randomised rule: ĥ in [0, b], a pure function of its arguments
+        let mut r = Deployed::new(
+            Amf,
+            BlobRule::RandomisedMarginal {
+                beta: 100.0,
+                seed: 3,
+            },
+        );
+        r.prepare(&scn).unwrap();
+        let h = r.competing_bid(&scn, 1, &me, 0.3);
+        assert!((0.0..=0.3).contains(&h), "{h}");
+        assert_eq!(h, r.competing_bid(&scn, 1, &me, 0.3));
+        let mut bad = Deployed::new(
+            Amf,
+            BlobRule::RandomisedMarginal {
+                beta: f32::NAN,
+                seed: 3,
+            },
+        );
+        assert_eq!(bad.prepare(&scn), Err(Error::InvalidParameter));
+    }
+}
