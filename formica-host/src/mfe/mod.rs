@@ -35,7 +35,7 @@
 //! # Cost
 //! Per step: two O(M·T) passes, M knapsacks of O(T + 1.5 L · cells), a line search of
 //! O(A) per evaluation over the A (virtual robot, task) pairs with positive mixture mass.
-//! Memory: about 28 bytes per (virtual robot, task) pair. Figures in the docs.
+//! Memory: about 33 bytes per (virtual robot, task) pair (≈ 70 MB at the large preset). Figures in the docs.
 //!
 //! The robot side lives in [`policy`]: the `mfe` method (each robot samples an iterate from
 //! the weights with its own randomness and plays its best response at its own bids) and the
@@ -455,7 +455,7 @@ impl Equilibrium {
                 gamma,
             });
         }
-        let objective = final_objective(&sw, &p, inv_m, f64::from(scn.world().robots));
+        let objective = final_objective(&sw, &p, inv_m);
         Ok(Self {
             swarm: sw,
             config: *config,
@@ -650,8 +650,7 @@ fn walk_values(
     (cur, obj)
 }
 
-fn final_objective(sw: &Swarm, p: &[f64], inv_m: f64, robots: f64) -> f64 {
-    let _ = robots;
+fn final_objective(sw: &Swarm, p: &[f64], inv_m: f64) -> f64 {
     let mut scratch = vec![0.0f32; sw.m];
     p.chunks(sw.m)
         .zip(sw.sorted_bid.chunks(sw.m))
