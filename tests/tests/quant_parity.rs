@@ -15,6 +15,10 @@
 //!
 //! Plus determinism: the same checkpoint and seed export the same bytes.
 
+// The reference implementation is written plainly on purpose (nested Vecs, inline closures):
+// it is a second, independent reading of the integer spec, not production code.
+#![allow(clippy::type_complexity, clippy::redundant_closure_call)]
+
 use formica_core::blob::{Blob, LinearParts, Payload};
 use formica_core::fixed::{EXP2_COARSE, EXP2_FINE};
 use formica_core::grid::BINS;
