@@ -6,19 +6,22 @@
 //! - Weights: int8, symmetric, one scale per output channel. Activations: `A` = i8 or i16
 //!   ([`Activation`]), symmetric (zero point 0, range ±`A::MAX`), one scale per tensor,
 //!   calibrated by the exporter. Accumulators: i32 for weight × activation sums (bounded by
-//!   the blob check), i64 for activation × activation and attention sums.
+//!   the blob check) and for probability-weighted sums, i64 for activation × activation dot
+//!   products and the running sums of the set-level softmax.
 //! - Every narrowing step is one requantisation with a 24-bit multiplier and a shift, rounded
 //!   once, half up ([`crate::fixed`]); residual connections add both terms before that
 //!   rounding.
 //! - Scores and logits are Q.12 in log2 units (the exporter folds log2 e and 1/√(D/H) into
-//!   the multiplier), softmax weights `2^(s − max)` come from the table-driven
-//!   [`exp2_neg`] in Q0.15, and averages are normalised by one integer reciprocal (per task)
-//!   or an exact integer division (per set).
+//!   the multipliers); `MAB_a`'s key projection is folded into per-(inducing point, head)
+//!   score rows ([`layout`]); softmax weights `2^(s − max)` come from the table-driven
+//!   [`exp2_neg`] in Q0.15; `MAB_b` turns them into Q0.15 probabilities with one integer
+//!   reciprocal per head, the set-level pass averages with an exact integer division.
 //! - Float appears in exactly two documented places: the input features (computed by
 //!   [`crate::model::features`] in f32 and quantised with `round(φ · inv_scale)`, `libm`), and
-//!   the conversion of the Q0.16 density masses to f32 (exact) for the quantile rule that
-//!   follows ([`crate::DensityCompetition`]). Everything in between is integer, so the
-//!   result is the same bit for bit on every target.
+//!   the conversion of the Q0.16 density masses to f32 (exact) for the deployment rule that
+//!   follows ([`rule::Deployed`]: the quantile rule or a marginal-value rule, f32 through
+//!   `libm`). Everything in between is integer, so the result is the same bit for bit on every
+//!   target (the firmware's Cortex-M4F reports equal firmware-sim's, docs/quantization.md).
 //!
 //! # Streaming, memory independent of T
 //! As the float model: [`QuantWeights::prepare`] passes over the task list once per block;
