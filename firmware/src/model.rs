@@ -7,8 +7,8 @@
 //! (ĥ = 0, feature `greedy`); these do not read [`WEIGHTS`]. With feature `int8`, the learned
 //! quantised model of the core (`formica_core::quant::PaperQuantModel<i8>`, int8 weights and
 //! activations, report name `formica-w8a8`): `build` parses and validates [`WEIGHTS`] with the
-//! core's own blob check and returns its typed error for a bad blob; the quantile rule is the
-//! blob's deployment rule.
+//! core's own blob check and returns its typed error for a bad blob; the competition model is
+//! the blob's deployment rule over it (`formica_core::quant::rule::Deployed`).
 
 use formica_core::blob::BlobError;
 use formica_core::CompetitionModel;
@@ -18,7 +18,7 @@ include!(concat!(env!("OUT_DIR"), "/weights.rs"));
 /// The model type.
 #[cfg(feature = "int8")]
 pub type Model =
-    formica_core::DensityCompetition<formica_core::quant::PaperQuantModel<'static, i8>>;
+    formica_core::quant::rule::Deployed<formica_core::quant::PaperQuantModel<'static, i8>>;
 /// The model type.
 #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
 pub type Model = formica_core::DensityCompetition<formica_core::density::Amf>;
@@ -44,11 +44,7 @@ pub const NAME: &str = if cfg!(feature = "int8") {
 /// the image reports as `error blob: …`.
 pub fn build() -> Result<Model, BlobError> {
     #[cfg(feature = "int8")]
-    let model = {
-        let source = formica_core::quant::PaperQuantModel::<i8>::from_bytes(&WEIGHTS)?;
-        let rule = source.rule();
-        formica_core::DensityCompetition { source, rule }
-    };
+    let model = formica_core::quant::PaperQuantModel::<i8>::from_bytes(&WEIGHTS)?.deployed();
     #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
     let model = formica_core::DensityCompetition {
         source: formica_core::density::Amf,

@@ -108,11 +108,7 @@ pub fn host_report_weights(
 ) -> Result<(String, bool), ToolError> {
     let amf = || Ok(DensityCompetition::amf_paper());
     let greedy = || Ok(Greedy);
-    let int8 = || {
-        let source = PaperQuantModel::<i8>::from_bytes(weights)?;
-        let rule = source.rule();
-        Ok(DensityCompetition { source, rule })
-    };
+    let int8 = || Ok(PaperQuantModel::<i8>::from_bytes(weights)?.deployed());
     match (model, capacity) {
         (ModelName::AmfPaper, 64) => Ok(run::<_, 64>(bytes, model, amf)),
         (ModelName::AmfPaper, 4096) => Ok(run::<_, 4096>(bytes, model, amf)),
