@@ -360,6 +360,11 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     })?;
     bar.finish_and_clear();
     let ckpt: &Checkpoint = &outcome.checkpoint;
+    for path in [&out, &csv, &svg] {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+    }
     ckpt.save(&out)?;
     write_csv(&csv, &outcome.steps)?;
     write_svg(&svg, &outcome.steps)?;
