@@ -60,67 +60,11 @@ impl DeployRule {
     }
 }
 
-/// The marginal-value rule with the robot's own randomness on the ratio (the `best` preset's
-/// deployment when its β is set; docs/training.md): for task j at bid b (b' = b·ℓ/R̄),
-///
-/// `v = marginal_value(F̂_j, b', N)`, `r̃ = v/b' + ε_kj/β`, `ĥ_kj = b·(1 − min(1, r̃))`
-/// (ĥ = b, i.e. no value, for r̃ ≤ 0),
-///
-/// so the core's greedy knapsack takes tasks in decreasing r̃. `ε_kj` is standard logistic,
-/// drawn from a counter-based generator keyed by the seed, the bits of the robot's own
-/// position (`formica_core::marginal::robot_seed`) and the task index: local, reproducible,
-/// independent across robots. A robot then takes j roughly when `v/b' + ε/β` clears its
-/// capacity threshold λ, with probability `σ(β(v/b' − λ))`: the soft policy the swarm loss
-/// optimises, sampled. Host-side (not in the no_std core).
-#[derive(Debug, Clone)]
-pub struct RandomisedMarginal<S> {
-    /// The accepted-bid densities F̂_j.
-    pub source: S,
-    /// Steepness β > 0.
-    pub beta: f32,
-    /// Seed.
-    pub seed: u64,
-}
-
-/// SplitMix64 finaliser.
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// A standard logistic draw for stream `key`, counter `j` (uniform with 53 bits, in (0, 1)).
-pub fn logistic_draw(key: u64, j: u64) -> f64 {
-    let bits = mix64(key ^ mix64(j)) >> 11;
-    let u = (bits as f64 + 0.5) / (1u64 << 53) as f64;
-    (u / (1.0 - u)).ln()
-}
-
-impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
-    fn prepare(&mut self, scn: &Scenario<'_>) -> formica_core::Result<()> {
-        if !(self.beta.is_finite() && self.beta > 0.0) {
-            return Err(formica_core::Error::InvalidParameter);
-        }
-        self.source.prepare(scn)
-    }
-
-    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
-        let mut d: Density = [0.0; BINS];
-        self.source.density(scn, j, &mut d);
-        let x = bid * scn.to_normalised();
-        if x.is_nan() || x <= 0.0 {
-            return bid;
-        }
-        let v = formica_core::marginal::marginal_value(&d, x, scn.world().robots);
-        let key = formica_core::marginal::robot_seed(self.seed, robot);
-        let r = f64::from(v / x) + logistic_draw(key, j as u64) / f64::from(self.beta);
-        if r.is_nan() || r <= 0.0 {
-            return bid;
-        }
-        (f64::from(bid) * (1.0 - r.min(1.0))) as f32
-    }
-}
+/// The marginal-value rule with the robot's own logistic noise on the ratio (the `best`
+/// preset's deployment when its β is set; docs/training.md). The host runs the core's own
+/// no_std implementation, the one the int8 blob deploys, so float and int8 robots decide by
+/// one rule.
+pub use formica_core::quant::rule::{logistic_draw, RandomisedMarginal};
 
 /// A density source evaluated once per task in `prepare`, then served from memory (for rules
 /// that query every (robot, task) pair; same densities, T instead of N·T passes).
