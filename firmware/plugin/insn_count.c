@@ -16,6 +16,11 @@
  * and at exit "insn_count total <all instructions>". Thumb bit 0 of the marker
  * addresses is ignored. Deterministic: TCG executes the guest exactly, no
  * timing is involved.
+ *
+ * With profile=FILE the plugin also counts, per guest address, the
+ * instructions executed inside intervals and writes "0xADDR COUNT" lines to
+ * FILE at exit (firmware/profile.sh maps them to functions). Slower: one
+ * callback per instruction.
  */
 #include <inttypes.h>
 #include <stdbool.h>
@@ -33,6 +38,36 @@ static uint64_t end_addr;
 static uint64_t started;    /* count when begin was entered */
 static bool open_interval;
 static unsigned intervals;
+
+/* Per-address counts of profile mode: open addressing on the address. */
+#define PROFILE_SLOTS (1u << 18)
+struct slot {
+    uint64_t pc;
+    uint64_t n;
+};
+static struct slot *profile;
+static const char *profile_path;
+
+static struct slot *slot_of(uint64_t pc)
+{
+    uint64_t h = (pc >> 1) * 0x9E3779B97F4A7C15ull;
+    for (uint32_t i = 0; i < PROFILE_SLOTS; i++) {
+        struct slot *s = &profile[((uint32_t)(h >> 46) + i) & (PROFILE_SLOTS - 1)];
+        if (s->pc == pc || s->pc == 0) {
+            s->pc = pc;
+            return s;
+        }
+    }
+    return NULL;
+}
+
+static void on_profiled(unsigned int vcpu, void *udata)
+{
+    (void)vcpu;
+    if (open_interval) {
+        ((struct slot *)udata)->n++;
+    }
+}
 
 static void on_begin(unsigned int vcpu, void *udata)
 {
@@ -65,6 +100,13 @@ static void on_tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
         uint64_t pc = qemu_plugin_insn_vaddr(insn);
         qemu_plugin_register_vcpu_insn_exec_inline(
             insn, QEMU_PLUGIN_INLINE_ADD_U64, &count, 1);
+        if (profile != NULL) {
+            struct slot *s = slot_of(pc | 1); /* | 1: address 0 stays "empty" */
+            if (s != NULL) {
+                qemu_plugin_register_vcpu_insn_exec_cb(
+                    insn, on_profiled, QEMU_PLUGIN_CB_NO_REGS, s);
+            }
+        }
         if (pc == begin_addr) {
             qemu_plugin_register_vcpu_insn_exec_cb(insn, on_begin,
                                                    QEMU_PLUGIN_CB_NO_REGS, NULL);
@@ -82,6 +124,20 @@ static void on_plugin_exit(qemu_plugin_id_t id, void *udata)
     (void)udata;
     snprintf(line, sizeof line, "insn_count total %" PRIu64 "\n", count);
     qemu_plugin_outs(line);
+    if (profile != NULL) {
+        FILE *f = fopen(profile_path, "w");
+        if (f == NULL) {
+            fprintf(stderr, "insn_count: cannot write %s\n", profile_path);
+            return;
+        }
+        for (uint32_t i = 0; i < PROFILE_SLOTS; i++) {
+            if (profile[i].n != 0) {
+                fprintf(f, "0x%" PRIx64 " %" PRIu64 "\n", profile[i].pc & ~(uint64_t)1,
+                        profile[i].n);
+            }
+        }
+        fclose(f);
+    }
 }
 
 static bool parse_addr(const char *arg, const char *key, uint64_t *out)
@@ -100,8 +156,14 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id,
 {
     (void)info;
     for (int i = 0; i < argc; i++) {
-        if (!parse_addr(argv[i], "begin", &begin_addr) &&
-            !parse_addr(argv[i], "end", &end_addr)) {
+        if (strncmp(argv[i], "profile=", 8) == 0) {
+            profile_path = argv[i] + 8;
+            profile = calloc(PROFILE_SLOTS, sizeof *profile);
+            if (profile == NULL) {
+                return -1;
+            }
+        } else if (!parse_addr(argv[i], "begin", &begin_addr) &&
+                   !parse_addr(argv[i], "end", &end_addr)) {
             fprintf(stderr, "insn_count: unknown argument %s\n", argv[i]);
             return -1;
         }
