@@ -10,8 +10,8 @@
 #   firmware/regen.sh --inputs   first inputs/*.bin: small-r{0,5,11} and large-r{0,128} from
 #                                formica-host's presets (builds formica-host, a few minutes),
 #                                bad-reward and bad-crc derived from small-r0, and the blob
-#                                inputs/paper-w8a8.fmw copied from tests/golden/
-# Always: inputs/bad-blob.fmw is paper-w8a8.fmw with bit 0 of byte 1000 flipped.
+#                                inputs/robot-w8a8.fmw copied from tests/golden/
+# Always: inputs/bad-blob.fmw is robot-w8a8.fmw with bit 0 of byte 1000 flipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}"
@@ -27,7 +27,7 @@ if [ "${1:-}" = "--inputs" ]; then
   for k in 0 128; do
     "$bin/fw-gen-inputs" --preset large --seed 0 --index 0 --robot "$k" --out "inputs/large-r$k.bin"
   done
-  cp ../tests/golden/paper-w8a8.fmw inputs/paper-w8a8.fmw
+  cp ../tests/golden/robot-w8a8.fmw inputs/robot-w8a8.fmw
 else
   cargo build --release --quiet -p formica-fw-tools --target "$host"
 fi
@@ -37,7 +37,7 @@ if [ -z "$fsim" ]; then
   (cd .. && CARGO_TARGET_DIR="$root_target" cargo build --release --quiet -p firmware-sim)
   fsim="$root_target/release/firmware-sim"
 fi
-"$bin/fw-input" flip-byte inputs/paper-w8a8.fmw inputs/bad-blob.fmw 1000
+"$bin/fw-input" flip-byte inputs/robot-w8a8.fmw inputs/bad-blob.fmw 1000
 "$bin/fw-input" set-reward inputs/small-r0.bin inputs/bad-reward.bin 7 -1
 "$bin/fw-input" flip-byte inputs/small-r0.bin inputs/bad-crc.bin 100
 mkdir -p expected

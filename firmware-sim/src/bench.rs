@@ -11,9 +11,9 @@
 //! knapsack) of robot 0 of evaluation scenario 0, nothing of the setup. The model is built
 //! (and the blob validated) before, as on a robot that decides repeatedly.
 
-use formica_core::model::PaperModel;
+use formica_core::model::RobotModel;
 use formica_core::quant::rule::Deployed;
-use formica_core::quant::{Activation, PaperQuantModel};
+use formica_core::quant::{Activation, RobotQuantModel};
 use formica_core::{decide, Choice, Robot, Scenario, Scratch};
 use std::hint::black_box;
 
@@ -22,7 +22,7 @@ use std::hint::black_box;
 pub fn decision_marker_int8<A: Activation, const T: usize>(
     scn: &Scenario<'_>,
     me: &Robot,
-    model: &mut Deployed<PaperQuantModel<'_, A>>,
+    model: &mut Deployed<RobotQuantModel<'_, A>>,
     scratch: &mut Scratch<T>,
     out: &mut Choice<T>,
 ) -> formica_core::Result<()> {
@@ -34,7 +34,7 @@ pub fn decision_marker_int8<A: Activation, const T: usize>(
 pub fn decision_marker_f32<S: AsRef<[f32]>, const T: usize>(
     scn: &Scenario<'_>,
     me: &Robot,
-    model: &mut Deployed<PaperModel<S>>,
+    model: &mut Deployed<RobotModel<S>>,
     scratch: &mut Scratch<T>,
     out: &mut Choice<T>,
 ) -> formica_core::Result<()> {

@@ -20,7 +20,7 @@ use firmware_sim::sim::{simulate, SimConfig, SimReport};
 use firmware_sim::swarm::{BlobCopies, Swarm};
 use formica_core::blob::Blob;
 use formica_core::quant::rule::Deployed;
-use formica_core::quant::{Activation, PaperQuantModel, QState};
+use formica_core::quant::{Activation, QState, RobotQuantModel};
 use formica_core::{Choice, Scratch};
 use formica_host::checkpoint::Checkpoint;
 use formica_host::formica::model_from_checkpoint;
@@ -293,7 +293,7 @@ fn bench_int8<A: Activation>(blob: &[u8], args: &BenchArgs) -> anyhow::Result<()
         return Ok(());
     }
     let scn = data.core()?;
-    let mut model = PaperQuantModel::<A>::from_bytes(blob)?.deployed();
+    let mut model = RobotQuantModel::<A>::from_bytes(blob)?.deployed();
     let mut scratch = Box::new(Scratch::<4096>::new());
     let mut out = Box::new(Choice::<4096>::new());
     let start = Instant::now();
@@ -339,7 +339,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
 }
 
 fn memory_of<A: Activation>(blob: &[u8]) {
-    type M<'a, A> = Deployed<PaperQuantModel<'a, A>>;
+    type M<'a, A> = Deployed<RobotQuantModel<'a, A>>;
     println!("activations: {} bits", A::BITS);
     println!("blob (flash): {} bytes", blob.len());
     println!("model incl. state (RAM): {} bytes", size_of::<M<'_, A>>());

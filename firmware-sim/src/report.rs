@@ -4,12 +4,12 @@
 //!
 //! The sequence is the image's (`firmware/src/main.rs`): the input framing
 //! (`formica_fw_report::Input::parse`), then the model (the core's blob check, then
-//! `PaperQuantModel::<A>::from_bytes(blob)?.deployed()`, the blob's rule), then the scenario
+//! `RobotQuantModel::<A>::from_bytes(blob)?.deployed()`, the blob's rule), then the scenario
 //! (`Scenario::new`), `decide` with a `Scratch<T>`/`Choice<T>` of the profile's capacity (64
 //! or 4096), the bid and ĥ checksums, and `Report::write_to`. A refused framing, blob or
 //! scenario gives the same `error input:`, `error blob:` or `error core:` line as the image.
 
-use formica_core::quant::{model_name, Activation, PaperQuantModel};
+use formica_core::quant::{model_name, Activation, RobotQuantModel};
 use formica_core::{decide, Choice, Scenario, Scratch, Task};
 use formica_fw_report::{bid_checksum, h_checksum, Input, Outcome, Report};
 
@@ -58,7 +58,7 @@ fn run<A: Activation, const T: usize>(name: &str, blob: &[u8], input: &[u8]) -> 
         Ok(known) => {
             let h = *known.header();
             tasks = known.tasks().collect();
-            let outcome = match PaperQuantModel::<A>::from_bytes(blob) {
+            let outcome = match RobotQuantModel::<A>::from_bytes(blob) {
                 Err(e) => Outcome::Blob(e),
                 Ok(source) => {
                     let mut model = source.deployed();

@@ -10,7 +10,7 @@
 
 use formica_core::blob::BlobError;
 use formica_core::quant::rule::Deployed;
-use formica_core::quant::{Activation, PaperQuantModel};
+use formica_core::quant::{Activation, RobotQuantModel};
 use formica_core::{decide, Choice, CompetitionModel, Robot, Scenario, Scratch, Task, World};
 use rayon::prelude::*;
 use std::cell::RefCell;
@@ -74,7 +74,7 @@ impl<C: CompetitionModel> CompetitionModel for Recorder<C> {
 }
 
 /// The robot's model: the quantised density model under the blob's deployment rule.
-pub type QuantCompetition<'b, A> = Deployed<PaperQuantModel<'b, A>>;
+pub type QuantCompetition<'b, A> = Deployed<RobotQuantModel<'b, A>>;
 
 /// One robot's decision.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,7 +102,7 @@ impl<'b, A: Activation> RobotCore<'b, A> {
     /// The core's [`BlobError`].
     pub fn new(blob: &'b [u8]) -> Result<Self, BlobError> {
         Ok(Self {
-            model: Recorder::new(PaperQuantModel::<A>::from_bytes(blob)?.deployed()),
+            model: Recorder::new(RobotQuantModel::<A>::from_bytes(blob)?.deployed()),
             scratch: Box::new(Scratch::new()),
             choice: Box::new(Choice::new()),
         })

@@ -1,4 +1,4 @@
-//! firmware-sim end to end on the committed golden blob (tests/golden/paper-w8a16.fmw, the
+//! firmware-sim end to end on the committed golden blob (tests/golden/robot-w8a16.fmw, the
 //! seeded model of `formica-host golden`): the swarm agrees with the float model, the same
 //! seed gives the same report, the fault curves have their fixed points, cores share nothing,
 //! and the per-robot report follows the firmware's format and order of checks.
@@ -6,21 +6,21 @@
 use firmware_sim::report::{report_text, Image};
 use firmware_sim::sim::{simulate, views, SimConfig, SimReport};
 use firmware_sim::swarm::{BlobCopies, RobotCore, Swarm};
-use formica_core::model::PAPER_SHAPE;
+use formica_core::model::ROBOT_SHAPE;
 use formica_host::checkpoint::Checkpoint;
 use formica_host::cli::golden::seeded_weights;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
 use formica_host::train::{TrainConfig, TrainPreset, TrainSummary};
 
-const BLOB: &[u8] = include_bytes!("../../tests/golden/paper-w8a16.fmw");
+const BLOB: &[u8] = include_bytes!("../../tests/golden/robot-w8a16.fmw");
 const INPUT: &[u8] = include_bytes!("../../firmware/inputs/small-r0.bin");
 
 fn checkpoint() -> Checkpoint {
     Checkpoint {
-        shape: PAPER_SHAPE,
+        shape: ROBOT_SHAPE,
         config: TrainConfig::preset(TrainPreset::Paper, 7),
         seed: 7,
-        weights: seeded_weights(PAPER_SHAPE, 7, 1.5).expect("seeded model"),
+        weights: seeded_weights(ROBOT_SHAPE, 7, 1.5).expect("seeded model"),
         summary: TrainSummary::default(),
     }
 }

@@ -5,7 +5,7 @@
 //! `amf-paper`), the same without tempering (feature `amf-noshift`, the rule
 //! `formica_fw_report::NOSHIFT_RULE`: a test model whose ĥ is not 0), or the `greedy` baseline
 //! (ĥ = 0, feature `greedy`); these do not read [`WEIGHTS`]. With feature `int8`, the learned
-//! quantised model of the core (`formica_core::quant::PaperQuantModel<i8>`, int8 weights and
+//! quantised model of the core (`formica_core::quant::RobotQuantModel<i8>`, int8 weights and
 //! activations, report name `formica-w8a8`): `build` parses and validates [`WEIGHTS`] with the
 //! core's own blob check and returns its typed error for a bad blob; the competition model is
 //! the blob's deployment rule over it (`formica_core::quant::rule::Deployed`).
@@ -18,7 +18,7 @@ include!(concat!(env!("OUT_DIR"), "/weights.rs"));
 /// The model type.
 #[cfg(feature = "int8")]
 pub type Model =
-    formica_core::quant::rule::Deployed<formica_core::quant::PaperQuantModel<'static, i8>>;
+    formica_core::quant::rule::Deployed<formica_core::quant::RobotQuantModel<'static, i8>>;
 /// The model type.
 #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
 pub type Model = formica_core::DensityCompetition<formica_core::density::Amf>;
@@ -44,7 +44,7 @@ pub const NAME: &str = if cfg!(feature = "int8") {
 /// the image reports as `error blob: …`.
 pub fn build() -> Result<Model, BlobError> {
     #[cfg(feature = "int8")]
-    let model = formica_core::quant::PaperQuantModel::<i8>::from_bytes(&WEIGHTS)?.deployed();
+    let model = formica_core::quant::RobotQuantModel::<i8>::from_bytes(&WEIGHTS)?.deployed();
     #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
     let model = formica_core::DensityCompetition {
         source: formica_core::density::Amf,

@@ -22,9 +22,9 @@
 //! and H_2 are kept ([`State`]: 2 · 2 · M · D floats). [`Weights::density`] then recomputes
 //! task j through both blocks and the head: O(M·D + D·F + D·G + G·B) per task.
 //!
-//! Cost at the paper shape (D = 16, M = 8, H = 2, F = 32, G = 32): 10 560 parameters;
-//! `prepare` ≈ 3.5k multiply-adds per task, `density` ≈ 5.9k per task (T = 64: ≈ 600k MACs
-//! for a whole decision).
+//! Cost at the robot shape [`ROBOT_SHAPE`] (D = 8, M = 8, H = 2, F = 16, G = 16): 3 392
+//! parameters; `prepare` ≈ 0.9k multiply-adds per task, `density` ≈ 2.1k per task (T = 64:
+//! ≈ 190k MACs for a whole decision).
 //!
 //! Weights are one flat `&[f32]` (any `S: AsRef<[f32]>`) laid out as [`Shape::layout`]
 //! documents: tensors in the order embed, ISAB 1 (inducing, MAB_a q/k/v/ff1/ff2, MAB_b
@@ -242,19 +242,21 @@ impl Shape {
 
 const _: () = assert!(LAYERS == 2, "Shape::layout spells out two ISAB blocks");
 
-/// The paper-scale shape: D = 16, M = 8, H = 2, F = 32, G = 32 (10 560 parameters).
-pub const PAPER_SHAPE: Shape = Shape {
+/// The shape robots run, the one the deployment types ([`RobotModel`],
+/// `quant::RobotQuantModel`) are compiled for: D = 8, M = 8, H = 2, F = 16, G = 16
+/// (3 392 parameters; docs/model.md, "Why this shape").
+pub const ROBOT_SHAPE: Shape = Shape {
     inputs: INPUTS as u32,
-    dim: 16,
+    dim: 8,
     inducing: 8,
     heads: 2,
-    ff: 32,
-    head_hidden: 32,
+    ff: 16,
+    head_hidden: 16,
     bins: BINS as u32,
     layers: LAYERS as u32,
 };
 
-const _: () = assert!(PAPER_SHAPE.params() == 10_560);
+const _: () = assert!(ROBOT_SHAPE.params() == 3_392);
 
 /// Validated, immutable weights of a model of shape `<D, M, H, F, G>`. Cheap to share:
 /// many cores can hold views of one flash array (`S = &[f32]`), the host an `Arc<[f32]>`.
@@ -608,10 +610,10 @@ pub struct FloatModel<
     state: State<D, M>,
 }
 
-/// The paper-scale model (see [`PAPER_SHAPE`]).
-pub type PaperModel<S> = FloatModel<S, 16, 8, 2, 32, 32>;
-/// Weights of the paper-scale model.
-pub type PaperWeights<S> = Weights<S, 16, 8, 2, 32, 32>;
+/// The model robots run (see [`ROBOT_SHAPE`]).
+pub type RobotModel<S> = FloatModel<S, 8, 8, 2, 16, 16>;
+/// Weights of the model robots run.
+pub type RobotWeights<S> = Weights<S, 8, 8, 2, 16, 16>;
 
 impl<
         S: AsRef<[f32]>,
@@ -701,38 +703,38 @@ mod tests {
     };
 
     #[test]
-    fn layout_is_contiguous_and_counts_the_paper_shape() {
-        let l = PAPER_SHAPE.layout();
+    fn layout_is_contiguous_and_counts_the_robot_shape() {
+        let l = ROBOT_SHAPE.layout();
         assert_eq!(l.embed.weight, 0);
         assert_eq!(l.isab[0].inducing, l.embed.end());
-        assert_eq!(l.isab[0].a.query.weight, l.isab[0].inducing + 8 * 16);
+        assert_eq!(l.isab[0].a.query.weight, l.isab[0].inducing + 8 * 8);
         assert_eq!(l.isab[1].inducing, l.isab[0].b.end());
         assert_eq!(l.head1.weight, l.isab[1].b.end());
-        // 96 + 2 · (128 + 2 · 1888) + 544 + 2112
-        assert_eq!(l.params, 96 + 2 * (128 + 2 * 1888) + 544 + 2112);
-        assert!(PAPER_SHAPE.is_supported());
+        // embed 48 + 2 · (inducing 64 + 2 · MAB 496) + head 144 + 1088
+        assert_eq!(l.params, 48 + 2 * (64 + 2 * 496) + 144 + 1088);
+        assert!(ROBOT_SHAPE.is_supported());
         assert!(!Shape {
             heads: 3,
-            ..PAPER_SHAPE
+            ..ROBOT_SHAPE
         }
         .is_supported());
     }
 
     #[test]
     fn rejects_wrong_length_and_non_finite() {
-        let mut w = pseudo_weights(PaperWeights::<&[f32]>::PARAMS, 1);
-        assert!(PaperWeights::new(&w[..w.len() - 1]).is_err());
+        let mut w = pseudo_weights(RobotWeights::<&[f32]>::PARAMS, 1);
+        assert!(RobotWeights::new(&w[..w.len() - 1]).is_err());
         w[7] = f32::NAN;
         assert_eq!(
-            PaperWeights::new(&w[..]).err(),
+            RobotWeights::new(&w[..]).err(),
             Some(Error::InvalidParameter)
         );
     }
 
     #[test]
     fn densities_sum_to_one_and_depend_on_the_set() {
-        let w = pseudo_weights(PaperWeights::<&[f32]>::PARAMS, 2);
-        let mut model = PaperModel::new(PaperWeights::new(&w[..]).unwrap());
+        let w = pseudo_weights(RobotWeights::<&[f32]>::PARAMS, 2);
+        let mut model = RobotModel::new(RobotWeights::new(&w[..]).unwrap());
         let t = tasks(40);
         let scn = Scenario::new(&t, WORLD).unwrap();
         model.prepare(&scn).unwrap();
@@ -820,8 +822,8 @@ mod tests {
 
     #[test]
     fn is_a_competition_model() {
-        let w = pseudo_weights(PaperWeights::<&[f32]>::PARAMS, 4);
-        let model = PaperModel::new(PaperWeights::new(&w[..]).unwrap());
+        let w = pseudo_weights(RobotWeights::<&[f32]>::PARAMS, 4);
+        let model = RobotModel::new(RobotWeights::new(&w[..]).unwrap());
         let mut comp = DensityCompetition {
             source: model,
             rule: QuantileRule::PAPER,

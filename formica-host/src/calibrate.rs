@@ -13,7 +13,7 @@
 //! and evaluation (`Domain::Eval`), `scenarios` of each preset (small and large), so the
 //! ranges cover both scales the robot meets. A range is the maximum |value| seen; for the
 //! inducing queries, which do not depend on the tasks, it is their exact maximum. Cost: one
-//! batched forward per scenario, O(T · 10k) multiply-adds at the paper shape.
+//! batched forward per scenario, O(T · 3k) multiply-adds at the robot shape.
 
 use crate::scenario::{generate, Domain, Preset, ScenarioParams};
 use formica_core::grid::BINS;
@@ -269,19 +269,19 @@ pub fn calibrate(
 mod tests {
     use super::*;
     use crate::nn::Net;
-    use formica_core::model::{PaperModel, PaperWeights, PAPER_SHAPE};
+    use formica_core::model::{RobotModel, RobotWeights, ROBOT_SHAPE};
     use formica_core::DensitySource;
     use rand::SeedableRng;
 
     #[test]
     fn trace_matches_the_core_float_model() {
-        let w: Vec<f32> = Net::new(PAPER_SHAPE)
+        let w: Vec<f32> = Net::new(ROBOT_SHAPE)
             .unwrap()
             .init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
         let data = generate(&ScenarioParams::preset(Preset::Small), Domain::Calib, 1, 0);
         let scn = data.core().unwrap();
-        let tr = float_trace(&PAPER_SHAPE, &w, &scn);
-        let mut model = PaperModel::new(PaperWeights::new(&w[..]).unwrap());
+        let tr = float_trace(&ROBOT_SHAPE, &w, &scn);
+        let mut model = RobotModel::new(RobotWeights::new(&w[..]).unwrap());
         model.prepare(&scn).unwrap();
         for j in 0..scn.len() {
             let mut d = [0.0f32; BINS];

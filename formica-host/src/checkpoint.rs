@@ -262,15 +262,15 @@ impl Checkpoint {
 mod tests {
     use super::*;
     use crate::train::{TrainConfig, TrainPreset};
-    use formica_core::model::PAPER_SHAPE;
+    use formica_core::model::ROBOT_SHAPE;
 
     fn sample() -> Checkpoint {
         let config = TrainConfig::preset(TrainPreset::Paper, 9);
         Checkpoint {
-            shape: PAPER_SHAPE,
+            shape: ROBOT_SHAPE,
             config,
             seed: 9,
-            weights: (0..PAPER_SHAPE.params())
+            weights: (0..ROBOT_SHAPE.params())
                 .map(|i| (i as f32 * 0.37).sin())
                 .collect(),
             summary: TrainSummary::default(),
@@ -347,7 +347,7 @@ mod tests {
             Err(CheckpointError::WeightCount { .. })
         ));
         let mut c = sample();
-        c.shape.dim = 8;
+        c.shape.dim = 4;
         assert!(matches!(
             Checkpoint::from_bytes(&c.to_bytes()),
             Err(CheckpointError::BadShape(_))

@@ -1,5 +1,5 @@
 //! The learned method `formica` as a [`Policy`]: a checkpoint's float weights in the core's
-//! own streaming model (`formica_core::model::PaperModel`), turned into competing-bid
+//! own streaming model (`formica_core::model::RobotModel`), turned into competing-bid
 //! estimates by the checkpoint's [`DeployRule`] — `DensityCompetition` with a quantile rule
 //! (paper), or `formica_core::marginal::MarginalValue` (`--preset best`: the density read as
 //! the accepted-bid distribution F_j, ĥ = b − ∫_0^b F^(N−1)) — and decided per robot by the
@@ -17,7 +17,7 @@ use crate::policy::{Allocation, CorePolicy, Policy, PolicyError};
 use crate::scenario::{generate, Domain, ScenarioData, ScenarioParams};
 use formica_core::grid::{Density, BINS};
 use formica_core::marginal::{MarginalValue, Noise};
-use formica_core::model::{PaperModel, PaperWeights, PAPER_SHAPE};
+use formica_core::model::{RobotModel, RobotWeights, ROBOT_SHAPE};
 use formica_core::quantile::QuantileRule;
 use formica_core::{CompetitionModel, DensityCompetition, DensitySource, Robot, Scenario};
 use serde::{Deserialize, Serialize};
@@ -104,7 +104,7 @@ impl<S: DensitySource> DensitySource for PerTaskDensity<S> {
 }
 
 /// The core's paper-shape float model over shared host-owned weights.
-pub type FormicaModel = PaperModel<Arc<[f32]>>;
+pub type FormicaModel = RobotModel<Arc<[f32]>>;
 
 /// A robot-independent competition model evaluated once per task in `prepare`.
 ///
@@ -153,23 +153,23 @@ impl<C: CompetitionModel> CompetitionModel for PerTask<C> {
 /// The core float model of a checkpoint.
 ///
 /// # Errors
-/// [`CheckpointError::ShapeMismatch`] unless the checkpoint has the paper shape (the only
+/// [`CheckpointError::ShapeMismatch`] unless the checkpoint has the robot shape (the only
 /// one the core is instantiated for here); [`CheckpointError::WeightCount`] or
 /// [`CheckpointError::NonFiniteWeight`] if the core refuses the weights.
 pub fn model_from_checkpoint(ckpt: &Checkpoint) -> Result<FormicaModel, CheckpointError> {
-    if ckpt.shape != PAPER_SHAPE {
+    if ckpt.shape != ROBOT_SHAPE {
         return Err(CheckpointError::ShapeMismatch {
             found: ckpt.shape,
-            expected: PAPER_SHAPE,
+            expected: ROBOT_SHAPE,
         });
     }
     ckpt.check()?;
     let weights: Arc<[f32]> = ckpt.weights.clone().into();
-    let w = PaperWeights::new(weights).map_err(|_| CheckpointError::WeightCount {
-        expected: PAPER_SHAPE.params(),
+    let w = RobotWeights::new(weights).map_err(|_| CheckpointError::WeightCount {
+        expected: ROBOT_SHAPE.params(),
         found: ckpt.weights.len(),
     })?;
-    Ok(PaperModel::new(w))
+    Ok(RobotModel::new(w))
 }
 
 /// The `formica` policy of a checkpoint.
@@ -281,11 +281,11 @@ mod tests {
     use crate::train::{TrainConfig, TrainPreset, TrainSummary};
 
     fn ckpt() -> Checkpoint {
-        let net = crate::nn::Net::new(PAPER_SHAPE).unwrap();
+        let net = crate::nn::Net::new(ROBOT_SHAPE).unwrap();
         let weights =
             net.init(&mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1));
         Checkpoint {
-            shape: PAPER_SHAPE,
+            shape: ROBOT_SHAPE,
             config: TrainConfig::preset(TrainPreset::Paper, 1),
             seed: 1,
             weights,
@@ -372,8 +372,8 @@ mod tests {
     #[test]
     fn wrong_shape_is_a_typed_error() {
         let mut c = ckpt();
-        c.shape.dim = 8;
-        c.config.shape.dim = 8;
+        c.shape.dim = 4;
+        c.config.shape.dim = 4;
         c.weights.truncate(c.shape.params());
         assert!(matches!(
             policy_from_checkpoint(&c),

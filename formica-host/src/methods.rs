@@ -96,7 +96,7 @@ pub enum MethodError {
     ModelRequired,
     /// `formica-paper` asked for without `--paper-model PATH`.
     #[error("method `formica-paper` needs `--paper-model PATH`")]
-    PaperModelRequired,
+    RobotModelRequired,
     /// `milp` asked for in a build without the `milp` feature.
     #[error("method `milp`: this build has no HiGHS (enable the `milp` feature)")]
     MilpDisabled,
@@ -144,7 +144,7 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
             let path = opts
                 .paper_model
                 .as_ref()
-                .ok_or(MethodError::PaperModelRequired)?;
+                .ok_or(MethodError::RobotModelRequired)?;
             crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
         }
         other => Err(MethodError::Unknown(other.to_string())),
@@ -203,7 +203,7 @@ mod tests {
         ));
         assert!(matches!(
             policy_by_name("formica-paper", &missing),
-            Err(MethodError::PaperModelRequired)
+            Err(MethodError::RobotModelRequired)
         ));
         #[cfg(feature = "milp")]
         assert_eq!(policy_by_name("milp", &opts).expect("built").name(), "milp");

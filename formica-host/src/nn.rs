@@ -13,7 +13,7 @@
 //! linear map, the per-task attention and the head sum in the same order as the core. The
 //! parity test bounds the difference (docs/model.md).
 //!
-//! Cost per step at T = 64 and the paper shape: ≈ 0.5 M multiply-adds forward, ≈ 1 M backward.
+//! Cost per step at T = 64 and the robot shape: ≈ 0.2 M multiply-adds forward, ≈ 0.4 M backward.
 
 use formica_core::model::{Layout, LinearLayout, MabLayout, Shape, LAYERS};
 use rand::Rng;
@@ -779,7 +779,7 @@ pub fn features_into<R: Real>(scn: &formica_core::Scenario<'_>, out: &mut Vec<R>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use formica_core::model::PAPER_SHAPE;
+    use formica_core::model::ROBOT_SHAPE;
 
     /// Host batched forward vs the core's streaming forward (online softmax, per-task
     /// recomputation), both f32, on real scenarios of both presets, for initial weights and
@@ -789,10 +789,10 @@ mod tests {
         use crate::scenario::{generate, Domain, Preset, ScenarioParams};
         use crate::train::{train, TrainConfig, TrainPreset};
         use formica_core::grid::BINS;
-        use formica_core::model::{PaperModel, PaperWeights};
+        use formica_core::model::{RobotModel, RobotWeights};
         use formica_core::DensitySource;
         use rand::SeedableRng;
-        let net = Net::new(PAPER_SHAPE).unwrap();
+        let net = Net::new(ROBOT_SHAPE).unwrap();
         let init: Vec<f32> = net.init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(11));
         let mut cfg = TrainConfig::preset(TrainPreset::Paper, 2);
         (cfg.phase1.steps, cfg.phase2.steps, cfg.validation) = (100, 0, 0);
@@ -805,7 +805,7 @@ mod tests {
         ];
         let (mut worst_logit, mut worst_mass) = (0.0f32, 0.0f32);
         for params in [&init, &trained] {
-            let mut core = PaperModel::new(PaperWeights::new(&params[..]).unwrap());
+            let mut core = RobotModel::new(RobotWeights::new(&params[..]).unwrap());
             for (preset, i) in cases {
                 let s = generate(&ScenarioParams::preset(preset), Domain::Eval, 3, i);
                 let scn = s.core().unwrap();
@@ -837,7 +837,7 @@ mod tests {
 
     #[test]
     fn tensors_tile_the_parameter_vector() {
-        let net = Net::new(PAPER_SHAPE).unwrap();
+        let net = Net::new(ROBOT_SHAPE).unwrap();
         let ts = net.tensors();
         assert_eq!(ts.len(), 2 * (1 + LAYERS * 10 + 2) + LAYERS);
         let mut next = 0;
@@ -845,10 +845,10 @@ mod tests {
             assert_eq!(t.offset, next, "{}", t.name);
             next += t.len;
         }
-        assert_eq!(next, 10_560);
+        assert_eq!(next, 3_392);
         assert!(Net::new(Shape {
             bins: 32,
-            ..PAPER_SHAPE
+            ..ROBOT_SHAPE
         })
         .is_err());
     }

@@ -15,7 +15,7 @@
 //! virtual robots with a split-independent result): the same config gives the same
 //! checkpoint bytes.
 //!
-//! Cost per step (paper shape, T = 64): ≈ 0.5 M multiply-adds forward and ≈ 1 M backward;
+//! Cost per step (robot shape, T = 64): ≈ 0.2 M multiply-adds forward and ≈ 0.4 M backward;
 //! measured figures are in docs/training.md (`formica-host train --bench`).
 
 use crate::checkpoint::Checkpoint;
@@ -27,7 +27,7 @@ use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
 use crate::swarm_loss::{Sampled, SampledConfig, Swarm, SwarmConfig};
 use formica_core::density::histogram;
 use formica_core::grid::{Density, BINS};
-use formica_core::model::{Shape, PAPER_SHAPE};
+use formica_core::model::{Shape, ROBOT_SHAPE};
 use formica_core::quantile::QuantileRule;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -178,7 +178,7 @@ impl TrainConfig {
                 preset,
                 seed,
                 scenario: ScenarioParams::preset(Preset::Small),
-                shape: PAPER_SHAPE,
+                shape: ROBOT_SHAPE,
                 phase1: Phase1Config {
                     steps: 400,
                     lr: 3e-3,
@@ -201,7 +201,7 @@ impl TrainConfig {
                 preset,
                 seed,
                 scenario: ScenarioParams::preset(Preset::Small),
-                shape: PAPER_SHAPE,
+                shape: ROBOT_SHAPE,
                 phase1: Phase1Config {
                     steps: 400,
                     lr: 3e-3,

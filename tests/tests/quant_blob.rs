@@ -7,11 +7,11 @@ use formica_core::blob::{Blob, BlobError, Payload, MAGIC};
 use formica_core::quant::layout::linear_spec;
 use formica_core::quant::layout::{block_linear, op, HEAD2, LINEARS};
 use formica_core::quant::rule::BlobRule;
-use formica_core::quant::{PaperQuantModel, QuantWeights};
+use formica_core::quant::{QuantWeights, RobotQuantModel};
 use formica_host::export::{encode_payload, frame, serde_payload, serde_payload_bytes};
 
 const TINY: &[u8] = include_bytes!("../golden/tiny-w8a8.fmw");
-const PAPER16: &[u8] = include_bytes!("../golden/paper-w8a16.fmw");
+const PAPER16: &[u8] = include_bytes!("../golden/robot-w8a16.fmw");
 
 type Tiny<'a> = QuantWeights<'a, i8, 4, 2, 2, 4, 4>;
 
@@ -24,7 +24,7 @@ fn payload_of(blob: &[u8]) -> Vec<u8> {
 fn the_sample_blobs_are_valid() {
     let t = Tiny::from_bytes(TINY).expect("tiny sample");
     assert_eq!(t.blob().act_bits(), 8);
-    assert!(PaperQuantModel::<i16>::from_bytes(PAPER16).is_ok());
+    assert!(RobotQuantModel::<i16>::from_bytes(PAPER16).is_ok());
     // the tiny blob is small enough for an exhaustive test, and framed as documented
     assert!(TINY.len() < 4096, "{}", TINY.len());
     assert_eq!(&TINY[..4], &MAGIC);
@@ -223,11 +223,11 @@ fn each_content_check_has_its_own_error() {
     );
     // a valid blob of another shape or width than the model that runs it
     assert!(matches!(
-        PaperQuantModel::<i8>::from_bytes(TINY),
+        RobotQuantModel::<i8>::from_bytes(TINY),
         Err(BlobError::ShapeMismatch { .. })
     ));
     assert_eq!(
-        PaperQuantModel::<i8>::from_bytes(PAPER16).err(),
+        RobotQuantModel::<i8>::from_bytes(PAPER16).err(),
         Some(BlobError::ActivationMismatch {
             found: 16,
             expected: 8

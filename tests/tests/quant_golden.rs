@@ -174,8 +174,8 @@ fn the_core_reproduces_the_golden_vectors_bit_for_bit() {
         );
         for case in b["cases"].as_array().expect("cases") {
             match (b["shape"].as_str(), b["act_bits"].as_u64()) {
-                (Some("paper"), Some(16)) => check_case::<i16, 16, 8, 2, 32, 32>(&bytes, case),
-                (Some("paper"), Some(8)) => check_case::<i8, 16, 8, 2, 32, 32>(&bytes, case),
+                (Some("robot"), Some(16)) => check_case::<i16, 8, 8, 2, 16, 16>(&bytes, case),
+                (Some("robot"), Some(8)) => check_case::<i8, 8, 8, 2, 16, 16>(&bytes, case),
                 (Some("tiny"), Some(8)) => check_case::<i8, 4, 2, 2, 4, 4>(&bytes, case),
                 other => panic!("{file}: unexpected {other:?}"),
             }

@@ -22,7 +22,7 @@
 use formica_core::blob::{Blob, LinearParts, Payload};
 use formica_core::fixed::{EXP2_COARSE, EXP2_FINE};
 use formica_core::grid::BINS;
-use formica_core::model::{features, Shape, INPUTS, LAYERS, PAPER_SHAPE};
+use formica_core::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
 use formica_core::quant::layout::{
     act, block_linear, block_tensor, linear_spec, op, Kind, HEAD1, HEAD2, HEAD_U, LINEARS, X0,
 };
@@ -35,8 +35,8 @@ use formica_host::export::{encode_payload, frame, serde_payload, serde_payload_b
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
 
 const TINY: &[u8] = include_bytes!("../golden/tiny-w8a8.fmw");
-const PAPER16: &[u8] = include_bytes!("../golden/paper-w8a16.fmw");
-const PAPER8: &[u8] = include_bytes!("../golden/paper-w8a8.fmw");
+const PAPER16: &[u8] = include_bytes!("../golden/robot-w8a16.fmw");
+const PAPER8: &[u8] = include_bytes!("../golden/robot-w8a8.fmw");
 
 // ---------------------------------------------------------------------------------------
 // Layer 1: the reference integer implementation.
@@ -375,8 +375,8 @@ fn compare<
 #[test]
 fn layer1_fast_path_equals_the_reference_on_the_committed_blobs() {
     let (t, w) = scenario(64, 3);
-    compare::<i16, 16, 8, 2, 32, 32>(PAPER16, &t, w, "paper-w8a16");
-    compare::<i8, 16, 8, 2, 32, 32>(PAPER8, &t, w, "paper-w8a8");
+    compare::<i16, 8, 8, 2, 16, 16>(PAPER16, &t, w, "robot-w8a16");
+    compare::<i8, 8, 8, 2, 16, 16>(PAPER8, &t, w, "robot-w8a8");
     let (t, w) = scenario(500, 4);
     compare::<i8, 4, 2, 2, 4, 4>(TINY, &t, w, "tiny, 500 tasks");
 }
@@ -506,18 +506,21 @@ fn layer1_fast_path_equals_the_reference_on_extreme_valid_blobs() {
 /// every element of every task of the budget scenarios (two small, one large), relative to the
 /// stage's largest |float| value; for the density the largest absolute error of a bin mass;
 /// for the quantile Q(0.7) the largest |ln Q_int − ln Q_float|. Measured on the golden model
-/// (docs/quantization.md has the figures): about half of each budget.
+/// (docs/quantization.md has the figures): a half to two thirds of each budget. The seeded
+/// model's densities are flat (largest bin mass ≈ 0.08), so its CDF is shallow and the
+/// quantile is ill-conditioned: a density error of 0.002 per bin moves Q(0.7) by up to 1.3
+/// bins (0.16 in ln units at W8A16); the decisions, not the quantile, are what parity checks.
 pub const BUDGETS: [(&str, f64, f64); 7] = [
-    ("x0 (embedding)", 0.01, 0.02),
-    ("x1 (block 1 output)", 0.01, 0.03),
-    ("x2 (block 2 output)", 0.02, 0.05),
-    ("head.u", 0.02, 0.08),
+    ("x0 (embedding)", 0.01, 0.035),
+    ("x1 (block 1 output)", 0.01, 0.035),
+    ("x2 (block 2 output)", 0.015, 0.05),
+    ("head.u", 0.025, 0.07),
     ("logits (natural units, / max |logit|)", 0.015, 0.04),
-    ("density (absolute, per bin)", 0.002, 0.007),
+    ("density (absolute, per bin)", 0.003, 0.007),
     (
         "ln Q(q_h) (absolute: relative error of the quantile)",
-        0.07,
-        0.2,
+        0.25,
+        0.35,
     ),
 ];
 
@@ -551,7 +554,7 @@ fn stage_errors<A: Activation>(blob: &[u8], shape: &Shape, weights: &[f32]) -> V
         let data = generate(&ScenarioParams::preset(preset), Domain::Eval, 21, idx);
         let scn = data.core().unwrap();
         let ft = float_trace(shape, weights, &scn);
-        let mut q = QuantModel::<A, 16, 8, 2, 32, 32>::from_bytes(blob).unwrap();
+        let mut q = QuantModel::<A, 8, 8, 2, 16, 16>::from_bytes(blob).unwrap();
         q.prepare(&scn).unwrap();
         let rule = QuantileRule::PAPER;
         let tensors = [X0, block_tensor(0, act::B_OUT), block_tensor(1, act::B_OUT)];
@@ -563,11 +566,11 @@ fn stage_errors<A: Activation>(blob: &[u8], shape: &Shape, weights: &[f32]) -> V
             for (s, (x, &t)) in tr.x.iter().zip(&tensors).enumerate() {
                 let sc = f64::from(p.act_scale[t]);
                 qs[s].extend(x.iter().map(|v| f64::from(v.get()) * sc));
-                fs[s].extend_from_slice(&ft.tensors[t][j * 16..(j + 1) * 16]);
+                fs[s].extend_from_slice(&ft.tensors[t][j * 8..(j + 1) * 8]);
             }
             let sc = f64::from(p.act_scale[HEAD_U]);
             qs[3].extend(tr.head_u.iter().map(|v| f64::from(v.get()) * sc));
-            fs[3].extend_from_slice(&ft.tensors[HEAD_U][j * 32..(j + 1) * 32]);
+            fs[3].extend_from_slice(&ft.tensors[HEAD_U][j * 16..(j + 1) * 16]);
             // Q.12 log2 → natural units; logits are defined up to a constant per task
             let ql: Vec<f64> = tr
                 .logits
@@ -637,9 +640,9 @@ fn stage_errors<A: Activation>(blob: &[u8], shape: &Shape, weights: &[f32]) -> V
 #[test]
 fn layer2_every_stage_within_its_budget() {
     // the golden blobs' float model: the seeded initialisation the generator uses
-    let w = formica_host::cli::golden::seeded_weights(PAPER_SHAPE, 7, 1.5).unwrap();
-    let e16 = stage_errors::<i16>(PAPER16, &PAPER_SHAPE, &w);
-    let e8 = stage_errors::<i8>(PAPER8, &PAPER_SHAPE, &w);
+    let w = formica_host::cli::golden::seeded_weights(ROBOT_SHAPE, 7, 1.5).unwrap();
+    let e16 = stage_errors::<i16>(PAPER16, &ROBOT_SHAPE, &w);
+    let e8 = stage_errors::<i8>(PAPER8, &ROBOT_SHAPE, &w);
     for (s, (name, _, _)) in BUDGETS.iter().enumerate() {
         println!("{name}: W8A16 {:.5}, W8A8 {:.5}", e16[s], e8[s]);
     }
@@ -649,18 +652,18 @@ fn layer2_every_stage_within_its_budget() {
 
 #[test]
 fn same_seed_same_bytes() {
-    let w = formica_host::cli::golden::seeded_weights(PAPER_SHAPE, 9, 1.0).unwrap();
+    let w = formica_host::cli::golden::seeded_weights(ROBOT_SHAPE, 9, 1.0).unwrap();
     let mut cfg = formica_host::export::ExportConfig::for_bits(16);
     cfg.calib.scenarios = 2;
-    let a = formica_host::export::export_weights(&PAPER_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
+    let a = formica_host::export::export_weights(&ROBOT_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
         .unwrap()
         .0;
-    let b = formica_host::export::export_weights(&PAPER_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
+    let b = formica_host::export::export_weights(&ROBOT_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
         .unwrap()
         .0;
     assert_eq!(a, b);
     cfg.calib.seed = 1;
-    let c = formica_host::export::export_weights(&PAPER_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
+    let c = formica_host::export::export_weights(&ROBOT_SHAPE, &w, BlobRule::PAPER, 1, &cfg)
         .unwrap()
         .0;
     assert_ne!(a, c, "another calibration seed gives other scales");

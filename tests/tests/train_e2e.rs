@@ -4,7 +4,7 @@
 //! (SPEC.md §3–4). Also: corrupt and mismatched files give typed errors, and the same seed
 //! gives the same checkpoint bytes.
 
-use formica_core::model::PaperModel;
+use formica_core::model::RobotModel;
 use formica_core::{decide, Choice, DensityCompetition, Scratch};
 use formica_host::checkpoint::{Checkpoint, CheckpointError};
 use formica_host::formica::{load_policy, model_from_checkpoint, objective};
@@ -69,7 +69,7 @@ fn trained_model_loads_and_decides_end_to_end() {
                 load <= robot.capacity * (1.0 + 1e-6),
                 "robot {k}: load {load}"
             );
-            let model: PaperModel<_> = model_from_checkpoint(&back).unwrap();
+            let model: RobotModel<_> = model_from_checkpoint(&back).unwrap();
             let mut own = DensityCompetition {
                 source: model,
                 rule,
@@ -113,9 +113,9 @@ fn corrupt_or_mismatched_checkpoints_are_typed_errors() {
         load(b"not a checkpoint"),
         CheckpointError::BadMagic
     ));
-    // a valid checkpoint of another shape: the loader runs only the paper shape
+    // a valid checkpoint of another shape: the loader runs only the robot shape
     let mut other = ckpt.clone();
-    other.shape.dim = 8;
+    other.shape.dim = 16;
     other.config.shape = other.shape;
     other.weights = vec![0.0; other.shape.params()];
     assert!(matches!(

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use formica_core::blob::BlobError;
-use formica_core::quant::{model_name, PaperQuantModel};
+use formica_core::quant::{model_name, RobotQuantModel};
 use formica_core::{
     decide, Amf, Choice, CompetitionModel, DensityCompetition, Greedy, Scenario, Scratch, Task,
 };
@@ -23,7 +23,7 @@ pub enum ModelName {
     /// `greedy`: ĥ = 0.
     Greedy,
     /// `int8` (report name `formica-w8a8`): the core's quantised model
-    /// `PaperQuantModel<i8>` from the weight blob, with the blob's rule (feature `int8`).
+    /// `RobotQuantModel<i8>` from the weight blob, with the blob's rule (feature `int8`).
     Int8,
 }
 
@@ -108,7 +108,7 @@ pub fn host_report_weights(
 ) -> Result<(String, bool), ToolError> {
     let amf = || Ok(DensityCompetition::amf_paper());
     let greedy = || Ok(Greedy);
-    let int8 = || Ok(PaperQuantModel::<i8>::from_bytes(weights)?.deployed());
+    let int8 = || Ok(RobotQuantModel::<i8>::from_bytes(weights)?.deployed());
     match (model, capacity) {
         (ModelName::AmfPaper, 64) => Ok(run::<_, 64>(bytes, model, amf)),
         (ModelName::AmfPaper, 4096) => Ok(run::<_, 4096>(bytes, model, amf)),

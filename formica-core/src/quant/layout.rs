@@ -331,13 +331,13 @@ const _: () = assert!(LAYERS == 2 && LINEARS == 21 && ACT_TENSORS == 26);
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::PAPER_SHAPE;
+    use crate::model::ROBOT_SHAPE;
 
     #[test]
     fn specs_chain_tensors_and_match_the_float_layout() {
         for id in 0..LINEARS {
-            let s = linear_spec(&PAPER_SHAPE, id).unwrap();
-            match float_source(&PAPER_SHAPE, id) {
+            let s = linear_spec(&ROBOT_SHAPE, id).unwrap();
+            match float_source(&ROBOT_SHAPE, id) {
                 Some(f) => assert_eq!(
                     (s.inputs, s.outputs),
                     (f.inputs, f.outputs),
@@ -346,22 +346,22 @@ mod tests {
                 ),
                 None => {
                     // the folded scores: D → M·H, in Q.12 log2 units
-                    assert_eq!((s.inputs, s.outputs), (16, 16), "{}", linear_name(id));
+                    assert_eq!((s.inputs, s.outputs), (8, 16), "{}", linear_name(id));
                     assert_eq!(s.kind, Kind::Logits);
                     assert_eq!((id - 1) % BLOCK_LINEARS, op::A_SCORE);
                 }
             }
         }
         assert_eq!(linear_name(block_linear(0, op::A_SCORE)), "isab0.a.score");
-        assert!(linear_spec(&PAPER_SHAPE, LINEARS).is_none());
+        assert!(linear_spec(&ROBOT_SHAPE, LINEARS).is_none());
         // the names follow the id arithmetic
         assert_eq!(linear_name(block_linear(1, op::B_FF2)), "isab1.b.ff2");
         assert_eq!(tensor_name(block_tensor(1, act::B_OUT)), "isab1.b.out");
         assert_eq!(tensor_name(block_input(1)), "isab0.b.out");
         assert_eq!(tensor_name(HEAD_U), "head.u");
         // a block's FF1 reads what its attention wrote, FF2 adds it back
-        let ff2 = linear_spec(&PAPER_SHAPE, block_linear(0, op::A_FF2)).unwrap();
+        let ff2 = linear_spec(&ROBOT_SHAPE, block_linear(0, op::A_FF2)).unwrap();
         assert_eq!(ff2.residual, Some(block_tensor(0, act::A_H)));
-        assert_eq!(ff2.residual_bytes(), 64);
+        assert_eq!(ff2.residual_bytes(), 32);
     }
 }

@@ -699,10 +699,11 @@ pub struct QuantModel<
     state: QState<A, D, M>,
 }
 
-/// The paper-shape quantised model (D = 16, M = 8, H = 2, F = 32, G = 32).
-pub type PaperQuantModel<'a, A> = QuantModel<'a, A, 16, 8, 2, 32, 32>;
-/// Weights of the paper-shape quantised model.
-pub type PaperQuantWeights<'a, A> = QuantWeights<'a, A, 16, 8, 2, 32, 32>;
+/// The quantised model robots run ([`crate::model::ROBOT_SHAPE`]: D = 8, M = 8, H = 2, F = 16,
+/// G = 16).
+pub type RobotQuantModel<'a, A> = QuantModel<'a, A, 8, 8, 2, 16, 16>;
+/// Weights of [`RobotQuantModel`].
+pub type RobotQuantWeights<'a, A> = QuantWeights<'a, A, 8, 8, 2, 16, 16>;
 
 impl<
         'a,

@@ -3,7 +3,7 @@
 //! the files (`tests/tests/quant_golden.rs`), it never writes them.
 //!
 //! What it writes:
-//! - `paper-w8a16.fmw`, `paper-w8a8.fmw`: blobs of a paper-shape float model exported with
+//! - `robot-w8a16.fmw`, `robot-w8a8.fmw`: blobs of a paper-shape float model exported with
 //!   16- and 8-bit activations; `tiny-w8a8.fmw`: a tiny-shape blob (D = 4, M = 2, H = 2,
 //!   F = 4, G = 4; under 1 KB) for the exhaustive truncation and bit-flip test;
 //! - `vectors.json`: for each blob and each of three scenarios (two small-preset evaluation
@@ -23,7 +23,7 @@ use crate::export::{export_weights, ExportConfig};
 use crate::nn::Net;
 use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
 use anyhow::Context;
-use formica_core::model::{Shape, INPUTS, LAYERS, PAPER_SHAPE};
+use formica_core::model::{Shape, INPUTS, LAYERS, ROBOT_SHAPE};
 use formica_core::quant::rule::BlobRule;
 use formica_core::quant::{Activation, QuantModel};
 use formica_core::{decide_prepared, Choice, CompetitionModel, Scratch};
@@ -190,7 +190,7 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)?;
     let paper = match &args.model {
         Some(p) => crate::checkpoint::Checkpoint::load(p)?.weights,
-        None => seeded_weights(PAPER_SHAPE, 7, 1.5)?,
+        None => seeded_weights(ROBOT_SHAPE, 7, 1.5)?,
     };
     let tiny = seeded_weights(TINY_SHAPE, 7, 1.5)?;
     let calib = CalibConfig {
@@ -201,8 +201,8 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
     let scenarios = golden_scenarios();
     let mut blobs = Vec::new();
     for (file, shape, weights, bits) in [
-        ("paper-w8a16.fmw", PAPER_SHAPE, &paper, 16u8),
-        ("paper-w8a8.fmw", PAPER_SHAPE, &paper, 8),
+        ("robot-w8a16.fmw", ROBOT_SHAPE, &paper, 16u8),
+        ("robot-w8a8.fmw", ROBOT_SHAPE, &paper, 8),
         ("tiny-w8a8.fmw", TINY_SHAPE, &tiny, 8),
     ] {
         let mut cfg = ExportConfig::for_bits(bits);
@@ -218,9 +218,9 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
         std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
         let mut cases = Vec::new();
         for (name, data) in &scenarios {
-            cases.push(match (shape == PAPER_SHAPE, bits) {
-                (true, 16) => case::<i16, 16, 8, 2, 32, 32>(&bytes, name, data)?,
-                (true, _) => case::<i8, 16, 8, 2, 32, 32>(&bytes, name, data)?,
+            cases.push(match (shape == ROBOT_SHAPE, bits) {
+                (true, 16) => case::<i16, 8, 8, 2, 16, 16>(&bytes, name, data)?,
+                (true, _) => case::<i8, 8, 8, 2, 16, 16>(&bytes, name, data)?,
                 (false, _) => case::<i8, 4, 2, 2, 4, 4>(&bytes, name, data)?,
             });
         }
@@ -233,7 +233,7 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
         blobs.push(json!({
             "file": file,
             "act_bits": bits,
-            "shape": if shape == PAPER_SHAPE { "paper" } else { "tiny" },
+            "shape": if shape == ROBOT_SHAPE { "robot" } else { "tiny" },
             "bytes": bytes.len(),
             "crc": report.crc,
             "cases": cases,

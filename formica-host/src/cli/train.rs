@@ -122,6 +122,22 @@ pub struct TrainArgs {
     /// Seed of the robot's own deployment noise (best: 0).
     #[arg(long)]
     pub noise_seed: Option<u64>,
+    /// Model width D (robot shape `formica_core::model::ROBOT_SHAPE`: 8; eval and export load only
+    /// that shape, others are for training studies).
+    #[arg(long)]
+    pub dim: Option<u32>,
+    /// Inducing points M per ISAB block (robot shape: 8).
+    #[arg(long)]
+    pub inducing: Option<u32>,
+    /// Attention heads H, a divisor of D (robot shape: 2).
+    #[arg(long)]
+    pub heads: Option<u32>,
+    /// Feed-forward width F inside each MAB (robot shape: 16).
+    #[arg(long)]
+    pub ff: Option<u32>,
+    /// Hidden width G of the density head (robot shape: 16).
+    #[arg(long)]
+    pub head_hidden: Option<u32>,
     /// Keep Adam's moments from Phase 1 into Phase 2 (default: fresh moments).
     #[arg(long)]
     pub keep_adam: bool,
@@ -295,6 +311,17 @@ impl TrainArgs {
                 if let Some(v) = self.mfe_virtual {
                     mfe.virtual_robots = v;
                 }
+            }
+        }
+        for (dst, v) in [
+            (&mut c.shape.dim, self.dim),
+            (&mut c.shape.inducing, self.inducing),
+            (&mut c.shape.heads, self.heads),
+            (&mut c.shape.ff, self.ff),
+            (&mut c.shape.head_hidden, self.head_hidden),
+        ] {
+            if let Some(v) = v {
+                *dst = v;
             }
         }
         if self.keep_adam {
