@@ -3,19 +3,27 @@
 # instruction-count plugin in profile mode (run.sh --pcs) and sums the per-address counts of
 # the measured intervals per function of the ELF (llvm-nm symbol ranges).
 #
-#   firmware/profile.sh [--top N] [run.sh options]   e.g. --profile small --model int8
+#   firmware/profile.sh [--top N] [--interval N] [run.sh options]   e.g. --profile small --model int8
 #                                                     --weights inputs/robot-w8a8.fmw
 #
 # stdout: "COUNT SHARE% FUNCTION" lines, largest first, then "total COUNT". The counts cover
-# every interval (markers, model, validate, decide, h-checksum); decide dominates.
+# every interval (markers, model, validate, decide, h-checksum), or with --interval N only
+# interval N (3: decide).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 top=25
-if [ "${1:-}" = --top ]; then top="$2"; shift 2; fi
+only=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --top) top="$2"; shift 2 ;;
+    --interval) only=(--pcs-interval "$2"); shift 2 ;;
+    *) break ;;
+  esac
+done
 tools="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n 's/^host: //p')/bin"
 pcs="$(mktemp)" out="$(mktemp)"
 trap 'rm -f "$pcs" "$out"' EXIT
-"$here/run.sh" --pcs "$pcs" "$@" >"$out" || true
+"$here/run.sh" --pcs "$pcs" ${only[@]+"${only[@]}"} "$@" >"$out" || true
 elf="$(sed -n 's/^# elf //p' "$out")"
 [ -n "$elf" ] || { cat "$out" >&2; exit 2; }
 "$tools/llvm-nm" -C -S -n --defined-only "$elf" | awk '$3 ~ /^[tTwW]$/' >"$out.syms"

@@ -3,20 +3,22 @@
 # (docs/firmware.md, "Running").
 #
 #   firmware/run.sh [--profile big|small] [--input FILE] [--model amf-paper|amf-noshift|greedy|int8]
-#                   [--weights FILE] [--count] [--pcs FILE] [--save FILE] [--timeout SECONDS]
-#                   [--selftest panic|fault]
+#                   [--weights FILE] [--count] [--pcs FILE [--pcs-interval N]] [--save FILE]
+#                   [--timeout SECONDS] [--selftest panic|fault]
 #
 # stdout: the image's output (the report, then its "# " measurement lines), then
 # "# elf PATH" (a copy of the image, kept per profile/model/input) and, with --count, the
 # instruction counts of the TCG plugin as "# insn_count interval N COUNT" lines.
 # --pcs FILE (implies --count) writes per-address instruction counts of the intervals to FILE
-# (firmware/profile.sh sums them per function). --save FILE also writes that output to FILE. Build logs go to stderr.
+# (firmware/profile.sh sums them per function), --pcs-interval N only those of interval N
+# (0 markers, 1 model, 2 validate, 3 decide, 4 h-checksum). --save FILE also writes that
+# output to FILE. Build logs go to stderr.
 # Exit status: the image's (0 decided, 1 typed error/panic/fault), 124 on timeout,
 # 2 for a usage or build error.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-profile=big input="$here/inputs/small-r0.bin" model=amf-paper weights="" count=0 save="" pcs=""
+profile=big input="$here/inputs/small-r0.bin" model=amf-paper weights="" count=0 save="" pcs="" pcs_only=""
 timeout_s=60 selftest=""
 usage() { sed -n '2,14p' "${BASH_SOURCE[0]}" >&2; exit 2; }
 while [ $# -gt 0 ]; do
@@ -27,6 +29,7 @@ while [ $# -gt 0 ]; do
     --weights) weights="$(realpath "$2")"; shift 2 ;;
     --count) count=1; shift ;;
     --pcs) count=1; pcs="$(realpath -m "$2")"; shift 2 ;;
+    --pcs-interval) pcs_only="$2"; shift 2 ;;
     --save) save="$2"; shift 2 ;;
     --timeout) timeout_s="$2"; shift 2 ;;
     --selftest) selftest="$2"; shift 2 ;;
@@ -70,7 +73,7 @@ if [ "$count" = 1 ]; then
   begin="$(addr begin)" end="$(addr end)"
   [ -n "$begin" ] && [ -n "$end" ] || { echo "run.sh: marker symbols not found" >&2; exit 2; }
   log="$(mktemp)"
-  qemu+=(-d plugin -D "$log" -plugin "$plugin,begin=$begin,end=$end${pcs:+,profile=$pcs}")
+  qemu+=(-d plugin -D "$log" -plugin "$plugin,begin=$begin,end=$end${pcs:+,profile=$pcs}${pcs_only:+,only=$pcs_only}")
 fi
 
 out="$(mktemp)"

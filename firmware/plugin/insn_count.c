@@ -19,8 +19,8 @@
  *
  * With profile=FILE the plugin also counts, per guest address, the
  * instructions executed inside intervals and writes "0xADDR COUNT" lines to
- * FILE at exit (firmware/profile.sh maps them to functions). Slower: one
- * callback per instruction.
+ * FILE at exit (firmware/profile.sh maps them to functions); only=N limits
+ * that to interval N. Slower: one callback per instruction.
  */
 #include <inttypes.h>
 #include <stdbool.h>
@@ -47,6 +47,7 @@ struct slot {
 };
 static struct slot *profile;
 static const char *profile_path;
+static long profile_only = -1; /* profile only interval N (only=N), -1: every interval */
 
 static struct slot *slot_of(uint64_t pc)
 {
@@ -64,7 +65,7 @@ static struct slot *slot_of(uint64_t pc)
 static void on_profiled(unsigned int vcpu, void *udata)
 {
     (void)vcpu;
-    if (open_interval) {
+    if (open_interval && (profile_only < 0 || (long)intervals == profile_only)) {
         ((struct slot *)udata)->n++;
     }
 }
@@ -156,7 +157,9 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id,
 {
     (void)info;
     for (int i = 0; i < argc; i++) {
-        if (strncmp(argv[i], "profile=", 8) == 0) {
+        if (strncmp(argv[i], "only=", 5) == 0) {
+            profile_only = strtol(argv[i] + 5, NULL, 10);
+        } else if (strncmp(argv[i], "profile=", 8) == 0) {
             profile_path = argv[i] + 8;
             profile = calloc(PROFILE_SLOTS, sizeof *profile);
             if (profile == NULL) {
