@@ -137,6 +137,49 @@ impl Requant {
     pub const fn apply(&self, x: i64) -> i64 {
         round_shift_nz(x.wrapping_mul(self.mult as i64), self.shift as u32)
     }
+
+    /// [`Requant::apply`] of an i32, saturated to i32 ([`sat_i32`]): the same value for every `x`
+    /// and every valid requantisation ([`Requant::is_valid`]), with 32-bit arithmetic on a
+    /// 32-bit core wherever the shift allows (every caller saturates further, to an activation
+    /// or to ±2^30). With `p = x · M` (`|p| < 2^55`):
+    /// - `n ≤ 32` and `M < 2^(n−1)`: `M' = M · 2^(32−n) < 2^31`, so `p' = x · M' = p ·
+    ///   2^(32−n)` is exact (`|p'| < 2^62`) and `round(p · 2^−n) = round(p' · 2^−32)` = its
+    ///   high word plus the top bit of its low word (round half up): one signed 32 × 32 → 64
+    ///   multiply and two operations;
+    /// - `n > 32`: `p >> (n − 1) = (p >> 32) >> (n − 33)` reads only the high word
+    ///   (`|p >> 32| < 2^23`), then one 32-bit rounding;
+    /// - otherwise the 64-bit shift of [`Requant::apply`], then [`sat_i32`].
+    #[inline(always)]
+    pub const fn apply_i32(&self, x: i32) -> i32 {
+        let n = self.shift as u32;
+        if let Some(m) = pre_shift(self.mult, n) {
+            return round_high((x as i64).wrapping_mul(m as i64));
+        }
+        let p = (x as i64).wrapping_mul(self.mult as i64);
+        if n > 32 {
+            let hi = (p >> 32) as i32;
+            (hi >> ((n - 33) & 31)).wrapping_add(1) >> 1
+        } else {
+            sat_i32(round_shift_nz(p, n))
+        }
+    }
+}
+
+/// `M · 2^(32−n)` if it is below 2^31 (`n ≤ 32`, `M < 2^(n−1)`): the multiplier that moves a
+/// rounding shift of `n` to 32.
+#[inline(always)]
+const fn pre_shift(mult: u32, n: u32) -> Option<i32> {
+    if n >= 1 && n <= 32 && (mult >> (n - 1)) == 0 {
+        Some((mult << ((32 - n) & 31)) as i32)
+    } else {
+        None
+    }
+}
+
+/// `round(p · 2^−32)`, half up, for `|p| < 2^62`: the high word plus the top bit of the low.
+#[inline(always)]
+const fn round_high(p: i64) -> i32 {
+    ((p >> 32) as i32).wrapping_add(((p as u32) >> 31) as i32)
 }
 
 /// A two-term requantisation `y = round((a · M_a + b · M_b) · 2^−n)`: both products summed at
@@ -167,6 +210,32 @@ impl Requant2 {
             .wrapping_mul(self.mult_a as i64)
             .wrapping_add(b.wrapping_mul(self.mult_b as i64));
         round_shift_nz(s, self.shift as u32)
+    }
+
+    /// [`Requant2::apply`] of two i32 terms, saturated to i32 ([`sat_i32`]): the same value
+    /// for every `a`, `b` and valid requantisation. When both multipliers pre-shift to
+    /// `M · 2^(32−n) < 2^31` (`n ≤ 32`, `M < 2^(n−1)`; exact: `|a M'_a + b M'_b| < 2^63`) the
+    /// rounding reads the high word and the top bit of the low word, as in
+    /// [`Requant::apply_i32`]; for `n > 32` it reads the high word of the exact 64-bit sum
+    /// (`< 2^56`); otherwise it takes the 64-bit path.
+    #[inline(always)]
+    pub const fn apply_i32(&self, a: i32, b: i32) -> i32 {
+        let n = self.shift as u32;
+        if let (Some(ma), Some(mb)) = (pre_shift(self.mult_a, n), pre_shift(self.mult_b, n)) {
+            let p = (a as i64)
+                .wrapping_mul(ma as i64)
+                .wrapping_add((b as i64).wrapping_mul(mb as i64));
+            return round_high(p);
+        }
+        let s = (a as i64)
+            .wrapping_mul(self.mult_a as i64)
+            .wrapping_add((b as i64).wrapping_mul(self.mult_b as i64));
+        if n > 32 && self.is_valid() {
+            let hi = (s >> 32) as i32;
+            (hi >> ((n - 33) & 31)).wrapping_add(1) >> 1
+        } else {
+            sat_i32(round_shift_nz(s, n))
+        }
     }
 }
 
@@ -216,7 +285,9 @@ pub fn exp2_neg(y: i64) -> u32 {
     let fine = EXP2_FINE.get(f & 63).copied().unwrap_or(0);
     // Q1.30 · Q1.30 = Q2.60 → Q0.15 needs a shift of 45, plus n for 2^−n: one rounding.
     let p = u64::from(coarse) * u64::from(fine);
-    round_shift_nz(p as i64, 45 + n) as u32
+    // = round_shift_nz(p, 45 + n): a shift of at least 45 reads only the high word
+    let hi = (p >> 32) as u32;
+    ((hi >> (12 + n)) + 1) >> 1
 }
 
 /// `floor(2^k / d)` for `d > 0` (0 for `d ≤ 0`); the reciprocal step of a normalisation
@@ -234,6 +305,119 @@ pub fn recip(k: u32, d: i64) -> i64 {
 mod tests {
     extern crate std;
     use super::*;
+
+    #[test]
+    fn apply_i32_equals_saturated_apply_for_every_valid_shift() {
+        let mut z = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut v = z;
+            v = (v ^ (v >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            v ^ (v >> 31)
+        };
+        let xs = [
+            0,
+            1,
+            -1,
+            2,
+            -2,
+            3,
+            -3,
+            i32::MAX,
+            i32::MIN,
+            i32::MIN + 1,
+            1 << 30,
+            -(1 << 30),
+        ];
+        let top = (1 << MULT_BITS) - 1;
+        for shift in SHIFT_MIN..=SHIFT_MAX {
+            for mult in [0, 1, 2, 3, 255, 256, top, top - 1, 1 << (MULT_BITS - 1)] {
+                let r = Requant { mult, shift };
+                for &x in &xs {
+                    assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
+                }
+            }
+            for _ in 0..4000 {
+                let v = next();
+                let r = Requant {
+                    mult: (v >> 40) as u32 & top,
+                    shift,
+                };
+                let x = (v as i32) >> (v >> 59);
+                assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
+                // around the rounding boundary of this shift
+                let k = 1i64 << (shift - 1);
+                if r.mult == 1 && k < i64::from(i32::MAX) {
+                    for d in -2..=2 {
+                        let x = (k + d) as i32;
+                        assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn requant2_apply_i32_equals_saturated_apply() {
+        let mut z = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut v = z;
+            v = (v ^ (v >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            v ^ (v >> 31)
+        };
+        let top = (1 << MULT_BITS) - 1;
+        let xs = [
+            0,
+            1,
+            -1,
+            127,
+            -127,
+            32767,
+            -32767,
+            i32::MAX,
+            i32::MIN,
+            1 << 30,
+        ];
+        for shift in SHIFT_MIN..=SHIFT_MAX {
+            for (mult_a, mult_b) in [(0, 0), (1, 1), (top, top), (top, 1), (1 << 23, 3)] {
+                let r = Requant2 {
+                    mult_a,
+                    mult_b,
+                    shift,
+                };
+                for &a in &xs {
+                    for &b in &xs {
+                        let want = sat_i32(r.apply(i64::from(a), i64::from(b)));
+                        assert_eq!(r.apply_i32(a, b), want, "{a} {b} {r:?}");
+                    }
+                }
+            }
+            for _ in 0..3000 {
+                let (u, v) = (next(), next());
+                let r = Requant2 {
+                    mult_a: (u >> 40) as u32 & top,
+                    mult_b: (v >> 40) as u32 & top,
+                    shift,
+                };
+                let (a, b) = ((u as i32) >> (u >> 59), (v as i32) >> (v >> 59));
+                let want = sat_i32(r.apply(i64::from(a), i64::from(b)));
+                assert_eq!(r.apply_i32(a, b), want, "{a} {b} {r:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn exp2_neg_equals_the_64_bit_rounding() {
+        for y in 0..(16i64 << LOG2_FRAC) {
+            let f = (y & ((1 << LOG2_FRAC) - 1)) as usize;
+            let p = u64::from(EXP2_COARSE[f >> 6]) * u64::from(EXP2_FINE[f & 63]);
+            let want = round_shift_nz(p as i64, 45 + (y >> LOG2_FRAC) as u32) as u32;
+            assert_eq!(exp2_neg(y), want, "{y}");
+        }
+    }
 
     #[test]
     fn tables_are_the_rounded_exact_values() {

@@ -198,7 +198,7 @@ impl Shape {
             && self.heads > 0
             && self.ff > 0
             && self.head_hidden > 0
-            && self.dim % self.heads == 0
+            && self.dim.is_multiple_of(self.heads)
     }
 
     /// The flat weight layout (see the module header for the order).
@@ -383,7 +383,7 @@ impl<
     pub fn new(data: S) -> Result<Self> {
         const {
             assert!(
-                D > 0 && M > 0 && H > 0 && F > 0 && G > 0 && D % H == 0,
+                D > 0 && M > 0 && H > 0 && F > 0 && G > 0 && D.is_multiple_of(H),
                 "widths must be positive and H must divide D"
             )
         };

@@ -409,7 +409,7 @@ fn random_blob(r: &mut SplitMix, act_bits: u8) -> Vec<u8> {
         let mut w = Vec::new();
         let mut b = Vec::new();
         let (mut m, mut s, mut res) = (Vec::new(), Vec::new(), Vec::new());
-        let wide = r.next() % 4 == 0; // a quarter of the layers at the extremes
+        let wide = r.next().is_multiple_of(4); // a quarter of the layers at the extremes
         for _ in 0..o {
             let row: Vec<i8> = (0..i)
                 .map(|_| {

@@ -39,7 +39,7 @@ pub mod rule;
 use core::fmt;
 use core::marker::PhantomData;
 
-use crate::blob::{le_u32, Blob, BlobError, LinearParts, QBlock, QLinear};
+use crate::blob::{Blob, BlobError, LinearParts, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
@@ -69,6 +69,8 @@ pub trait Activation:
     const MAX: i32;
     /// Saturates to `−MAX ..= MAX`.
     fn sat(v: i64) -> Self;
+    /// Saturates an i32 to `−MAX ..= MAX` (the same as [`Activation::sat`], in 32 bits).
+    fn sat32(v: i32) -> Self;
     /// The value.
     fn get(self) -> i32;
     /// Reads a little-endian value (0 if `b` is too short).
@@ -82,6 +84,10 @@ impl Activation for i8 {
     #[inline(always)]
     fn sat(v: i64) -> Self {
         v.clamp(-(Self::MAX as i64), Self::MAX as i64) as i8
+    }
+    #[inline(always)]
+    fn sat32(v: i32) -> Self {
+        v.clamp(-<Self as Activation>::MAX, <Self as Activation>::MAX) as i8
     }
     #[inline(always)]
     fn get(self) -> i32 {
@@ -100,6 +106,10 @@ impl Activation for i16 {
     #[inline(always)]
     fn sat(v: i64) -> Self {
         v.clamp(-(Self::MAX as i64), Self::MAX as i64) as i16
+    }
+    #[inline(always)]
+    fn sat32(v: i32) -> Self {
+        v.clamp(-<Self as Activation>::MAX, <Self as Activation>::MAX) as i16
     }
     #[inline(always)]
     fn get(self) -> i32 {
@@ -128,12 +138,27 @@ pub const fn model_name(act_bits: u8) -> &'static str {
 /// matters), so differences of two of them fit i32.
 const SCORE_LIMIT: i64 = 1 << 30;
 
-/// `Σ w_i x_i` with int8 weights (i32: the blob check bounds every row).
+/// `Σ w_i x_i` of one row of `I` int8 weights (i32: the blob check bounds every row). `I` is
+/// a constant, so the loop is fully unrolled: one load of each operand and one
+/// multiply-accumulate per term, no loop overhead.
 #[inline(always)]
-fn dot<A: Activation>(w: &[u8], x: &[A]) -> i32 {
-    w.iter().zip(x).fold(0i32, |s, (&w, x)| {
-        s.wrapping_add(i32::from(w as i8).wrapping_mul(x.get()))
-    })
+fn dot<A: Activation, const I: usize>(w: &[u8; I], x: &[A; I]) -> i32 {
+    let term = |w: u8, x: A| i32::from(w as i8).wrapping_mul(x.get());
+    // four terms per step even where the compiler does not unroll (opt-level "s")
+    let quads = w
+        .chunks_exact(4)
+        .zip(x.chunks_exact(4))
+        .fold(0i32, |s, (w, x)| match (w, x) {
+            ([w0, w1, w2, w3], [x0, x1, x2, x3]) => s
+                .wrapping_add(term(*w0, *x0))
+                .wrapping_add(term(*w1, *x1))
+                .wrapping_add(term(*w2, *x2))
+                .wrapping_add(term(*w3, *x3)),
+            _ => s,
+        });
+    let rest = w.chunks_exact(4).remainder().iter();
+    rest.zip(x.chunks_exact(4).remainder())
+        .fold(quads, |s, (&w, &x)| s.wrapping_add(term(w, x)))
 }
 
 /// `Σ a_i b_i` of two activation vectors, exact in i64. Products are summed in pairs in i32
@@ -162,27 +187,52 @@ fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i64 {
     r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT)
 }
 
-/// One row of a linear map: its weights, bias, multiplier and shift.
+/// A linear map's `O` rows of `I` inputs as fixed-size arrays: weights, little-endian biases
+/// and multipliers, shifts (and residual multipliers). Built once per use from the blob's
+/// sections; fixed sizes let the compiler drop every bounds check and run the row loop on one
+/// counter.
+struct Rows<'a, const I: usize, const O: usize> {
+    weight: &'a [[u8; I]; O],
+    bias: &'a [[u8; 4]; O],
+    mult: &'a [[u8; 4]; O],
+    shift: &'a [u8; O],
+}
+
+/// The first `O` items of `s` as an array (`None` if `s` is shorter).
 #[inline(always)]
-fn rows<'a>(
-    l: &LinearParts<'a>,
-    inputs: usize,
-) -> impl Iterator<Item = (&'a [u8], i32, Requant)> + 'a {
-    l.weight
-        .chunks_exact(inputs)
-        .zip(l.bias.chunks_exact(4))
-        .zip(l.mult.chunks_exact(4))
-        .zip(l.shift)
-        .map(|(((w, b), m), &shift)| {
-            (
-                w,
-                le_u32(b) as i32,
-                Requant {
-                    mult: le_u32(m),
-                    shift,
-                },
-            )
+fn first<T, const O: usize>(s: &[T]) -> Option<&[T; O]> {
+    s.get(..O).and_then(|s| s.try_into().ok())
+}
+
+impl<'a, const I: usize, const O: usize> Rows<'a, I, O> {
+    /// The rows of `l` (`None` for short sections: never for a checked blob).
+    #[inline(always)]
+    fn of(l: &LinearParts<'a>) -> Option<Self> {
+        Some(Self {
+            weight: first(l.weight.as_chunks::<I>().0)?,
+            bias: first(l.bias.as_chunks::<4>().0)?,
+            mult: first(l.mult.as_chunks::<4>().0)?,
+            shift: first(l.shift)?,
         })
+    }
+
+    /// Row o's pre-activation `W_o x + b_o` and its requantisation, for every row.
+    #[inline(always)]
+    fn each<A: Activation>(&self, x: &[A; I], mut f: impl FnMut(usize, i32, Requant)) {
+        let rows = self
+            .weight
+            .iter()
+            .zip(self.bias)
+            .zip(self.mult)
+            .zip(self.shift);
+        for (o, (((w, b), m), &shift)) in rows.enumerate() {
+            let r = Requant {
+                mult: u32::from_le_bytes(*m),
+                shift,
+            };
+            f(o, dot(w, x).wrapping_add(i32::from_le_bytes(*b)), r);
+        }
+    }
 }
 
 /// `y = requant(W x + b)` (optionally clamped at 0).
@@ -193,10 +243,13 @@ fn linear<A: Activation, const I: usize, const O: usize>(
     relu: bool,
 ) -> [A; O] {
     let mut y = [A::default(); O];
-    let l = l.parts(I, O, false);
-    for (yo, (w, b, r)) in y.iter_mut().zip(rows(&l, I)) {
-        let v = r.apply(i64::from(dot(w, x).wrapping_add(b)));
-        *yo = A::sat(if relu { v.max(0) } else { v });
+    if let Some(rows) = Rows::<I, O>::of(&l.parts(I, O, false)) {
+        rows.each(x, |o, acc, r| {
+            let v = r.apply_i32(acc);
+            if let Some(yo) = y.get_mut(o) {
+                *yo = A::sat32(if relu { v.max(0) } else { v });
+            }
+        });
     }
     y
 }
@@ -210,36 +263,43 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
 ) -> [A; O] {
     let mut y = [A::default(); O];
     let l = l.parts(I, O, true);
-    for ((yo, hv), ((w, b, r), res)) in y
-        .iter_mut()
-        .zip(h)
-        .zip(rows(&l, I).zip(l.residual.chunks_exact(4)))
-    {
+    let (Some(rows), Some(res)) = (
+        Rows::<I, O>::of(&l),
+        first::<_, O>(l.residual.as_chunks::<4>().0),
+    ) else {
+        return y;
+    };
+    rows.each(u, |o, acc, r| {
+        let (Some(yo), Some(hv), Some(res)) = (y.get_mut(o), h.get(o), res.get(o)) else {
+            return;
+        };
         let r2 = Requant2 {
             mult_a: r.mult,
-            mult_b: le_u32(res),
+            mult_b: u32::from_le_bytes(*res),
             shift: r.shift,
         };
-        let acc = dot(w, u).wrapping_add(b);
-        *yo = A::sat(r2.apply(i64::from(acc), i64::from(hv.get())));
-    }
+        *yo = A::sat32(r2.apply_i32(acc, hv.get()));
+    });
     y
 }
 
-/// A row's output in Q.12 log2 units (logits and scores).
+/// A row's output in Q.12 log2 units (logits and scores), from its pre-activation.
 #[inline(always)]
-fn log2_row<A: Activation>(w: &[u8], b: i32, r: &Requant, x: &[A]) -> i64 {
-    r.apply(i64::from(dot(w, x).wrapping_add(b)))
-        .clamp(-SCORE_LIMIT, SCORE_LIMIT)
+fn log2_acc(acc: i32, r: &Requant) -> i32 {
+    r.apply_i32(acc)
+        .clamp(-(SCORE_LIMIT as i32), SCORE_LIMIT as i32)
 }
 
 /// The logits in Q.12 log2 units.
 #[inline]
 fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i32; BINS] {
     let mut y = [0i32; BINS];
-    let l = l.parts(I, BINS, false);
-    for (yo, (w, b, r)) in y.iter_mut().zip(rows(&l, I)) {
-        *yo = log2_row(w, b, &r, x) as i32;
+    if let Some(rows) = Rows::<I, BINS>::of(&l.parts(I, BINS, false)) {
+        rows.each(x, |o, acc, r| {
+            if let Some(yo) = y.get_mut(o) {
+                *yo = log2_acc(acc, &r);
+            }
+        });
     }
     y
 }
@@ -357,7 +417,7 @@ impl<
     pub fn new(blob: Blob<'a>) -> core::result::Result<Self, BlobError> {
         const {
             assert!(
-                D > 0 && M > 0 && H > 0 && F > 0 && G > 0 && D % H == 0,
+                D > 0 && M > 0 && H > 0 && F > 0 && G > 0 && D.is_multiple_of(H),
                 "widths must be positive and H must divide D"
             );
             assert!(
@@ -479,7 +539,7 @@ impl<
                 }
             }
             for ((hv, qv), a) in hh.iter_mut().zip(qh).zip(&att) {
-                *hv = A::sat(blk.attn_b.apply(i64::from(qv.get()), i64::from(*a)));
+                *hv = A::sat32(blk.attn_b.apply_i32(qv.get(), *a));
             }
         }
         let u: [A; F] = linear(self.lin(block_linear(layer, op::B_FF1)), &h, true);
@@ -544,17 +604,31 @@ impl<
             for task in scn.tasks() {
                 let x = self.through(state, layer, scn, task);
                 let v: [A; D] = linear(value_l, &x, false);
-                let mut scores = rows(&score_parts, D);
+                let mut scores = score_parts
+                    .weight
+                    .as_chunks::<D>()
+                    .0
+                    .iter()
+                    .zip(score_parts.bias.as_chunks::<4>().0)
+                    .zip(score_parts.mult.as_chunks::<4>().0)
+                    .zip(score_parts.shift);
                 for ((mxm, denm), accm) in mx.iter_mut().zip(&mut den).zip(&mut acc) {
                     let heads = accm
                         .chunks_exact_mut(dh)
                         .zip(v.chunks_exact(dh))
                         .zip(mxm.iter_mut().zip(denm.iter_mut()));
                     for ((ah, vh), (m, dn)) in heads {
-                        let Some((w, b, r)) = scores.next() else {
+                        let Some((((w, b), mult), &shift)) = scores.next() else {
                             continue;
                         };
-                        let s = log2_row(w, b, &r, &x);
+                        let r = Requant {
+                            mult: u32::from_le_bytes(*mult),
+                            shift,
+                        };
+                        let s = i64::from(log2_acc(
+                            dot(w, &x).wrapping_add(i32::from_le_bytes(*b)),
+                            &r,
+                        ));
                         if s > *m {
                             // new max: rescale what was summed by 2^(old − new), then add 1
                             let c = i64::from(exp2_neg(s - *m));
