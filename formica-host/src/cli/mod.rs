@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 pub mod bench;
 pub mod eval;
 pub mod export;
+pub mod firmware_inputs;
 pub mod golden;
 pub mod method_args;
 pub mod scenario_args;
@@ -29,6 +30,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Quantise a float checkpoint into the robot's int8 weight blob.
     Export(export::ExportArgs),
+    /// Write the scenario inputs a firmware build embeds (firmware/inputs, docs/firmware.md).
+    FirmwareInputs(firmware_inputs::FirmwareInputsArgs),
     /// Regenerate the committed golden vectors of the quantised core (tests/golden).
     Golden(golden::GoldenArgs),
     /// Train the density model (paper Algorithm 1): Phase 1 supervised, Phase 2 decision-focused.
@@ -44,6 +47,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run_eval(args),
         Command::Bench(args) => bench::run_bench(args),
         Command::Export(args) => export::run_export(args),
+        Command::FirmwareInputs(args) => firmware_inputs::run_firmware_inputs(args),
         Command::Golden(args) => golden::run_golden(args),
         Command::Train(args) => train::run_train(args),
     }
