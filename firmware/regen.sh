@@ -8,8 +8,10 @@
 #                                workspace, target dir $FORMICA_TARGET or ../target), and
 #                                fw-input report for the analytic models
 #   firmware/regen.sh --inputs   first inputs/*.bin: small-r{0,5,11} and large-r{0,128} from
-#                                formica-host's presets (builds formica-host, a few minutes),
-#                                bad-reward and bad-crc derived from small-r0, and the blob
+#                                formica-host's presets (`formica-host firmware-inputs`, built
+#                                in the root workspace without default features, so without
+#                                HiGHS, target dir $FORMICA_TARGET or ../target), bad-reward
+#                                and bad-crc derived from small-r0, and the blob
 #                                inputs/robot-w8a8.fmw copied from tests/golden/
 # Always: inputs/bad-blob.fmw is robot-w8a8.fmw with bit 0 of byte 1000 flipped.
 set -euo pipefail
@@ -18,22 +20,18 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}"
 host="$(rustc -vV | sed -n 's/^host: //p')"
 bin="$CARGO_TARGET_DIR/$host/release"
 cd "$here"
+root_target="${FORMICA_TARGET:-$here/../target}"
 if [ "${1:-}" = "--inputs" ]; then
-  cargo build --release --quiet --manifest-path gen/Cargo.toml --target "$host"
-  cargo build --release --quiet -p formica-fw-tools --target "$host"
-  for k in 0 5 11; do
-    "$bin/fw-gen-inputs" --preset small --seed 0 --index 0 --robot "$k" --out "inputs/small-r$k.bin"
-  done
-  for k in 0 128; do
-    "$bin/fw-gen-inputs" --preset large --seed 0 --index 0 --robot "$k" --out "inputs/large-r$k.bin"
-  done
+  (cd .. && CARGO_TARGET_DIR="$root_target" cargo build --release --quiet -p formica-host \
+    --no-default-features)
+  fhost="$root_target/release/formica-host"
+  "$fhost" firmware-inputs --preset small --seed 0 --index 0 --robot 0,5,11 --out-dir inputs
+  "$fhost" firmware-inputs --preset large --seed 0 --index 0 --robot 0,128 --out-dir inputs
   cp ../tests/golden/robot-w8a8.fmw inputs/robot-w8a8.fmw
-else
-  cargo build --release --quiet -p formica-fw-tools --target "$host"
 fi
+cargo build --release --quiet -p formica-fw-tools --target "$host"
 fsim="${FIRMWARE_SIM:-}"
 if [ -z "$fsim" ]; then
-  root_target="${FORMICA_TARGET:-$here/../target}"
   (cd .. && CARGO_TARGET_DIR="$root_target" cargo build --release --quiet -p firmware-sim)
   fsim="$root_target/release/firmware-sim"
 fi
