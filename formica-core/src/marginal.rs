@@ -35,16 +35,18 @@
 //! ĥ' is accumulated directly as `∫ (1 − F^(N−1))`, with F at the edges from the tail
 //! masses above them, so it is exactly 0 wherever nobody competes (see
 //! [`competing_accepted`]). Inside bin k, with `a = F(e_k)`, slope `s = p_k / (e_{k+1} − e_k)`, `u = s · (x − e_k)`
-//! and n = N − 1: `∫_{e_k}^{x} (a + s(y − e_k))^n dy = (a + u)^{n+1} · (1 − e^{−z}) /
-//! ((n+1) s)` with `z = (n+1) · ln(1 + u/a)`, evaluated with `log1p` and `expm1` so it
-//! neither cancels for `u ≪ a` nor overflows for large n; for `u ≤ 10⁻⁷ a` the limit
-//! `(x − e_k) · a^n`.
+//! and n = N − 1: `∫_{e_k}^{x} (a + s(y − e_k))^n dy = (x − e_k) · a^n · expm1(z) / ((n+1) t)`
+//! with `t = u/a` and `z = (n+1) · log1p(t)`, which does not cancel for `u ≪ a`; where
+//! `expm1(z)` would overflow (z ≥ 80) it is `((a + u)^{n+1} − a^{n+1}) / ((n+1) s)` from
+//! `ln a^n` carried along; for `u ≤ 10⁻⁷ a` the limit `(x − e_k) · a^n`.
 //!
 //! # Cost and accuracy
-//! O(B) per task and call: one pass over the bins below the bid, at most three `libm` calls
-//! per non-empty bin, no allocation, no panic; f32. ĥ' is non-decreasing in b' and in
-//! `[0, b']`, exact for the reading above up to f32 rounding of the ≤ 64 terms; `v = b' − ĥ'`
-//! is within a few ulp of b' of that (it cancels where v ≪ b').
+//! O(B) per task and call: one pass over the bins below the bid, three cheap `libm` calls per
+//! non-empty bin (`log1pf`, `expm1f`, `expf`: ln F is carried from edge to edge and F^(N−1) =
+//! exp((N−1) ln F), no `powf`), no allocation, no panic; f32. ĥ' is non-decreasing in b' and
+//! in `[0, b']`, exact for the reading above up to f32 rounding of the ≤ 64 terms; `v = b' −
+//! ĥ'` is within a few ulp of b' of that (it cancels where v ≪ b'). The f64 twin
+//! `formica_host::swarm_loss::marginal_value_f64` agrees within 10⁻⁵ b' (tested).
 //!
 //! # Own randomness ([`Noise`])
 //! A deterministic best response to the equilibrium makes neighbouring robots pick the same
@@ -86,26 +88,39 @@ fn mass(m: f32) -> f32 {
     }
 }
 
-/// `∫_0^len (a + s·y)^n dy` for `a ∈ [0, 1]`, `s ≥ 0`, `len ≥ 0` (module header); `a_pow_n`
-/// is `a^n`.
+/// One bin of the integral (module header): `∫_0^len (a + s·y)^n dy` for `a ∈ [0, 1]`,
+/// `s ≥ 0`, `len ≥ 0`, given `a^n` and `ln a`, and `ln(a + s·len)` for the next edge. With
+/// `t = s·len/a`, `L = log1p(t)` (so the next `ln F` is `ln a + L`, exactly what it is in
+/// real arithmetic) and `z = (n+1)·L`, the integral is `len · a^n · expm1(z) / ((n+1)·t)`;
+/// where `expm1(z)` would leave f32 (`z ≥ 80`) it is `((a + s·len)^(n+1) − a^(n+1)) / ((n+1)
+/// s)`; for `a = 0` it is `(s·len)^(n+1) / ((n+1) s)`; for `s·len ≤ 10⁻⁷ a` the first-order
+/// limit `len · a^n`.
 #[inline]
-fn segment(a: f32, a_pow_n: f32, s: f32, len: f32, n: f32) -> f32 {
+fn segment(a: f32, a_pow_n: f32, ln_a: f32, s: f32, len: f32, n: f32) -> (f32, f32) {
     let u = s * len;
     if u.is_nan() || u <= LINEAR_LIMIT * a {
-        return len * a_pow_n;
+        let t = if a > 0.0 { u / a } else { 0.0 };
+        return (len * a_pow_n, ln_a + t);
     }
     let n1 = n + 1.0;
-    let z = if a > 0.0 {
-        n1 * libm::log1pf(u / a)
+    let (r, ln_top) = if a > 0.0 {
+        let t = u / a;
+        let l = libm::log1pf(t);
+        let z = n1 * l;
+        if z < 80.0 {
+            (len * a_pow_n * (libm::expm1f(z) / (n1 * t)), ln_a + l)
+        } else {
+            let top_pow = libm::expf(n * (ln_a + l));
+            (((a + u) * top_pow - a * a_pow_n) / (n1 * s), ln_a + l)
+        }
     } else {
-        f32::INFINITY
+        let ln_top = libm::logf(u);
+        (u * libm::expf(n * ln_top) / (n1 * s), ln_top)
     };
-    let top = (a + u).min(1.0);
-    let r = libm::powf(top, n1) * -libm::expm1f(-z) / (n1 * s);
-    if r.is_finite() && r > 0.0 {
-        r
+    if r.is_finite() && r >= 0.0 {
+        (r, ln_top)
     } else {
-        len * a_pow_n
+        (len * a_pow_n, ln_top)
     }
 }
 
@@ -153,8 +168,10 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
         *t = acc.min(1.0);
     }
     let at = |k: usize| tail.get(k).copied().unwrap_or(0.0);
+    // F at the current edge, ln F and F^n = exp(n ln F) (no `powf`)
     let mut f = 1.0 - at(1);
-    let mut f_pow = libm::powf(f, n);
+    let mut ln_f = libm::log1pf(-at(1));
+    let mut f_pow = libm::expf(n * ln_f);
     let e1 = edge(1);
     let mut h = x.min(e1) * (1.0 - f_pow);
     if x <= e1 {
@@ -166,16 +183,31 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
         let end = if x < hi { x } else { hi };
         let len = end - lo;
         if p > 0.0 {
-            h += (len - segment(f, f_pow, p / (hi - lo), len, n)).max(0.0);
+            let (r, ln_top) = segment(f, f_pow, ln_f, p / (hi - lo), len, n);
+            h += (len - r).max(0.0);
+            if x <= hi {
+                return h.min(x);
+            }
+            // ln F at the next edge from its tail, log1p(−tail): accurate where F is near 1
+            // (N − 1 amplifies any error of ln F); F = 1 exactly above the highest non-empty
+            // bin, and so is F^n
+            let tail_next = at(k + 1);
+            f = 1.0 - tail_next;
+            (ln_f, f_pow) = if tail_next <= 0.0 {
+                (0.0, 1.0)
+            } else {
+                let ln_f = if tail_next < 0.5 {
+                    libm::log1pf(-tail_next)
+                } else {
+                    ln_top.min(0.0)
+                };
+                (ln_f, libm::expf(n * ln_f))
+            };
         } else {
             h += len * (1.0 - f_pow);
-        }
-        if x <= hi {
-            return h.min(x);
-        }
-        if p > 0.0 {
-            f = 1.0 - at(k + 1);
-            f_pow = libm::powf(f, n);
+            if x <= hi {
+                return h.min(x);
+            }
         }
     }
     // above e_64 F = 1: nothing more

@@ -360,7 +360,7 @@ mod tests {
         // standard logistic draws: mean 0, variance π²/3
         let (mut m, mut v) = (0.0, 0.0);
         for j in 0..40_000u64 {
-            let z = logistic_draw(7, j);
+            let z = f64::from(logistic_draw(7, j));
             m += z;
             v += z * z;
         }

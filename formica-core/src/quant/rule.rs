@@ -11,11 +11,11 @@
 //! - [`BlobRule::RandomisedMarginal`]: the marginal value with the robot's own logistic
 //!   perturbation of the ratio, `r̃ = v/b' + ε_kj/β`, `ĥ = b·(1 − min(1, r̃))` (ĥ = b for
 //!   `r̃ ≤ 0`), `ε_kj` a standard logistic draw from a SplitMix64 stream keyed by the seed, the
-//!   robot's position bits ([`crate::marginal::robot_seed`]) and the task index, 53-bit
-//!   uniform, `ln(u/(1−u))` in f64 through `libm`. This is the rule of formica-host's `best`
-//!   preset (`formica_host::formica::RandomisedMarginal`), written out here so that a robot
-//!   can run it without std; the two agree up to the last bit of `ln` (`libm` here, the
-//!   platform's there).
+//!   robot's position bits ([`crate::marginal::robot_seed`]) and the task index, 23-bit
+//!   uniform, `ln(u/(1−u))` in f32 through `libm` ([`logistic_draw`]). This is the rule of
+//!   formica-host's `best` preset: the host deploys this very type
+//!   (`formica_host::formica::RandomisedMarginal` re-exports it), so float and int8 robots
+//!   follow one implementation.
 //!
 //! Cost per task: one density (the source's) plus O(B) for the rule.
 
@@ -98,7 +98,10 @@ const fn mix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// A standard logistic draw for stream `key`, counter `j` (53-bit uniform in (0, 1)).
+/// A standard logistic draw for stream `key`, counter `j`: `ln(u/(1−u))` of a 23-bit uniform
+/// `u = (k + ½)/2^23` in (0, 1), f32 (`u` and `1 − u` are exact, the ratio and `logf` round
+/// once each; the draw lies in ±16.6). f32 keeps it off a Cortex-M4's software double
+/// arithmetic.
 ///
 /// ```
 /// use formica_core::quant::rule::logistic_draw;
@@ -106,10 +109,10 @@ const fn mix64(mut z: u64) -> u64 {
 /// assert!(a.is_finite() && b.is_finite() && a != b);
 /// assert_eq!(logistic_draw(1, 0), a); // a pure function of (key, j)
 /// ```
-pub fn logistic_draw(key: u64, j: u64) -> f64 {
-    let bits = mix64(key ^ mix64(j)) >> 11;
-    let u = (bits as f64 + 0.5) / (1u64 << 53) as f64;
-    libm::log(u / (1.0 - u))
+pub fn logistic_draw(key: u64, j: u64) -> f32 {
+    let bits = (mix64(key ^ mix64(j)) >> 41) as u32; // 23 bits
+    let u = (bits as f32 + 0.5) * (1.0 / (1u32 << 23) as f32);
+    libm::logf(u / (1.0 - u))
 }
 
 impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
@@ -130,11 +133,11 @@ impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
         }
         let v = marginal_value(&d, x, scn.world().robots);
         let key = robot_seed(self.seed, robot);
-        let r = f64::from(v / x) + logistic_draw(key, j as u64) / f64::from(self.beta);
+        let r = v / x + logistic_draw(key, j as u64) / self.beta;
         if r.is_nan() || r <= 0.0 {
             return bid;
         }
-        (f64::from(bid) * (1.0 - r.min(1.0))) as f32
+        bid * (1.0 - r.min(1.0))
     }
 }
 
