@@ -103,7 +103,7 @@ impl<S: DensitySource> DensitySource for PerTaskDensity<S> {
     }
 }
 
-/// The core's paper-shape float model over shared host-owned weights.
+/// The core's robot-shape float model over shared host-owned weights.
 pub type FormicaModel = RobotModel<Arc<[f32]>>;
 
 /// A robot-independent competition model evaluated once per task in `prepare`.

@@ -3,7 +3,7 @@
 //! the files (`tests/tests/quant_golden.rs`), it never writes them.
 //!
 //! What it writes:
-//! - `robot-w8a16.fmw`, `robot-w8a8.fmw`: blobs of a paper-shape float model exported with
+//! - `robot-w8a16.fmw`, `robot-w8a8.fmw`: blobs of a robot-shape float model exported with
 //!   16- and 8-bit activations; `tiny-w8a8.fmw`: a tiny-shape blob (D = 4, M = 2, H = 2,
 //!   F = 4, G = 4; under 1 KB) for the exhaustive truncation and bit-flip test;
 //! - `vectors.json`: for each blob and each of three scenarios (two small-preset evaluation
@@ -55,7 +55,7 @@ pub struct GoldenArgs {
     /// Output directory (the committed one is tests/golden).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Use this checkpoint's weights for the paper-shape blobs instead of the seeded model.
+    /// Use this checkpoint's weights for the robot-shape blobs instead of the seeded model.
     #[arg(long, value_name = "PATH")]
     pub model: Option<PathBuf>,
 }
