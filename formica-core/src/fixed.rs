@@ -146,6 +146,7 @@ impl Requant {
     ///   2^(32−n)` is exact (`|p'| < 2^62`) and `round(p · 2^−n) = round(p' · 2^−32)` = its
     ///   high word plus the top bit of its low word (round half up): one signed 32 × 32 → 64
     ///   multiply and two operations;
+    /// - else `n ≤ 32` and `|x| < 2^(n−1)`: the same with `x' = x · 2^(32−n)` (`|x'| < 2^31`);
     /// - `n > 32`: `p >> (n − 1) = (p >> 32) >> (n − 33)` reads only the high word
     ///   (`|p >> 32| < 2^23`), then one 32-bit rounding;
     /// - otherwise the 64-bit shift of [`Requant::apply`], then [`sat_i32`].
@@ -154,6 +155,11 @@ impl Requant {
         let n = self.shift as u32;
         if let Some(m) = pre_shift(self.mult, n) {
             return round_high((x as i64).wrapping_mul(m as i64));
+        }
+        if self.mult < (1 << MULT_BITS) {
+            if let Some(x) = pre_shift_value(x, n) {
+                return round_high((x as i64).wrapping_mul(self.mult as i64));
+            }
         }
         let p = (x as i64).wrapping_mul(self.mult as i64);
         if n > 32 {
@@ -171,6 +177,17 @@ impl Requant {
 const fn pre_shift(mult: u32, n: u32) -> Option<i32> {
     if n >= 1 && n <= 32 && (mult >> (n - 1)) == 0 {
         Some((mult << ((32 - n) & 31)) as i32)
+    } else {
+        None
+    }
+}
+
+/// `x · 2^(32−n)` if its magnitude stays below 2^31 (`n ≤ 32`, `|x| < 2^(n−1)`): the value
+/// side of [`pre_shift`], for a multiplier too large to move (`|x · 2^(32−n) · M| < 2^55`).
+#[inline(always)]
+const fn pre_shift_value(x: i32, n: u32) -> Option<i32> {
+    if n >= 1 && n <= 32 && (x.unsigned_abs() >> (n - 1)) == 0 {
+        Some(x << ((32 - n) & 31))
     } else {
         None
     }
@@ -216,7 +233,8 @@ impl Requant2 {
     /// for every `a`, `b` and valid requantisation. When both multipliers pre-shift to
     /// `M · 2^(32−n) < 2^31` (`n ≤ 32`, `M < 2^(n−1)`; exact: `|a M'_a + b M'_b| < 2^63`) the
     /// rounding reads the high word and the top bit of the low word, as in
-    /// [`Requant::apply_i32`]; for `n > 32` it reads the high word of the exact 64-bit sum
+    /// [`Requant::apply_i32`], or else both terms do (`|a|, |b| < 2^(n−1)`); for `n > 32` it
+    /// reads the high word of the exact 64-bit sum
     /// (`< 2^56`); otherwise it takes the 64-bit path.
     #[inline(always)]
     pub const fn apply_i32(&self, a: i32, b: i32) -> i32 {
@@ -226,6 +244,15 @@ impl Requant2 {
                 .wrapping_mul(ma as i64)
                 .wrapping_add((b as i64).wrapping_mul(mb as i64));
             return round_high(p);
+        }
+        if self.is_valid() {
+            if let (Some(a), Some(b)) = (pre_shift_value(a, n), pre_shift_value(b, n)) {
+                // |a'|, |b'| < 2^31 and M < 2^24: the sum stays below 2^56
+                let p = (a as i64)
+                    .wrapping_mul(self.mult_a as i64)
+                    .wrapping_add((b as i64).wrapping_mul(self.mult_b as i64));
+                return round_high(p);
+            }
         }
         let s = (a as i64)
             .wrapping_mul(self.mult_a as i64)

@@ -184,7 +184,16 @@ fn dot_act<A: Activation>(a: &[A], b: &[A]) -> i64 {
 /// A `MAB_b` score `q_h · K_m,h` in Q.12 log2 units.
 #[inline(always)]
 fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i64 {
-    r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT)
+    if A::BITS == 8 {
+        // |Σ a_i b_i| ≤ dh · 127² fits i32 (dh < 2^17): the same value in 32 bits
+        let d = a
+            .iter()
+            .zip(b)
+            .fold(0i32, |s, (x, y)| s.wrapping_add(x.get() * y.get()));
+        i64::from(log2_acc(d, r))
+    } else {
+        r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT)
+    }
 }
 
 /// A linear map's `O` rows of `I` inputs as fixed-size arrays: weights, little-endian biases
