@@ -333,16 +333,20 @@ mod tests {
     extern crate std;
     use super::*;
 
-    #[test]
-    fn apply_i32_equals_saturated_apply_for_every_valid_shift() {
-        let mut z = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
+    /// A SplitMix64 stream (test inputs).
+    fn splitmix(mut z: u64) -> impl FnMut() -> u64 {
+        move || {
             z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
             let mut v = z;
             v = (v ^ (v >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
             v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
             v ^ (v >> 31)
-        };
+        }
+    }
+
+    #[test]
+    fn apply_i32_equals_saturated_apply_for_every_valid_shift() {
+        let mut next = splitmix(1);
         let xs = [
             0,
             1,
@@ -364,6 +368,15 @@ mod tests {
                 for &x in &xs {
                     assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
                 }
+                // around the rounding boundaries k · 2^(n−1) of this shift, where it fits i32
+                for k in [1i64, 3, -1, -3] {
+                    let b = k << (shift - 1);
+                    for d in -2..=2 {
+                        if let Ok(x) = i32::try_from(b + d) {
+                            assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
+                        }
+                    }
+                }
             }
             for _ in 0..4000 {
                 let v = next();
@@ -373,28 +386,13 @@ mod tests {
                 };
                 let x = (v as i32) >> (v >> 59);
                 assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
-                // around the rounding boundary of this shift
-                let k = 1i64 << (shift - 1);
-                if r.mult == 1 && k < i64::from(i32::MAX) {
-                    for d in -2..=2 {
-                        let x = (k + d) as i32;
-                        assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))));
-                    }
-                }
             }
         }
     }
 
     #[test]
     fn requant2_apply_i32_equals_saturated_apply() {
-        let mut z = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = || {
-            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut v = z;
-            v = (v ^ (v >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            v ^ (v >> 31)
-        };
+        let mut next = splitmix(2);
         let top = (1 << MULT_BITS) - 1;
         let xs = [
             0,
