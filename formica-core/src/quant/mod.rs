@@ -77,52 +77,40 @@ pub trait Activation:
     fn read_le(b: &[u8]) -> Self;
 }
 
-impl Activation for i8 {
-    const BITS: u8 = 8;
-    const BYTES: usize = 1;
-    const MAX: i32 = i8::MAX as i32;
-    #[inline(always)]
-    fn sat(v: i64) -> Self {
-        v.clamp(-(Self::MAX as i64), Self::MAX as i64) as i8
-    }
-    #[inline(always)]
-    fn sat32(v: i32) -> Self {
-        v.clamp(-<Self as Activation>::MAX, <Self as Activation>::MAX) as i8
-    }
-    #[inline(always)]
-    fn get(self) -> i32 {
-        i32::from(self)
-    }
-    #[inline]
-    fn read_le(b: &[u8]) -> Self {
-        b.first().map_or(0, |&v| v as i8)
-    }
-}
-
-impl Activation for i16 {
-    const BITS: u8 = 16;
-    const BYTES: usize = 2;
-    const MAX: i32 = i16::MAX as i32;
-    #[inline(always)]
-    fn sat(v: i64) -> Self {
-        v.clamp(-(Self::MAX as i64), Self::MAX as i64) as i16
-    }
-    #[inline(always)]
-    fn sat32(v: i32) -> Self {
-        v.clamp(-<Self as Activation>::MAX, <Self as Activation>::MAX) as i16
-    }
-    #[inline(always)]
-    fn get(self) -> i32 {
-        i32::from(self)
-    }
-    #[inline]
-    fn read_le(b: &[u8]) -> Self {
-        match b.get(..2) {
-            Some(&[lo, hi]) => i16::from_le_bytes([lo, hi]),
-            _ => 0,
+/// The two activation types: the same saturating arithmetic, their own width.
+macro_rules! activation {
+    ($t:ty, $bytes:literal) => {
+        impl Activation for $t {
+            const BITS: u8 = <$t>::BITS as u8;
+            const BYTES: usize = $bytes;
+            const MAX: i32 = <$t>::MAX as i32;
+            #[inline(always)]
+            fn sat(v: i64) -> Self {
+                v.clamp(
+                    -(<Self as Activation>::MAX as i64),
+                    <Self as Activation>::MAX as i64,
+                ) as $t
+            }
+            #[inline(always)]
+            fn sat32(v: i32) -> Self {
+                v.clamp(-<Self as Activation>::MAX, <Self as Activation>::MAX) as $t
+            }
+            #[inline(always)]
+            fn get(self) -> i32 {
+                i32::from(self)
+            }
+            #[inline]
+            fn read_le(b: &[u8]) -> Self {
+                match b.get(..$bytes).map(<[u8; $bytes]>::try_from) {
+                    Some(Ok(v)) => <$t>::from_le_bytes(v),
+                    _ => 0,
+                }
+            }
         }
-    }
+    };
 }
+activation!(i8, 1);
+activation!(i16, 2);
 
 /// The name of a quantised model in reports (`model <name>` of the firmware report):
 /// `formica-w8a8` or `formica-w8a16` (int8 weights, 8- or 16-bit activations).
