@@ -126,9 +126,9 @@ pub const fn model_name(act_bits: u8) -> &'static str {
 /// matters), so differences of two of them fit i32.
 const SCORE_LIMIT: i64 = 1 << 30;
 
-/// `Σ w_i x_i` of one row of `I` int8 weights (i32: the blob check bounds every row). `I` is
-/// a constant, so the loop is fully unrolled: one load of each operand and one
-/// multiply-accumulate per term, no loop overhead.
+/// `Σ w_i x_i` of one row of `I` int8 weights (i32: the blob check bounds every row), four
+/// terms a step: on the Cortex-M4 at opt-level `s` (no automatic unrolling) 4.25 instructions
+/// a term (`ldrsb`, `ldrsb`, `smlabb`, the step's counter) instead of 6 for a plain loop.
 #[inline(always)]
 fn dot<A: Activation, const I: usize>(w: &[u8; I], x: &[A; I]) -> i32 {
     let term = |w: u8, x: A| i32::from(w as i8).wrapping_mul(x.get());
