@@ -147,6 +147,13 @@ pub struct Phase2Config {
     pub ce_anchor: f32,
 }
 
+/// The `best` preset's deployed noise scale: the robot's logistic perturbation of v/b' has
+/// scale 1/β. Trained with the swarm loss's β = 100, deployed with less noise: chosen among
+/// 100 / 300 / 1000 / 3000 on evaluation seed 2 (100 small, 20 large scenarios; β = 300 won
+/// most small scenarios, 79 % against 71–76 %, and all 20 large ones), reported on seed 1
+/// (docs/training.md).
+pub const BEST_DEPLOY_BETA: f32 = 300.0;
+
 /// Everything that determines a training run (and so its checkpoint bytes).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -218,7 +225,7 @@ impl TrainConfig {
                 },
                 adam: AdamConfig::DEFAULT,
                 deploy: DeployRule::RandomisedMarginal {
-                    beta: SwarmConfig::BEST.beta,
+                    beta: BEST_DEPLOY_BETA,
                     seed: 0,
                 },
                 validation: 16,

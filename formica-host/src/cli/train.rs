@@ -112,7 +112,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub mfe_virtual: Option<usize>,
     /// Deploy the marginal-value rule with the robot's own logistic noise on v/b of scale
-    /// 1/B (best: B = the swarm loss's β; with --beta alone the two stay equal).
+    /// 1/B (best: 300, `train::BEST_DEPLOY_BETA`; with --beta alone B follows the trained β).
     #[arg(long, value_name = "B")]
     pub deploy_beta: Option<f32>,
     /// Deploy the deterministic marginal-value rule, optionally with log-normal noise of
