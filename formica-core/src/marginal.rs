@@ -38,12 +38,13 @@
 //! and n = N − 1: `∫_{e_k}^{x} (a + s(y − e_k))^n dy = (x − e_k) · a^n · expm1(z) / ((n+1) t)`
 //! with `t = u/a` and `z = (n+1) · log1p(t)`, which does not cancel for `u ≪ a`; where
 //! `expm1(z)` would overflow (z ≥ 80) it is `((a + u)^{n+1} − a^{n+1}) / ((n+1) s)` from
-//! `ln a^n` carried along; for `u ≤ 10⁻⁷ a` the limit `(x − e_k) · a^n`.
+//! `ln F`; for `u ≤ 10⁻⁷ a` the limit `(x − e_k) · a^n`. At every edge `ln F = log1p(−tail)`
+//! (where F ≥ ½; below, `ln a + log1p(t)` from the bin) and `F^n = exp(n ln F)`.
 //!
 //! # Cost and accuracy
-//! O(B) per task and call: one pass over the bins below the bid, three cheap `libm` calls per
-//! non-empty bin (`log1pf`, `expm1f`, `expf`: ln F is carried from edge to edge and F^(N−1) =
-//! exp((N−1) ln F), no `powf`), no allocation, no panic; f32. ĥ' is non-decreasing in b' and
+//! O(B) per task and call: one pass over the bins below the bid, at most four cheap `libm`
+//! calls per non-empty bin (`log1pf` for the bin and for the next edge's ln F, `expm1f`,
+//! `expf` for F^(N−1); no `powf`), no allocation, no panic; f32. ĥ' is non-decreasing in b' and
 //! in `[0, b']`, exact for the reading above up to f32 rounding of the ≤ 64 terms; `v = b' −
 //! ĥ'` is within a few ulp of b' of that (it cancels where v ≪ b'). The f64 twin
 //! `formica_host::swarm_loss::marginal_value_f64` agrees within 10⁻⁵ b' (tested).
