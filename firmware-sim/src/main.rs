@@ -19,6 +19,7 @@ use firmware_sim::report::{report_text, Image};
 use firmware_sim::sim::{simulate, SimConfig, SimReport};
 use firmware_sim::swarm::{BlobCopies, Swarm};
 use formica_core::blob::Blob;
+use formica_core::model::ROBOT_SHAPE;
 use formica_core::quant::rule::Deployed;
 use formica_core::quant::{Activation, QState, RobotQuantModel};
 use formica_core::{Choice, Scratch};
@@ -345,7 +346,7 @@ fn memory_of<A: Activation>(blob: &[u8]) {
     println!("model incl. state (RAM): {} bytes", size_of::<M<'_, A>>());
     println!(
         "  of which state QState: {} bytes",
-        size_of::<QState<A, 16, 8>>()
+        size_of::<QState<A, { ROBOT_SHAPE.dim as usize }, { ROBOT_SHAPE.inducing as usize }>>()
     );
     for t in [64usize, 4096] {
         let (s, c) = if t == 64 {
