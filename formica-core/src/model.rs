@@ -611,9 +611,23 @@ pub struct FloatModel<
 }
 
 /// The model robots run (see [`ROBOT_SHAPE`]).
-pub type RobotModel<S> = FloatModel<S, 8, 8, 2, 16, 16>;
+pub type RobotModel<S> = FloatModel<
+    S,
+    { ROBOT_SHAPE.dim as usize },
+    { ROBOT_SHAPE.inducing as usize },
+    { ROBOT_SHAPE.heads as usize },
+    { ROBOT_SHAPE.ff as usize },
+    { ROBOT_SHAPE.head_hidden as usize },
+>;
 /// Weights of the model robots run.
-pub type RobotWeights<S> = Weights<S, 8, 8, 2, 16, 16>;
+pub type RobotWeights<S> = Weights<
+    S,
+    { ROBOT_SHAPE.dim as usize },
+    { ROBOT_SHAPE.inducing as usize },
+    { ROBOT_SHAPE.heads as usize },
+    { ROBOT_SHAPE.ff as usize },
+    { ROBOT_SHAPE.head_hidden as usize },
+>;
 
 impl<
         S: AsRef<[f32]>,

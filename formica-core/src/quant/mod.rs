@@ -46,7 +46,7 @@ use crate::fixed::{
     exp2_neg, recip, round_shift_nz, Requant, Requant2, ATT_FRAC, MASS_FRAC, PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
-use crate::model::{features, Shape, INPUTS, LAYERS};
+use crate::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
 use crate::problem::{Scenario, Task};
 use layout::{block_linear, op, EMBED, HEAD1, HEAD2};
 use rule::{BlobRule, Deployed};
@@ -772,9 +772,25 @@ pub struct QuantModel<
 
 /// The quantised model robots run ([`crate::model::ROBOT_SHAPE`]: D = 8, M = 8, H = 2, F = 16,
 /// G = 16).
-pub type RobotQuantModel<'a, A> = QuantModel<'a, A, 8, 8, 2, 16, 16>;
+pub type RobotQuantModel<'a, A> = QuantModel<
+    'a,
+    A,
+    { ROBOT_SHAPE.dim as usize },
+    { ROBOT_SHAPE.inducing as usize },
+    { ROBOT_SHAPE.heads as usize },
+    { ROBOT_SHAPE.ff as usize },
+    { ROBOT_SHAPE.head_hidden as usize },
+>;
 /// Weights of [`RobotQuantModel`].
-pub type RobotQuantWeights<'a, A> = QuantWeights<'a, A, 8, 8, 2, 16, 16>;
+pub type RobotQuantWeights<'a, A> = QuantWeights<
+    'a,
+    A,
+    { ROBOT_SHAPE.dim as usize },
+    { ROBOT_SHAPE.inducing as usize },
+    { ROBOT_SHAPE.heads as usize },
+    { ROBOT_SHAPE.ff as usize },
+    { ROBOT_SHAPE.head_hidden as usize },
+>;
 
 impl<
         'a,
