@@ -15,10 +15,19 @@ use formica_core::CompetitionModel;
 
 include!(concat!(env!("OUT_DIR"), "/weights.rs"));
 
+/// Tasks whose block inputs the int8 model caches (`formica_core::quant`, "Activation
+/// cache"; 16 bytes a task): every task of the small profile (1 KiB of RAM), none of the big
+/// one, which streams every task (its 64 KiB RAM budget has no room for 64 KiB more).
+#[cfg(feature = "int8")]
+pub const CACHE: usize = if cfg!(feature = "small") {
+    formica_fw_report::SMALL_CAPACITY
+} else {
+    0
+};
 /// The model type.
 #[cfg(feature = "int8")]
 pub type Model =
-    formica_core::quant::rule::Deployed<formica_core::quant::RobotQuantModel<'static, i8>>;
+    formica_core::quant::rule::Deployed<formica_core::quant::RobotQuantModel<'static, i8, CACHE>>;
 /// The model type.
 #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
 pub type Model = formica_core::DensityCompetition<formica_core::density::Amf>;
@@ -44,7 +53,7 @@ pub const NAME: &str = if cfg!(feature = "int8") {
 /// the image reports as `error blob: …`.
 pub fn build() -> Result<Model, BlobError> {
     #[cfg(feature = "int8")]
-    let model = formica_core::quant::RobotQuantModel::<i8>::from_bytes(&WEIGHTS)?.deployed();
+    let model = formica_core::quant::RobotQuantModel::<i8, CACHE>::from_bytes(&WEIGHTS)?.deployed();
     #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
     let model = formica_core::DensityCompetition {
         source: formica_core::density::Amf,

@@ -302,8 +302,14 @@ pub const EXP2_FINE: [u32; 64] = [
 /// ```
 #[inline]
 pub fn exp2_neg(y: i64) -> u32 {
-    let y = y.max(0) as u64;
-    let n = (y >> LOG2_FRAC) as u32; // integer part
+    exp2_neg_u32(y.clamp(0, i64::from(u32::MAX)) as u32)
+}
+
+/// [`exp2_neg`] of a non-negative `y < 2^32` (a difference `max − s` of two Q.12 values
+/// within ±2^30 fits): the same value in 32-bit arithmetic.
+#[inline]
+pub fn exp2_neg_u32(y: u32) -> u32 {
+    let n = y >> LOG2_FRAC; // integer part
     if n >= 16 {
         return 0;
     }
@@ -319,10 +325,27 @@ pub fn exp2_neg(y: i64) -> u32 {
 
 /// `floor(2^k / d)` for `d > 0` (0 for `d ≤ 0`); the reciprocal step of a normalisation
 /// (floor, then the product that uses it is rounded by [`round_shift`]).
+///
+/// For `d < 2^22` (every normalisation of the model: at most 64 weights of 2^15) it is a
+/// long division in 10-bit digits with the 32-bit hardware divide (the remainder stays below
+/// `d`, so `rem · 2^10 < 2^32`): six `udiv`s instead of a software 64-bit division, which
+/// costs a Cortex-M4 about 270 instructions. The value is the same (tested against the
+/// 64-bit quotient).
 #[inline]
 pub fn recip(k: u32, d: i64) -> i64 {
+    const DIGIT: u32 = 10;
     if d <= 0 || k > 62 {
         0
+    } else if d < (1 << (32 - DIGIT)) {
+        let d = d as u32;
+        let lead = 1u32 << (k % DIGIT);
+        let (mut q, mut rem) = (u64::from(lead / d), lead % d);
+        for _ in 0..k / DIGIT {
+            let n = rem << DIGIT;
+            q = (q << DIGIT) | u64::from(n / d);
+            rem = n % d;
+        }
+        q as i64
     } else {
         (1i64 << k) / d
     }
@@ -342,6 +365,23 @@ mod tests {
             v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
             v ^ (v >> 31)
         }
+    }
+
+    #[test]
+    fn recip_equals_the_64_bit_quotient() {
+        let mut next = splitmix(3);
+        for k in 0..=62u32 {
+            let edge = 1i64 << 22;
+            for d in (1..=300).chain([edge - 2, edge - 1, edge, edge + 1, 1 << 40, i64::MAX]) {
+                assert_eq!(recip(k, d), (1i64 << k) / d, "k {k} d {d}");
+            }
+            for _ in 0..2000 {
+                let d = (next() >> (next() % 64)) as i64;
+                let want = if d > 0 { (1i64 << k) / d } else { 0 };
+                assert_eq!(recip(k, d), want, "k {k} d {d}");
+            }
+        }
+        assert_eq!((recip(10, 0), recip(10, -3), recip(63, 1)), (0, 0, 0));
     }
 
     #[test]
@@ -441,6 +481,10 @@ mod tests {
             let p = u64::from(EXP2_COARSE[f >> 6]) * u64::from(EXP2_FINE[f & 63]);
             let want = round_shift_nz(p as i64, 45 + (y >> LOG2_FRAC) as u32) as u32;
             assert_eq!(exp2_neg(y), want, "{y}");
+            assert_eq!(exp2_neg_u32(y as u32), want, "{y}");
+        }
+        for y in [16u32 << LOG2_FRAC, 1 << 30, 1 << 31, u32::MAX] {
+            assert_eq!((exp2_neg_u32(y), exp2_neg(i64::from(y))), (0, 0));
         }
     }
 

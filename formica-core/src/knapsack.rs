@@ -7,10 +7,13 @@
 //! `v_j / w_j` descending, ties by larger `v_j`, then by lower index, and each is taken if it
 //! still fits; the rest are skipped and the scan goes on (SPEC.md §4).
 //!
-//! The ratio order is exact: `v_a/w_a > v_b/w_b ⇔ v_a·w_b > v_b·w_a`, and the products of two
-//! f32 are exact in f64 (48-bit significands, no overflow or underflow), so ties are ties of
-//! the real ratios, not of their f32 roundings, and the comparison is a total order (the sort
-//! cannot meet an inconsistent comparator).
+//! The ratio order is exact: `v_a/w_a > v_b/w_b ⇔ v_a·w_b > v_b·w_a`, and the cross products
+//! are compared exactly, as integers: a positive finite f32 is `m · 2^e` with an integer
+//! `m < 2^24`, so a product is `(m_1 m_2) · 2^(e_1 + e_2)` with a 48-bit integer `m_1 m_2`
+//! (one 32 × 32 → 64 multiply, [`cmp_products`]). Ties are ties of the real ratios, not of
+//! their f32 roundings, and the comparison is a total order (the sort cannot meet an
+//! inconsistent comparator). It is the order of the f64 cross products (exact too, tested),
+//! without software double arithmetic on a single-precision FPU.
 //!
 //! # Capacity guarantee
 //! The chosen weights never exceed C **in exact arithmetic**. The running load is kept in f64
@@ -40,17 +43,48 @@ fn candidate(v: f32, w: f32, capacity: f32) -> bool {
     v.is_finite() && v > 0.0 && w.is_finite() && w > 0.0 && w <= capacity
 }
 
-/// Orders candidate `a` before `b` (SPEC.md §4): ratio descending (exact, by f64 cross
-/// products), then value descending, then index ascending.
+/// Orders candidate `a` before `b` (SPEC.md §4): ratio descending (exact cross products,
+/// [`cmp_products`]), then value descending, then index ascending.
 #[inline]
 fn before(values: &[f32], weights: &[f32], a: u16, b: u16) -> Ordering {
-    let (va, wa) = (f64::from(get(values, a)), f64::from(get(weights, a)));
-    let (vb, wb) = (f64::from(get(values, b)), f64::from(get(weights, b)));
-    // ratio_a > ratio_b ⇔ va·wb > vb·wa (all positive and finite, products exact).
-    (vb * wa)
-        .total_cmp(&(va * wb))
-        .then(vb.total_cmp(&va))
+    let (va, wa) = (get(values, a), get(weights, a));
+    let (vb, wb) = (get(values, b), get(weights, b));
+    // ratio_a > ratio_b ⇔ va·wb > vb·wa (all positive and finite); for positive floats the
+    // order of the bit patterns is the order of the values
+    cmp_products(vb, wa, va, wb)
+        .then(vb.to_bits().cmp(&va.to_bits()))
         .then(a.cmp(&b))
+}
+
+/// `(m, e)` with `x = m · 2^e` exactly, `m < 2^24`, for a positive finite f32 (normal:
+/// the significand with its hidden bit; subnormal: the fraction at the smallest exponent).
+#[inline]
+fn split(x: f32) -> (u32, i32) {
+    let bits = x.to_bits();
+    let (exp, frac) = ((bits >> 23) & 0xff, bits & 0x7f_ffff);
+    if exp == 0 {
+        (frac, -149)
+    } else {
+        (frac | 0x80_0000, exp as i32 - 150)
+    }
+}
+
+/// The exact order of the products `a·b` and `c·d` of positive finite f32 (module header):
+/// integer significand products and exponent sums, compared by their binary magnitude
+/// `⌊log2⌋` first, then by the significands aligned to the same top bit (exact: a product
+/// has at most 48 bits). Zero products (never among candidates) order below all others.
+#[inline]
+fn cmp_products(a: f32, b: f32, c: f32, d: f32) -> Ordering {
+    let ((ma, ea), (mb, eb), (mc, ec), (md, ed)) = (split(a), split(b), split(c), split(d));
+    let (p, q) = (u64::from(ma) * u64::from(mb), u64::from(mc) * u64::from(md));
+    if p == 0 || q == 0 {
+        return p.cmp(&q);
+    }
+    let (lp, lq) = (p.leading_zeros(), q.leading_zeros());
+    // ⌊log2(p · 2^e)⌋ = 63 − lz(p) + e
+    let mag_p = ea + eb - lp as i32;
+    let mag_q = ec + ed - lq as i32;
+    mag_p.cmp(&mag_q).then((p << lp).cmp(&(q << lq)))
 }
 
 #[inline]
@@ -145,6 +179,69 @@ mod tests {
         let mut out = heapless::Vec::new();
         let load = greedy_fill(values, weights, c, &mut order, &mut out);
         (out, load)
+    }
+
+    /// The f64 definition: products of two f32 are exact in f64.
+    fn cmp_f64(a: f32, b: f32, c: f32, d: f32) -> Ordering {
+        (f64::from(a) * f64::from(b)).total_cmp(&(f64::from(c) * f64::from(d)))
+    }
+
+    #[test]
+    fn integer_products_order_as_the_exact_f64_products() {
+        let mut z = 7u64;
+        let mut next = move || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut v = z;
+            v = (v ^ (v >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            v ^ (v >> 31)
+        };
+        // positive finite floats: random bit patterns, and nearby ones (ties and one-ulp
+        // differences), subnormals and the extremes included
+        let special = [
+            f32::MIN_POSITIVE,
+            f32::from_bits(1),
+            f32::from_bits(0x7f_ffff),
+            f32::MAX,
+            1.0,
+            0.5,
+            1.0 / 3.0,
+            3.0,
+        ];
+        let mut pick = |k: u64| -> f32 {
+            match k % 4 {
+                0 => special[(k >> 2) as usize % special.len()],
+                1 => f32::from_bits(1 + (next() as u32) % 0x7f7f_ffff),
+                2 => f32::from_bits(0x3e00_0000 + (next() as u32) % 0x0200_0000),
+                _ => f32::from_bits(1 + (next() as u32) % 0x00ff_ffff),
+            }
+        };
+        for k in 0..400_000u64 {
+            let (a, b, c) = (pick(k), pick(k >> 3), pick(k >> 5));
+            // d: random, or the one that makes c·d close to a·b
+            let d = if k % 3 == 0 {
+                let t = (f64::from(a) * f64::from(b) / f64::from(c)) as f32;
+                let t = f32::from_bits(t.to_bits().wrapping_add((k % 5) as u32).wrapping_sub(2));
+                if t.is_finite() && t > 0.0 {
+                    t
+                } else {
+                    1.0
+                }
+            } else {
+                pick(k >> 7)
+            };
+            assert_eq!(
+                cmp_products(a, b, c, d),
+                cmp_f64(a, b, c, d),
+                "{a:e} {b:e} {c:e} {d:e}"
+            );
+        }
+        // exact ties of different factorisations
+        assert_eq!(cmp_products(0.75, 2.0, 1.5, 1.0), Ordering::Equal);
+        assert_eq!(
+            cmp_products(f32::from_bits(1), 4.0, f32::from_bits(2), 2.0),
+            Ordering::Equal
+        );
     }
 
     #[test]

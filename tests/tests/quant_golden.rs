@@ -4,7 +4,8 @@
 //! (never by CI), are reproduced bit for bit by the core: the prepared state, every Q0.16 mass
 //! and Q.12 logit of every task (as FNV-1a-64 hashes, plus tasks 0 and T−1 in full), every ĥ
 //! as f32 bits and every robot's chosen tasks, for three scenarios per blob (T = 64 twice,
-//! and T = 300 with N = 40 on a 1000 × 700 workspace).
+//! and T = 300 with N = 40 on a 1000 × 700 workspace), with and without the activation cache
+//! (none, the first 100 tasks, every task).
 
 use formica_core::model::LAYERS;
 use formica_core::quant::{Activation, QuantModel};
@@ -39,11 +40,12 @@ fn check_case<
     const H: usize,
     const F: usize,
     const G: usize,
+    const C: usize,
 >(
     blob: &[u8],
     case: &Value,
 ) {
-    let name = case["name"].as_str().unwrap_or("?");
+    let name = &format!("{} (cache {C})", case["name"].as_str().unwrap_or("?"));
     let w = &case["world"];
     let world = World {
         width: f(&w["width"]),
@@ -70,7 +72,7 @@ fn check_case<
         })
         .collect();
     let scn = Scenario::new(&tasks, world).expect("scenario");
-    let mut model = QuantModel::<A, D, M, H, F, G>::from_bytes(blob)
+    let mut model = QuantModel::<A, D, M, H, F, G, C>::from_bytes(blob)
         .expect("blob")
         .deployed();
     model.prepare(&scn).expect("prepare");
@@ -173,10 +175,23 @@ fn the_core_reproduces_the_golden_vectors_bit_for_bit() {
             "{file}"
         );
         for case in b["cases"].as_array().expect("cases") {
+            // without the activation cache, with it for the first 100 tasks (all of T = 64,
+            // part of T = 300) and for all tasks: the same bits every way
             match (b["shape"].as_str(), b["act_bits"].as_u64()) {
-                (Some("robot"), Some(16)) => check_case::<i16, 8, 8, 2, 16, 16>(&bytes, case),
-                (Some("robot"), Some(8)) => check_case::<i8, 8, 8, 2, 16, 16>(&bytes, case),
-                (Some("tiny"), Some(8)) => check_case::<i8, 4, 2, 2, 4, 4>(&bytes, case),
+                (Some("robot"), Some(16)) => {
+                    check_case::<i16, 8, 8, 2, 16, 16, 0>(&bytes, case);
+                    check_case::<i16, 8, 8, 2, 16, 16, 100>(&bytes, case);
+                    check_case::<i16, 8, 8, 2, 16, 16, 512>(&bytes, case);
+                }
+                (Some("robot"), Some(8)) => {
+                    check_case::<i8, 8, 8, 2, 16, 16, 0>(&bytes, case);
+                    check_case::<i8, 8, 8, 2, 16, 16, 100>(&bytes, case);
+                    check_case::<i8, 8, 8, 2, 16, 16, 512>(&bytes, case);
+                }
+                (Some("tiny"), Some(8)) => {
+                    check_case::<i8, 4, 2, 2, 4, 4, 0>(&bytes, case);
+                    check_case::<i8, 4, 2, 2, 4, 4, 100>(&bytes, case);
+                }
                 other => panic!("{file}: unexpected {other:?}"),
             }
             cases += 1;

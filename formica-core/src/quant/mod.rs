@@ -32,6 +32,16 @@
 //! keeps only the keys and values of the two summaries (2 · 2 · M · D activations).
 //! [`QuantWeights::masses`] then recomputes task j through both blocks and the head.
 //! Per task nothing is stored: O(1) scalars, and O(M·D + D·F + D·G + G·B) time.
+//!
+//! # Activation cache
+//! A core built with a cache capacity `C > 0` ([`QState`], [`QuantModel`]'s last const
+//! parameter, default 0) keeps each block's input for the first `C` tasks (`LAYERS · D`
+//! activations a task, 16 bytes at the robot shape with i8): the pass of block l starts from
+//! the cached input of block l − 1 instead of recomputing the task from its features, and
+//! the masses start from the cached input of the last block. Tasks beyond `C` are
+//! recomputed as above, so memory stays fixed whatever T is and the result is the same bit
+//! for bit (tests/tests/quant_golden.rs runs the goldens with C = 0, 100 and 512). The
+//! small firmware profile caches all its 64 tasks (1 KiB); the T = 4096 profile none.
 
 pub mod layout;
 pub mod rule;
@@ -43,7 +53,8 @@ use crate::blob::{Blob, BlobError, LinearParts, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
-    exp2_neg, recip, round_shift_nz, Requant, Requant2, ATT_FRAC, MASS_FRAC, PROB_FRAC,
+    exp2_neg, exp2_neg_u32, recip, round_shift_nz, Requant, Requant2, ATT_FRAC, MASS_FRAC,
+    PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
 use crate::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
@@ -149,6 +160,74 @@ fn dot<A: Activation, const I: usize>(w: &[u8; I], x: &[A; I]) -> i32 {
         .fold(quads, |s, (&w, &x)| s.wrapping_add(term(w, x)))
 }
 
+/// Rows with fewer inputs than this take [`dot2`] for i8 activations: `I · 128² < 2^22`.
+const PAIR_INPUTS: usize = 1 << 8;
+
+/// `Σ w_i x_i` and `Σ v_i x_i` of two rows of `I < 256` int8 weights against one i8
+/// activation vector, in one 64-bit accumulator (SWAR, "two rows per multiply"): the
+/// weights enter as `p_i = w_i + v_i · 2^23` (fits i32 for every int8 pair) and
+/// `acc = Σ p_i x_i = L + H · 2^23` with `L = Σ w_i x_i`, `|L| ≤ I · 128² < 2^22`, so the low
+/// 23 bits of `acc`, sign-extended, are `L` and `(acc − L) / 2^23` is `H = Σ v_i x_i`: both
+/// exact, the same values as two [`dot`]s. On the Cortex-M4 a term pair is `ldrsb`, `ldrsb`,
+/// `add … lsl #23`, `smlal` and the shared `ldrsb` of `x_i`: 2.5 instructions a multiply-add
+/// instead of 4.25.
+#[inline(always)]
+fn dot2<A: Activation, const I: usize>(w: &[u8; I], v: &[u8; I], x: &[A; I]) -> (i32, i32) {
+    let term = |w: u8, v: u8, x: A| {
+        let p = i32::from(w as i8).wrapping_add(i32::from(v as i8) << 23);
+        i64::from(p) * i64::from(x.get())
+    };
+    // index loops over fixed-size chunks: constant trip counts, no bounds checks, and no
+    // iterator adaptors left un-inlined at opt-level "s"
+    let (w4, wr) = w.as_chunks::<4>();
+    let (v4, vr) = v.as_chunks::<4>();
+    let (x4, xr) = x.as_chunks::<4>();
+    let mut acc = 0i64;
+    for k in 0..w4.len() {
+        if let (Some(&[w0, w1, w2, w3]), Some(&[v0, v1, v2, v3]), Some(&[x0, x1, x2, x3])) =
+            (w4.get(k), v4.get(k), x4.get(k))
+        {
+            acc = acc
+                .wrapping_add(term(w0, v0, x0))
+                .wrapping_add(term(w1, v1, x1))
+                .wrapping_add(term(w2, v2, x2))
+                .wrapping_add(term(w3, v3, x3));
+        }
+    }
+    for k in 0..wr.len() {
+        if let (Some(&w), Some(&v), Some(&x)) = (wr.get(k), vr.get(k), xr.get(k)) {
+            acc = acc.wrapping_add(term(w, v, x));
+        }
+    }
+    let lo = ((acc as i32) << 9) >> 9;
+    let hi = (acc.wrapping_sub(i64::from(lo)) >> 23) as i32;
+    (lo, hi)
+}
+
+/// `W_o x` for every row o of `weight` (i8 activations: two rows at a time, [`dot2`]).
+#[inline(always)]
+fn row_dots<A: Activation, const I: usize>(
+    weight: &[[u8; I]],
+    x: &[A; I],
+    mut f: impl FnMut(usize, i32),
+) {
+    if A::BITS == 8 && I < PAIR_INPUTS {
+        let (pairs, odd) = weight.as_chunks::<2>();
+        for (k, [w, v]) in pairs.iter().enumerate() {
+            let (a, b) = dot2(w, v, x);
+            f(2 * k, a);
+            f(2 * k + 1, b);
+        }
+        if let Some(w) = odd.first() {
+            f(weight.len() - 1, dot(w, x));
+        }
+    } else {
+        for (o, w) in weight.iter().enumerate() {
+            f(o, dot(w, x));
+        }
+    }
+}
+
 /// `Σ a_i b_i` of two activation vectors, exact in i64. Products are summed in pairs in i32
 /// first: `|a_0 b_0 + a_1 b_1| ≤ 2 · 32767² < 2^31` (activations are symmetric, never −32768).
 #[inline(always)]
@@ -169,19 +248,26 @@ fn dot_act<A: Activation>(a: &[A], b: &[A]) -> i64 {
     pairs + odd
 }
 
-/// A `MAB_b` score `q_h · K_m,h` in Q.12 log2 units.
+/// A `MAB_b` score `q_h · K_m,h` in Q.12 log2 units (within ±2^30).
 #[inline(always)]
-fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i64 {
+fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i32 {
     if A::BITS == 8 {
         // |Σ a_i b_i| ≤ dh · 127² fits i32 (dh < 2^17): the same value in 32 bits
         let d = a
             .iter()
             .zip(b)
             .fold(0i32, |s, (x, y)| s.wrapping_add(x.get() * y.get()));
-        i64::from(log2_acc(d, r))
+        log2_acc(d, r)
     } else {
-        r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT)
+        r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT) as i32
     }
+}
+
+/// `round(w · r · 2^−n)` for a softmax weight `w ≤ 2^15` and a reciprocal `r ≤ 2^46`
+/// (non-negative, so round half up is `(w r + 2^(n−1)) >> n`; the product stays below 2^61).
+#[inline(always)]
+fn scale_weight(w: u32, r: i64, n: u32) -> u64 {
+    (u64::from(w) * r as u64 + (1 << (n - 1))) >> n
 }
 
 /// A linear map's `O` rows of `I` inputs as fixed-size arrays: weights, little-endian biases
@@ -213,22 +299,23 @@ impl<'a, const I: usize, const O: usize> Rows<'a, I, O> {
         })
     }
 
-    /// Row o's pre-activation `W_o x + b_o` and its requantisation, for every row.
+    /// Row o's pre-activation `W_o x + b_o` and its requantisation, for every row (i8
+    /// activations: two rows at a time, [`dot2`]).
     #[inline(always)]
     fn each<A: Activation>(&self, x: &[A; I], mut f: impl FnMut(usize, i32, Requant)) {
-        let rows = self
-            .weight
-            .iter()
-            .zip(self.bias)
-            .zip(self.mult)
-            .zip(self.shift);
-        for (o, (((w, b), m), &shift)) in rows.enumerate() {
+        let row = |o: usize, acc: i32| {
+            let (Some(b), Some(m), Some(&shift)) =
+                (self.bias.get(o), self.mult.get(o), self.shift.get(o))
+            else {
+                return;
+            };
             let r = Requant {
                 mult: u32::from_le_bytes(*m),
                 shift,
             };
-            f(o, dot(w, x).wrapping_add(i32::from_le_bytes(*b)), r);
-        }
+            f(o, acc.wrapping_add(i32::from_le_bytes(*b)), r);
+        };
+        row_dots(self.weight, x, row);
     }
 }
 
@@ -309,30 +396,33 @@ pub fn softmax_q16(logits: &[i32; BINS]) -> [u32; BINS] {
     let mut w = [0u32; BINS];
     let mut total = 0i64;
     for (wk, &l) in w.iter_mut().zip(logits) {
-        *wk = exp2_neg(i64::from(mx) - i64::from(l));
+        // logits lie within ±2^30: 0 ≤ mx − l ≤ 2^31, exact as u32
+        *wk = exp2_neg_u32(mx.wrapping_sub(l) as u32);
         total += i64::from(*wk);
     }
     let r = recip(PROB_FRAC + MASS_FRAC + 15, total);
-    let mut p = [0u32; BINS];
-    for (pk, wk) in p.iter_mut().zip(&w) {
-        *pk = round_shift_nz(i64::from(*wk) * r, 30) as u32;
+    for wk in w.iter_mut() {
+        *wk = scale_weight(*wk, r, 30) as u32;
     }
-    p
+    w
 }
 
-/// Per-core state left by [`QuantWeights::prepare`]: keys and values of both summaries.
+/// Per-core state left by [`QuantWeights::prepare`]: keys and values of both summaries, and
+/// every block's inputs of the first `C` tasks (the activation cache, module header).
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct QState<A, const D: usize, const M: usize> {
+pub struct QState<A, const D: usize, const M: usize, const C: usize = 0> {
     keys: [[[A; D]; M]; LAYERS],
     values: [[[A; D]; M]; LAYERS],
+    cache: [[[A; D]; LAYERS]; C],
 }
 
-impl<A: Activation, const D: usize, const M: usize> QState<A, D, M> {
+impl<A: Activation, const D: usize, const M: usize, const C: usize> QState<A, D, M, C> {
     /// Zeroed state.
     pub fn new() -> Self {
         Self {
             keys: [[[A::default(); D]; M]; LAYERS],
             values: [[[A::default(); D]; M]; LAYERS],
+            cache: [[[A::default(); D]; LAYERS]; C],
         }
     }
     /// Summary keys of block `layer` (scale `isab{l}.b.k`).
@@ -345,7 +435,7 @@ impl<A: Activation, const D: usize, const M: usize> QState<A, D, M> {
     }
 }
 
-impl<A: Activation, const D: usize, const M: usize> Default for QState<A, D, M> {
+impl<A: Activation, const D: usize, const M: usize, const C: usize> Default for QState<A, D, M, C> {
     fn default() -> Self {
         Self::new()
     }
@@ -487,8 +577,10 @@ impl<
             .zip(&phi)
             .zip(&self.blob.payload().input_inv_scale)
         {
-            // `as i64` saturates (NaN → 0); the blob check keeps `inv` finite and positive
-            *qi = A::sat(libm::roundf(f * inv) as i64);
+            // `as i32` saturates (NaN → 0), then to the activation range (i32, not i64: one
+            // `vcvt` on an FPU instead of a software conversion); the blob check keeps `inv`
+            // finite and positive
+            *qi = A::sat32(libm::roundf(f * inv) as i32);
         }
         q
     }
@@ -515,22 +607,23 @@ impl<
         let mut h = [A::default(); D];
         for (head, (qh, hh)) in q.chunks_exact(dh).zip(h.chunks_exact_mut(dh)).enumerate() {
             let lo = head * dh;
-            let mut s = [0i64; M];
+            let mut s = [0i32; M];
             for (sm, k) in s.iter_mut().zip(keys) {
                 *sm = score(&blk.score_b, qh, k.get(lo..lo + dh).unwrap_or_default());
             }
             let mx = s.iter().copied().max().unwrap_or(0);
-            let mut w = [0i64; M];
+            let mut w = [0u32; M];
             let mut total = 0i64;
-            for (wm, sm) in w.iter_mut().zip(&s) {
-                *wm = i64::from(exp2_neg(mx - sm));
-                total += *wm;
+            for (wm, &sm) in w.iter_mut().zip(&s) {
+                // 0 ≤ mx − sm ≤ 2^31: exact as u32
+                *wm = exp2_neg_u32(mx.wrapping_sub(sm) as u32);
+                total += i64::from(*wm);
             }
             let r = recip(PROB_FRAC + 31, total);
             let mut att = [0i32; D];
-            for (wm, v) in w.iter().zip(values) {
+            for (&wm, v) in w.iter().zip(values) {
                 // p_m in Q0.15 (≤ 2^15)
-                let p = round_shift_nz(wm * r, 31) as i32;
+                let p = scale_weight(wm, r, 31) as i32;
                 for (a, vv) in att.iter_mut().zip(v.get(lo..lo + dh).unwrap_or_default()) {
                     *a = a.wrapping_add(p.wrapping_mul(vv.get()));
                 }
@@ -543,10 +636,33 @@ impl<
         linear_res(self.lin(block_linear(layer, op::B_FF2)), &u, &h)
     }
 
-    /// Task `task` through the first `layers` blocks (0: the embedding only).
-    fn through(
+    /// The input of block `layer` for task `j` (`task`) during [`Self::prepare`]: block
+    /// `layer − 1` of the input cached by the previous pass, or recomputed from the task
+    /// ([`Self::through`]). The same value either way.
+    #[inline(always)]
+    fn pass_input<const C: usize>(
         &self,
-        state: &QState<A, D, M>,
+        state: &QState<A, D, M, C>,
+        layer: usize,
+        scn: &Scenario<'_>,
+        j: usize,
+        task: &Task,
+    ) -> [A; D] {
+        if let Some(prev) = layer.checked_sub(1) {
+            let cached = state.cache.get(j).and_then(|c| c.get(prev));
+            if let (Some(x), Some(k), Some(v)) =
+                (cached, state.keys.get(prev), state.values.get(prev))
+            {
+                return self.mab_task(prev, x, k, v);
+            }
+        }
+        self.through(state, layer, scn, task)
+    }
+
+    /// Task `task` through the first `layers` blocks (0: the embedding only).
+    fn through<const C: usize>(
+        &self,
+        state: &QState<A, D, M, C>,
         layers: usize,
         scn: &Scenario<'_>,
         task: &Task,
@@ -578,7 +694,7 @@ impl<
     /// Not inlined: its O(M·D) working arrays then live in its own stack frame, released
     /// when it returns, instead of widening the caller's.
     #[inline(never)]
-    pub fn prepare(&self, scn: &Scenario<'_>, state: &mut QState<A, D, M>) {
+    pub fn prepare<const C: usize>(&self, scn: &Scenario<'_>, state: &mut QState<A, D, M, C>) {
         let dh = D / H;
         for layer in 0..LAYERS {
             let blk = self.block(layer);
@@ -598,34 +714,38 @@ impl<
             let mut den = [[0i64; H]; M];
             let mut acc = [[0i64; D]; M];
             let score_parts = score_l.parts(D, M * H, false);
-            for task in scn.tasks() {
-                let x = self.through(state, layer, scn, task);
+            let score_rows = score_parts.weight.as_chunks::<D>().0;
+            for (j, task) in scn.tasks().iter().enumerate() {
+                let x = self.pass_input(state, layer, scn, j, task);
+                if let Some(c) = state.cache.get_mut(j).and_then(|c| c.get_mut(layer)) {
+                    *c = x;
+                }
                 let v: [A; D] = linear(value_l, &x, false);
-                let mut scores = score_parts
-                    .weight
-                    .as_chunks::<D>()
-                    .0
-                    .iter()
-                    .zip(score_parts.bias.as_chunks::<4>().0)
-                    .zip(score_parts.mult.as_chunks::<4>().0)
-                    .zip(score_parts.shift);
-                for ((mxm, denm), accm) in mx.iter_mut().zip(&mut den).zip(&mut acc) {
+                // the M·H scores of this task, Q.12 log2 units (row o = m·H + h)
+                let mut scores = [[0i64; H]; M];
+                row_dots(score_rows, &x, |o, dot| {
+                    let (Some(b), Some(mult), Some(&shift), Some(s)) = (
+                        score_parts.bias.as_chunks::<4>().0.get(o),
+                        score_parts.mult.as_chunks::<4>().0.get(o),
+                        score_parts.shift.get(o),
+                        scores.get_mut(o / H).and_then(|r| r.get_mut(o % H)),
+                    ) else {
+                        return;
+                    };
+                    let r = Requant {
+                        mult: u32::from_le_bytes(*mult),
+                        shift,
+                    };
+                    *s = i64::from(log2_acc(dot.wrapping_add(i32::from_le_bytes(*b)), &r));
+                });
+                let per_point = mx.iter_mut().zip(&mut den).zip(&mut acc).zip(&scores);
+                for (((mxm, denm), accm), sm) in per_point {
                     let heads = accm
                         .chunks_exact_mut(dh)
                         .zip(v.chunks_exact(dh))
-                        .zip(mxm.iter_mut().zip(denm.iter_mut()));
-                    for ((ah, vh), (m, dn)) in heads {
-                        let Some((((w, b), mult), &shift)) = scores.next() else {
-                            continue;
-                        };
-                        let r = Requant {
-                            mult: u32::from_le_bytes(*mult),
-                            shift,
-                        };
-                        let s = i64::from(log2_acc(
-                            dot(w, &x).wrapping_add(i32::from_le_bytes(*b)),
-                            &r,
-                        ));
+                        .zip(mxm.iter_mut().zip(denm.iter_mut()))
+                        .zip(sm);
+                    for (((ah, vh), (m, dn)), &s) in heads {
                         if s > *m {
                             // new max: rescale what was summed by 2^(old − new), then add 1
                             let c = i64::from(exp2_neg(s - *m));
@@ -688,9 +808,9 @@ impl<
     }
 
     /// Everything about task `j` after [`Self::prepare`] (`None` for `j` out of range).
-    pub fn trace(
+    pub fn trace<const C: usize>(
         &self,
-        state: &QState<A, D, M>,
+        state: &QState<A, D, M, C>,
         scn: &Scenario<'_>,
         j: usize,
     ) -> Option<TaskTrace<A, D, G>> {
@@ -721,17 +841,36 @@ impl<
     }
 
     /// The logits of task `j` in Q.12 log2 units (zeros for `j` out of range).
-    pub fn logits(&self, state: &QState<A, D, M>, scn: &Scenario<'_>, j: usize) -> [i32; BINS] {
+    pub fn logits<const C: usize>(
+        &self,
+        state: &QState<A, D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+    ) -> [i32; BINS] {
         let Some(task) = scn.tasks().get(j) else {
             return [0; BINS];
         };
-        let z = self.through(state, LAYERS, scn, task);
+        let last = LAYERS - 1;
+        // the last block's input: cached by prepare's last pass, or recomputed
+        let x = match state.cache.get(j).and_then(|c| c.get(last)) {
+            Some(x) => *x,
+            None => self.through(state, last, scn, task),
+        };
+        let (Some(keys), Some(values)) = (state.keys.get(last), state.values.get(last)) else {
+            return [0; BINS];
+        };
+        let z = self.mab_task(last, &x, keys, values);
         let u: [A; G] = linear(self.lin(HEAD1), &z, true);
         logit_layer(self.lin(HEAD2), &u)
     }
 
     /// The Q0.16 density masses of task `j` (zeros for `j` out of range).
-    pub fn masses(&self, state: &QState<A, D, M>, scn: &Scenario<'_>, j: usize) -> [u32; BINS] {
+    pub fn masses<const C: usize>(
+        &self,
+        state: &QState<A, D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+    ) -> [u32; BINS] {
         if j >= scn.len() {
             return [0; BINS];
         }
@@ -739,9 +878,9 @@ impl<
     }
 
     /// The density of task `j` as f32 (`mass · 2^−16`, exact).
-    pub fn density(
+    pub fn density<const C: usize>(
         &self,
-        state: &QState<A, D, M>,
+        state: &QState<A, D, M, C>,
         scn: &Scenario<'_>,
         j: usize,
         out: &mut Density,
@@ -765,14 +904,15 @@ pub struct QuantModel<
     const H: usize,
     const F: usize,
     const G: usize,
+    const C: usize = 0,
 > {
     weights: QuantWeights<'a, A, D, M, H, F, G>,
-    state: QState<A, D, M>,
+    state: QState<A, D, M, C>,
 }
 
 /// The quantised model robots run ([`crate::model::ROBOT_SHAPE`]: D = 8, M = 8, H = 2, F = 16,
-/// G = 16).
-pub type RobotQuantModel<'a, A> = QuantModel<
+/// G = 16), with an activation cache for the first `C` tasks (module header; 0: none).
+pub type RobotQuantModel<'a, A, const C: usize = 0> = QuantModel<
     'a,
     A,
     { ROBOT_SHAPE.dim as usize },
@@ -780,6 +920,7 @@ pub type RobotQuantModel<'a, A> = QuantModel<
     { ROBOT_SHAPE.heads as usize },
     { ROBOT_SHAPE.ff as usize },
     { ROBOT_SHAPE.head_hidden as usize },
+    C,
 >;
 /// Weights of [`RobotQuantModel`].
 pub type RobotQuantWeights<'a, A> = QuantWeights<
@@ -800,7 +941,8 @@ impl<
         const H: usize,
         const F: usize,
         const G: usize,
-    > QuantModel<'a, A, D, M, H, F, G>
+        const C: usize,
+    > QuantModel<'a, A, D, M, H, F, G, C>
 {
     /// A model with fresh (zeroed) state.
     pub fn new(weights: QuantWeights<'a, A, D, M, H, F, G>) -> Self {
@@ -825,7 +967,7 @@ impl<
     }
 
     /// The state of the last prepare.
-    pub fn state(&self) -> &QState<A, D, M> {
+    pub fn state(&self) -> &QState<A, D, M, C> {
         &self.state
     }
 
@@ -858,7 +1000,8 @@ impl<
         const H: usize,
         const F: usize,
         const G: usize,
-    > DensitySource for QuantModel<'_, A, D, M, H, F, G>
+        const C: usize,
+    > DensitySource for QuantModel<'_, A, D, M, H, F, G, C>
 {
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
         self.weights.prepare(scn, &mut self.state);
