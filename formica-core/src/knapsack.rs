@@ -25,7 +25,7 @@
 //! 0.5f32 by 1.5·10⁻⁸.)
 //!
 //! # Complexity
-//! O(T) to filter, O(K log K) to sort the K candidates (`sort_unstable_by`, in place, no
+//! O(T) to filter, O(K log K) to sort the K candidates (a heapsort, in place, no
 //! allocation), O(K) to fill. The order lives in caller-provided scratch.
 //!
 //! # Quality
@@ -92,6 +92,42 @@ fn get(s: &[f32], i: u16) -> f32 {
     s.get(usize::from(i)).copied().unwrap_or(0.0)
 }
 
+/// Sorts `v` ascending under `less`, a strict total order (so every correct sort gives the
+/// same permutation): in-place heapsort, O(K log K) comparisons, no recursion, no
+/// allocation, and a few hundred bytes of code where `sort_unstable_by` takes 6 KB on a
+/// Cortex-M4 (docs/firmware.md, "Flash").
+fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
+    let n = v.len();
+    for root in (0..n / 2).rev() {
+        sift_down(v, root, n, &mut less);
+    }
+    for end in (1..n).rev() {
+        v.swap(0, end);
+        sift_down(v, 0, end, &mut less);
+    }
+}
+
+/// Moves `v[root]` down the max-heap `v[..end]` to its place.
+#[inline]
+fn sift_down(v: &mut [u16], mut root: usize, end: usize, less: &mut impl FnMut(u16, u16) -> bool) {
+    let end = end.min(v.len());
+    loop {
+        let left = 2 * root + 1;
+        let (Some(&l), Some(&top)) = (v.get(left).filter(|_| left < end), v.get(root)) else {
+            return;
+        };
+        let (child, c) = match v.get(left + 1) {
+            Some(&r) if left + 1 < end && less(l, r) => (left + 1, r),
+            _ => (left, l),
+        };
+        if !less(top, c) {
+            return;
+        }
+        v.swap(root, child);
+        root = child;
+    }
+}
+
 /// `w` rounded up to a multiple of `unit` (a power of two); exact in f64.
 #[inline]
 fn round_up(w: f64, unit: f64) -> f64 {
@@ -144,7 +180,9 @@ pub fn greedy_fill<const K: usize>(
         }
     }
     let cands = order.get_mut(..k).unwrap_or_default();
-    cands.sort_unstable_by(|&a, &b| before(values, weights, a, b));
+    heap_sort(cands, |a, b| {
+        before(values, weights, a, b) == Ordering::Less
+    });
 
     let cap = f64::from(capacity);
     // unit = 2^(e − 52) with cap < 2^e (frexp: cap = f · 2^e, f ∈ [0.5, 1)); an infinite
@@ -172,6 +210,7 @@ pub fn greedy_fill<const K: usize>(
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
 
     fn fill(values: &[f32], weights: &[f32], c: f32) -> (heapless::Vec<u16, 16>, f32) {
@@ -242,6 +281,33 @@ mod tests {
             cmp_products(f32::from_bits(1), 4.0, f32::from_bits(2), 2.0),
             Ordering::Equal
         );
+    }
+
+    #[test]
+    fn heap_sort_sorts_like_the_library() {
+        let mut z = 11u64;
+        let mut next = move || {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (z >> 33) as u32
+        };
+        for n in (0..40).chain([63, 64, 65, 200, 1000]) {
+            for _ in 0..20 {
+                // keys with many ties, broken by index: a strict total order on indices
+                let keys: std::vec::Vec<u32> = (0..n).map(|_| next() % 7).collect();
+                let key = |i: u16| (keys[usize::from(i)], i);
+                let mut v: std::vec::Vec<u16> = (0..n as u16).collect();
+                // a shuffled start
+                for i in (1..v.len()).rev() {
+                    v.swap(i, next() as usize % (i + 1));
+                }
+                let mut want = v.clone();
+                want.sort_unstable_by_key(|&i| key(i));
+                heap_sort(&mut v, |a, b| key(a) < key(b));
+                assert_eq!(v, want, "n {n}");
+            }
+        }
     }
 
     #[test]
