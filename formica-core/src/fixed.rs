@@ -169,6 +169,26 @@ impl Requant {
             sat_i32(round_shift_nz(p, n))
         }
     }
+
+    /// [`Requant::apply_i32`] clamped to ±2^30 (scores and logits, Q.12). When the multiplier
+    /// pre-shifts (`n ≤ 32`, `M < 2^(n−1)`: the exporter's usual case) the product
+    /// `x · M'` is below 2^62 in magnitude, so its rounded high word is within ±2^30 already
+    /// and the clamp is skipped; the value is the same for every `x` (tested).
+    #[inline(always)]
+    pub const fn apply_i32_clamp30(&self, x: i32) -> i32 {
+        const LIMIT: i32 = 1 << 30;
+        if let Some(m) = pre_shift(self.mult, self.shift as u32) {
+            return round_high((x as i64).wrapping_mul(m as i64));
+        }
+        let v = self.apply_i32(x);
+        if v > LIMIT {
+            LIMIT
+        } else if v < -LIMIT {
+            -LIMIT
+        } else {
+            v
+        }
+    }
 }
 
 /// `M · 2^(32−n)` if it is below 2^31 (`n ≤ 32`, `M < 2^(n−1)`): the multiplier that moves a
@@ -407,6 +427,8 @@ mod tests {
                 let r = Requant { mult, shift };
                 for &x in &xs {
                     assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
+                    let clamped = r.apply(i64::from(x)).clamp(-(1 << 30), 1 << 30) as i32;
+                    assert_eq!(r.apply_i32_clamp30(x), clamped, "{x} {r:?}");
                 }
                 // around the rounding boundaries k · 2^(n−1) of this shift, where it fits i32
                 for k in [1i64, 3, -1, -3] {
@@ -414,6 +436,8 @@ mod tests {
                     for d in -2..=2 {
                         if let Ok(x) = i32::try_from(b + d) {
                             assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
+                            let clamped = r.apply(i64::from(x)).clamp(-(1 << 30), 1 << 30) as i32;
+                            assert_eq!(r.apply_i32_clamp30(x), clamped, "{x} {r:?}");
                         }
                     }
                 }
@@ -426,6 +450,8 @@ mod tests {
                 };
                 let x = (v as i32) >> (v >> 59);
                 assert_eq!(r.apply_i32(x), sat_i32(r.apply(i64::from(x))), "{x} {r:?}");
+                let clamped = r.apply(i64::from(x)).clamp(-(1 << 30), 1 << 30) as i32;
+                assert_eq!(r.apply_i32_clamp30(x), clamped, "{x} {r:?}");
             }
         }
     }

@@ -370,8 +370,9 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
 /// A row's output in Q.12 log2 units (logits and scores), from its pre-activation.
 #[inline(always)]
 fn log2_acc(acc: i32, r: &Requant) -> i32 {
-    r.apply_i32(acc)
-        .clamp(-(SCORE_LIMIT as i32), SCORE_LIMIT as i32)
+    // = apply_i32(acc) clamped to ±SCORE_LIMIT
+    const { assert!(SCORE_LIMIT == 1 << 30) };
+    r.apply_i32_clamp30(acc)
 }
 
 /// The logits in Q.12 log2 units.
