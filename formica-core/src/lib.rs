@@ -41,6 +41,7 @@ pub mod decide;
 pub mod density;
 pub mod error;
 pub mod fixed;
+pub mod float;
 pub mod grid;
 pub mod knapsack;
 pub mod marginal;

@@ -66,6 +66,7 @@
 
 use crate::decide::{CompetitionModel, DensitySource};
 use crate::error::{Error, Result};
+use crate::float::{max as fmax, min as fmin};
 use crate::grid::{Density, BINS, EDGES, EDGE_MAX};
 use crate::problem::{Robot, Scenario};
 
@@ -154,7 +155,7 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
     if x.is_nan() || x <= 0.0 {
         return 0.0;
     }
-    let x = x.min(f32::MAX);
+    let x = fmin(x, f32::MAX);
     let n = robots.saturating_sub(1) as f32;
     let total = d.iter().fold(0.0f32, |s, &m| s + mass(m));
     let inv = 1.0 / total;
@@ -166,7 +167,7 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
     let mut acc = 0.0f32;
     for (t, &m) in tail.iter_mut().zip(d.iter()).skip(1).rev() {
         acc += mass(m) * inv;
-        *t = acc.min(1.0);
+        *t = fmin(acc, 1.0);
     }
     let at = |k: usize| tail.get(k).copied().unwrap_or(0.0);
     // F at the current edge, ln F and F^n = exp(n ln F) (no `powf`)
@@ -174,20 +175,20 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
     let mut ln_f = libm::log1pf(-at(1));
     let mut f_pow = libm::expf(n * ln_f);
     let e1 = edge(1);
-    let mut h = x.min(e1) * (1.0 - f_pow);
+    let mut h = fmin(x, e1) * (1.0 - f_pow);
     if x <= e1 {
-        return h.min(x);
+        return fmin(h, x);
     }
     for k in 1..BINS {
         let (lo, hi) = (edge(k), edge(k + 1));
-        let p = (at(k) - at(k + 1)).max(0.0);
+        let p = fmax(at(k) - at(k + 1), 0.0);
         let end = if x < hi { x } else { hi };
         let len = end - lo;
         if p > 0.0 {
             let (r, ln_top) = segment(f, f_pow, ln_f, p / (hi - lo), len, n);
-            h += (len - r).max(0.0);
+            h += fmax(len - r, 0.0);
             if x <= hi {
-                return h.min(x);
+                return fmin(h, x);
             }
             // ln F at the next edge from its tail, log1p(−tail): accurate where F is near 1
             // (N − 1 amplifies any error of ln F); F = 1 exactly above the highest non-empty
@@ -200,19 +201,19 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
                 let ln_f = if tail_next < 0.5 {
                     libm::log1pf(-tail_next)
                 } else {
-                    ln_top.min(0.0)
+                    fmin(ln_top, 0.0)
                 };
                 (ln_f, libm::expf(n * ln_f))
             };
         } else {
             h += len * (1.0 - f_pow);
             if x <= hi {
-                return h.min(x);
+                return fmin(h, x);
             }
         }
     }
     // above e_64 F = 1: nothing more
-    h.min(x)
+    fmin(h, x)
 }
 
 /// The marginal value `v(x) = ∫_0^x F(y)^(robots−1) dy = x − ĥ'(x)` of normalised bid `x`
@@ -232,8 +233,8 @@ pub fn marginal_value(d: &Density, x: f32, robots: u32) -> f32 {
     if x.is_nan() || x <= 0.0 {
         return 0.0;
     }
-    let x = x.min(f32::MAX);
-    (x - competing_accepted(d, x, robots)).max(0.0)
+    let x = fmin(x, f32::MAX);
+    fmax(x - competing_accepted(d, x, robots), 0.0)
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.

@@ -48,6 +48,7 @@
 //! `|Δ ln x| ≲ Δ_k · 4·2⁻²⁴ / p_k` (measured in the tests).
 
 use crate::error::{Error, Result};
+use crate::float::{max, min};
 use crate::grid::{bin_of, Density, BINS, EDGE_MAX, EDGE_MIN, LN_EDGES};
 use crate::problem::Scenario;
 
@@ -86,7 +87,7 @@ fn inv_total(d: &Density) -> Option<f32> {
 fn ln_in_bin(k: usize, u: f32) -> f32 {
     let (lo, hi) = (ln_edge(k), ln_edge(k + 1));
     // max/min rather than clamp: no precondition on the bounds, so no panic path
-    (lo + (hi - lo) * u).max(lo).min(hi)
+    min(max(lo + (hi - lo) * u, lo), hi)
 }
 
 /// P(b' ≤ x) for one competitor (SPEC.md §3): cumulative sums at the edges, linear in ln b'

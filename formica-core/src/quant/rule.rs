@@ -137,7 +137,7 @@ impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
         if r.is_nan() || r <= 0.0 {
             return bid;
         }
-        bid * (1.0 - r.min(1.0))
+        bid * (1.0 - crate::float::min(r, 1.0))
     }
 }
 
