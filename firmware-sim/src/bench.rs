@@ -19,10 +19,10 @@ use std::hint::black_box;
 
 /// One int8 decision (not inlined: callgrind's collection toggles on its name).
 #[inline(never)]
-pub fn decision_marker_int8<A: Activation, const T: usize>(
+pub fn decision_marker_int8<A: Activation, const T: usize, const C: usize>(
     scn: &Scenario<'_>,
     me: &Robot,
-    model: &mut Deployed<RobotQuantModel<'_, A>>,
+    model: &mut Deployed<RobotQuantModel<'_, A, C>>,
     scratch: &mut Scratch<T>,
     out: &mut Choice<T>,
 ) -> formica_core::Result<()> {

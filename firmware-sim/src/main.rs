@@ -22,7 +22,7 @@ use formica_core::blob::Blob;
 use formica_core::model::ROBOT_SHAPE;
 use formica_core::quant::rule::Deployed;
 use formica_core::quant::{Activation, QState, RobotQuantModel};
-use formica_core::{Choice, Scratch};
+use formica_core::{Choice, Robot, Scenario, Scratch};
 use formica_host::checkpoint::Checkpoint;
 use formica_host::formica::model_from_checkpoint;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
@@ -131,6 +131,11 @@ struct BenchArgs {
     /// Time one whole swarm round (all N cores) instead of one marker decision.
     #[arg(long)]
     round: bool,
+    /// The int8 marker decision with the core's activation cache for every task (as the
+    /// T = 64 firmware image); without it every task is streamed (as the T = 4096 image).
+    /// The decision is the same either way.
+    #[arg(long)]
+    cache: bool,
 }
 
 #[derive(Debug, Args)]
@@ -294,13 +299,26 @@ fn bench_int8<A: Activation>(blob: &[u8], args: &BenchArgs) -> anyhow::Result<()
         return Ok(());
     }
     let scn = data.core()?;
-    let mut model = RobotQuantModel::<A>::from_bytes(blob)?.deployed();
+    match (args.cache, scn.len() <= 64) {
+        (false, _) => marker_int8::<A, 0>(blob, &scn, &data.robots[0]),
+        (true, true) => marker_int8::<A, 64>(blob, &scn, &data.robots[0]),
+        (true, false) => marker_int8::<A, 4096>(blob, &scn, &data.robots[0]),
+    }
+}
+
+/// One int8 decision of `me` in the marker, with an activation cache of `C` tasks.
+fn marker_int8<A: Activation, const C: usize>(
+    blob: &[u8],
+    scn: &Scenario<'_>,
+    me: &Robot,
+) -> anyhow::Result<()> {
+    let mut model = Box::new(RobotQuantModel::<A, C>::from_bytes(blob)?.deployed());
     let mut scratch = Box::new(Scratch::<4096>::new());
     let mut out = Box::new(Choice::<4096>::new());
     let start = Instant::now();
-    decision_marker_int8(&scn, &data.robots[0], &mut model, &mut scratch, &mut out)?;
+    decision_marker_int8(scn, me, &mut model, &mut scratch, &mut out)?;
     println!(
-        "int8 decision of robot 0 ({} tasks): {:?}, chose {:?}",
+        "int8 decision of robot 0 ({} tasks, cache {C}): {:?}, chose {:?}",
         scn.len(),
         start.elapsed(),
         out.as_slice()
