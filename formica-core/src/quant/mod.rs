@@ -215,8 +215,9 @@ fn row_dots<A: Activation, const I: usize>(
         let (pairs, odd) = weight.as_chunks::<2>();
         for (k, [w, v]) in pairs.iter().enumerate() {
             let (a, b) = dot2(w, v, x);
-            f(2 * k, a);
-            f(2 * k + 1, b);
+            for (o, acc) in [(2 * k, a), (2 * k + 1, b)] {
+                f(o, acc);
+            }
         }
         if let Some(w) = odd.first() {
             f(weight.len() - 1, dot(w, x));
