@@ -8,12 +8,17 @@
 //! still fits; the rest are skipped and the scan goes on (SPEC.md §4).
 //!
 //! The ratio order is exact: `v_a/w_a > v_b/w_b ⇔ v_a·w_b > v_b·w_a`, and the cross products
-//! are compared exactly, as integers: a positive finite f32 is `m · 2^e` with an integer
-//! `m < 2^24`, so a product is `(m_1 m_2) · 2^(e_1 + e_2)` with a 48-bit integer `m_1 m_2`
-//! (one 32 × 32 → 64 multiply, [`cmp_products`]). Ties are ties of the real ratios, not of
-//! their f32 roundings, and the comparison is a total order (the sort cannot meet an
-//! inconsistent comparator). It is the order of the f64 cross products (exact too, tested),
-//! without software double arithmetic on a single-precision FPU.
+//! are compared exactly. Ties are ties of the real ratios, not of their f32 roundings, and
+//! the comparison is a strict total order (the index breaks the last ties), so every correct
+//! sort gives the same permutation. Two equivalent implementations, chosen by target (the
+//! same order, tested against each other; the firmware's reports equal the host's):
+//! - bare-metal targets (`target_os = "none"`: the robots' Cortex-M) compare the products as
+//!   integers (a positive finite f32 is `m · 2^e` with an integer `m < 2^24`, so a product is
+//!   `(m_1 m_2) · 2^(e_1 + e_2)` with a 48-bit `m_1 m_2`: one 32 × 32 → 64 multiply,
+//!   [`cmp_products`]) and sort with a heapsort: no software double arithmetic on a
+//!   single-precision FPU, 0.4 KB of code where `sort_unstable_by` takes 6 KB;
+//! - hosted targets multiply in f64 (exact: 48-bit significands) and use the library's
+//!   `sort_unstable_by`, faster where doubles are hardware.
 //!
 //! # Capacity guarantee
 //! The chosen weights never exceed C **in exact arithmetic**. The running load is kept in f64
@@ -44,16 +49,42 @@ fn candidate(v: f32, w: f32, capacity: f32) -> bool {
 }
 
 /// Orders candidate `a` before `b` (SPEC.md §4): ratio descending (exact cross products,
-/// [`cmp_products`]), then value descending, then index ascending.
+/// compared by `cmp`: [`cmp_products`] or [`cmp_products_f64`]), then value descending, then
+/// index ascending.
 #[inline]
-fn before(values: &[f32], weights: &[f32], a: u16, b: u16) -> Ordering {
+fn before(
+    values: &[f32],
+    weights: &[f32],
+    a: u16,
+    b: u16,
+    cmp: impl Fn(f32, f32, f32, f32) -> Ordering,
+) -> Ordering {
     let (va, wa) = (get(values, a), get(weights, a));
     let (vb, wb) = (get(values, b), get(weights, b));
     // ratio_a > ratio_b ⇔ va·wb > vb·wa (all positive and finite); for positive floats the
     // order of the bit patterns is the order of the values
-    cmp_products(vb, wa, va, wb)
+    cmp(vb, wa, va, wb)
         .then(vb.to_bits().cmp(&va.to_bits()))
         .then(a.cmp(&b))
+}
+
+/// Sorts the candidates into the order of [`before`] (module header: the implementation of
+/// the target).
+#[inline]
+fn sort_candidates(cands: &mut [u16], values: &[f32], weights: &[f32]) {
+    #[cfg(target_os = "none")]
+    heap_sort(cands, |a, b| {
+        before(values, weights, a, b, cmp_products) == Ordering::Less
+    });
+    #[cfg(not(target_os = "none"))]
+    cands.sort_unstable_by(|&a, &b| before(values, weights, a, b, cmp_products_f64));
+}
+
+/// The order of the products `a·b` and `c·d` of positive finite f32, in f64 (exact).
+#[cfg_attr(target_os = "none", allow(dead_code))]
+#[inline]
+fn cmp_products_f64(a: f32, b: f32, c: f32, d: f32) -> Ordering {
+    (f64::from(a) * f64::from(b)).total_cmp(&(f64::from(c) * f64::from(d)))
 }
 
 /// `(m, e)` with `x = m · 2^e` exactly, `m < 2^24`, for a positive finite f32 (normal:
@@ -73,6 +104,7 @@ fn split(x: f32) -> (u32, i32) {
 /// integer significand products and exponent sums, compared by their binary magnitude
 /// `⌊log2⌋` first, then by the significands aligned to the same top bit (exact: a product
 /// has at most 48 bits). Zero products (never among candidates) order below all others.
+#[cfg_attr(not(target_os = "none"), allow(dead_code))]
 #[inline]
 fn cmp_products(a: f32, b: f32, c: f32, d: f32) -> Ordering {
     let ((ma, ea), (mb, eb), (mc, ec), (md, ed)) = (split(a), split(b), split(c), split(d));
@@ -96,6 +128,7 @@ fn get(s: &[f32], i: u16) -> f32 {
 /// same permutation): in-place heapsort, O(K log K) comparisons, no recursion, no
 /// allocation, and a few hundred bytes of code where `sort_unstable_by` takes 6 KB on a
 /// Cortex-M4 (docs/firmware.md, "Flash").
+#[cfg_attr(not(target_os = "none"), allow(dead_code))]
 fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
     let n = v.len();
     for root in (0..n / 2).rev() {
@@ -180,9 +213,7 @@ pub fn greedy_fill<const K: usize>(
         }
     }
     let cands = order.get_mut(..k).unwrap_or_default();
-    heap_sort(cands, |a, b| {
-        before(values, weights, a, b) == Ordering::Less
-    });
+    sort_candidates(cands, values, weights);
 
     let cap = f64::from(capacity);
     // unit = 2^(e − 52) with cap < 2^e (frexp: cap = f · 2^e, f ∈ [0.5, 1)); an infinite
@@ -218,11 +249,6 @@ mod tests {
         let mut out = heapless::Vec::new();
         let load = greedy_fill(values, weights, c, &mut order, &mut out);
         (out, load)
-    }
-
-    /// The f64 definition: products of two f32 are exact in f64.
-    fn cmp_f64(a: f32, b: f32, c: f32, d: f32) -> Ordering {
-        (f64::from(a) * f64::from(b)).total_cmp(&(f64::from(c) * f64::from(d)))
     }
 
     #[test]
@@ -271,7 +297,7 @@ mod tests {
             };
             assert_eq!(
                 cmp_products(a, b, c, d),
-                cmp_f64(a, b, c, d),
+                cmp_products_f64(a, b, c, d),
                 "{a:e} {b:e} {c:e} {d:e}"
             );
         }
