@@ -15,7 +15,8 @@
 //! - bare-metal targets (`target_os = "none"`: the robots' Cortex-M) compare the products as
 //!   integers (a positive finite f32 is `m · 2^e` with an integer `m < 2^24`, so a product is
 //!   `(m_1 m_2) · 2^(e_1 + e_2)` with a 48-bit `m_1 m_2`: one 32 × 32 → 64 multiply,
-//!   [`cmp_products`]) and sort with a heapsort: no software double arithmetic on a
+//!   [`cmp_products`]) where two f32 quotients do not already decide
+//!   ([`cmp_products_quick`]), and sort with a heapsort: no software double arithmetic on a
 //!   single-precision FPU, 0.4 KB of code where `sort_unstable_by` takes 6 KB;
 //! - hosted targets multiply in f64 (exact: 48-bit significands) and use the library's
 //!   `sort_unstable_by`, faster where doubles are hardware.
@@ -74,10 +75,26 @@ fn before(
 fn sort_candidates(cands: &mut [u16], values: &[f32], weights: &[f32]) {
     #[cfg(target_os = "none")]
     heap_sort(cands, |a, b| {
-        before(values, weights, a, b, cmp_products) == Ordering::Less
+        before(values, weights, a, b, cmp_products_quick) == Ordering::Less
     });
     #[cfg(not(target_os = "none"))]
     cands.sort_unstable_by(|&a, &b| before(values, weights, a, b, cmp_products_f64));
+}
+
+/// [`cmp_products`], decided by two f32 divisions where they suffice: `a·b` vs `c·d` is
+/// `a/d` vs `c/b`, and correctly rounded division is monotone, so two different rounded
+/// quotients are in the order of the exact ones (equal exact quotients round alike); the
+/// bit patterns of non-negative floats, 0 and ∞ included, are ordered as their values. Only
+/// equal rounded quotients go to the exact integer comparison. The same order (tested).
+#[cfg_attr(not(target_os = "none"), allow(dead_code))]
+#[inline]
+fn cmp_products_quick(a: f32, b: f32, c: f32, d: f32) -> Ordering {
+    let (p, q) = ((a / d).to_bits(), (c / b).to_bits());
+    if p == q {
+        cmp_products(a, b, c, d)
+    } else {
+        p.cmp(&q)
+    }
 }
 
 /// The order of the products `a·b` and `c·d` of positive finite f32, in f64 (exact).
@@ -295,9 +312,11 @@ mod tests {
             } else {
                 pick(k >> 7)
             };
+            let want = cmp_products_f64(a, b, c, d);
+            assert_eq!(cmp_products(a, b, c, d), want, "{a:e} {b:e} {c:e} {d:e}");
             assert_eq!(
-                cmp_products(a, b, c, d),
-                cmp_products_f64(a, b, c, d),
+                cmp_products_quick(a, b, c, d),
+                want,
                 "{a:e} {b:e} {c:e} {d:e}"
             );
         }
