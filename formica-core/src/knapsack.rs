@@ -22,9 +22,10 @@
 //!   `sort_unstable_by`, faster where doubles are hardware.
 //!
 //! # Capacity guarantee
-//! The chosen weights never exceed C **in exact arithmetic**. The running load is kept in f64
-//! with every weight rounded *up* to a multiple of `u = 2^(e−52)`, where `C < 2^e`: all such
-//! sums up to 2C are exact in f64, and they bound the true sum from above. A weight
+//! The chosen weights never exceed C **in exact arithmetic**. The running load is bounded by
+//! a sum of every weight rounded *up* to a multiple of `u = 2^(e−52)`, where `C < 2^e ≤ 2C`,
+//! kept as an integer count of units (below 2^53, exact; the f64 sum of the same multiples
+//! would be exact too), which bounds the true sum from above. A weight
 //! `w ≥ 2^(e−29)` (in particular every `w ≥ 2⁻²⁸·C`) is a multiple of u and is not changed, so
 //! for such weights this is the exact-arithmetic rule; smaller weights can make it refuse an
 //! item only when the remaining slack is below `K·u ≤ K·2⁻⁵¹·C`. (A plain f32 running sum is not enough: 0.3f32 + 0.2f32 rounds to 0.5 but exceeds
@@ -178,10 +179,44 @@ fn sift_down(v: &mut [u16], mut root: usize, end: usize, less: &mut impl FnMut(u
     }
 }
 
-/// `w` rounded up to a multiple of `unit` (a power of two); exact in f64.
-#[inline]
-fn round_up(w: f64, unit: f64) -> f64 {
-    libm::ceil(w / unit) * unit
+/// A finite capacity and the unit `u = 2^(e − 52)` of the running bound (module header).
+struct Units {
+    /// `e − 52`.
+    exp: i32,
+    /// The capacity in units (exact: an f32 `cap ≥ 2^(e−1)` is a multiple of `2^(e−24)`).
+    cap: u64,
+}
+
+impl Units {
+    /// The units of a positive finite `capacity` (`None` for an infinite one; candidates
+    /// exist only for a positive capacity).
+    fn of(capacity: f32) -> Option<Self> {
+        if !(capacity.is_finite() && capacity > 0.0) {
+            return None;
+        }
+        let (m, e) = split(capacity);
+        // cap = m · 2^e < 2^(e + bits(m)) = 2^E, E − 52 the unit's exponent
+        let big_e = e + (32 - m.leading_zeros()) as i32;
+        Some(Self {
+            exp: big_e - 52,
+            cap: u64::from(m) << ((e - (big_e - 52)) as u32 & 63),
+        })
+    }
+
+    /// `⌈w / u⌉` for a weight `0 < w ≤ cap` (so `w / u < 2^52`).
+    fn up(&self, w: f32) -> u64 {
+        let (m, e) = split(w);
+        let sh = e - self.exp;
+        if sh >= 0 {
+            u64::from(m) << (sh as u32 & 63)
+        } else if sh > -32 {
+            let s = (-sh) as u32;
+            (u64::from(m) + (1u64 << s) - 1) >> s
+        } else {
+            // 0 < w < u: one unit
+            1
+        }
+    }
 }
 
 /// Greedy fill (module header). `values[j]`, `weights[j]` for every task; `order` is scratch
@@ -232,24 +267,29 @@ pub fn greedy_fill<const K: usize>(
     let cands = order.get_mut(..k).unwrap_or_default();
     sort_candidates(cands, values, weights);
 
-    let cap = f64::from(capacity);
-    // unit = 2^(e − 52) with cap < 2^e (frexp: cap = f · 2^e, f ∈ [0.5, 1)); an infinite
-    // capacity needs no rounding (every finite candidate fits).
-    let unit = if cap.is_finite() {
-        let (_, e) = libm::frexp(cap);
-        libm::ldexp(1.0, e - 52)
-    } else {
-        0.0
-    };
-    let mut bound = 0.0f64; // Σ of rounded-up weights: exact, ≥ the true load
-    let mut load = 0.0f64; // Σ of the weights, ≤ bound
+    // weights in units u = 2^(e − 52), e with cap < 2^e ≤ 2·cap, rounded up (module header):
+    // integers below 2^53, summed exactly; an infinite capacity needs no bound (every finite
+    // candidate fits)
+    let units = Units::of(capacity);
+    let mut bound = 0u64; // Σ of rounded-up weights in units: exact, ≥ the true load
+    let mut load = 0.0f64; // Σ of the weights, ≤ bound · u
     for &j in cands.iter() {
-        let w = f64::from(get(weights, j));
-        let up = if unit > 0.0 { round_up(w, unit) } else { w };
-        let next = bound + up;
-        if next <= cap && out.push(j).is_ok() {
-            bound = next;
-            load += w;
+        let w = get(weights, j);
+        let fits = match &units {
+            Some(u) => {
+                let next = bound + u.up(w);
+                let ok = next <= u.cap;
+                if ok && out.push(j).is_ok() {
+                    bound = next;
+                    true
+                } else {
+                    false
+                }
+            }
+            None => out.push(j).is_ok(),
+        };
+        if fits {
+            load += f64::from(w);
         }
     }
     // load ≤ bound ≤ cap and cap is an f32, so the rounding to f32 stays ≤ capacity.
@@ -326,6 +366,42 @@ mod tests {
             cmp_products(f32::from_bits(1), 4.0, f32::from_bits(2), 2.0),
             Ordering::Equal
         );
+    }
+
+    /// The f64 definition of the bound: `ceil(w / u) · u` with `u = 2^(e − 52)` (frexp).
+    fn f64_units(capacity: f32, w: f32) -> (f64, f64) {
+        let (_, e) = libm::frexp(f64::from(capacity));
+        let unit = libm::ldexp(1.0, e - 52);
+        (libm::ceil(f64::from(w) / unit), f64::from(capacity) / unit)
+    }
+
+    #[test]
+    fn integer_units_equal_the_f64_rounding() {
+        let mut z = 5u64;
+        let mut next = move || {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (z >> 32) as u32
+        };
+        for k in 0..200_000u32 {
+            // capacities and weights over the whole positive range, subnormals included,
+            // and weights near the capacity's scale
+            let cap = f32::from_bits(1 + next() % 0x7f7f_ffff);
+            let w = match k % 3 {
+                0 => f32::from_bits(1 + next() % cap.to_bits()),
+                1 => cap * (next() as f32 / u32::MAX as f32),
+                _ => f32::from_bits(cap.to_bits().saturating_sub(next() % (1 << 26))),
+            };
+            if !(w > 0.0 && w <= cap) {
+                continue;
+            }
+            let u = Units::of(cap).expect("finite");
+            let (want_w, want_cap) = f64_units(cap, w);
+            assert_eq!(u.up(w) as f64, want_w, "w {w:e} cap {cap:e}");
+            assert_eq!(u.cap as f64, want_cap, "cap {cap:e}");
+        }
+        assert!(Units::of(f32::INFINITY).is_none() && Units::of(0.0).is_none());
     }
 
     #[test]
