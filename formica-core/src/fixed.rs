@@ -346,29 +346,37 @@ pub fn exp2_neg_u32(y: u32) -> u32 {
 /// `floor(2^k / d)` for `d > 0` (0 for `d ≤ 0`); the reciprocal step of a normalisation
 /// (floor, then the product that uses it is rounded by [`round_shift`]).
 ///
-/// For `d < 2^22` (every normalisation of the model: at most 64 weights of 2^15) it is a
-/// long division in 10-bit digits with the 32-bit hardware divide (the remainder stays below
-/// `d`, so `rem · 2^10 < 2^32`): six `udiv`s instead of a software 64-bit division, which
-/// costs a Cortex-M4 about 270 instructions. The value is the same (tested against the
-/// 64-bit quotient).
+/// On 32-bit targets, for `d < 2^22` (every normalisation of the model: at most 64 weights
+/// of 2^15), it is a long division in 10-bit digits with the 32-bit hardware divide (the
+/// remainder stays below `d`, so `rem · 2^10 < 2^32`): five `udiv`s instead of a software
+/// 64-bit division, which costs a Cortex-M4 about 270 instructions. 64-bit targets divide
+/// in one instruction. The value is the same (tested against the 64-bit quotient).
 #[inline]
 pub fn recip(k: u32, d: i64) -> i64 {
-    const DIGIT: u32 = 10;
     if d <= 0 || k > 62 {
         0
-    } else if d < (1 << (32 - DIGIT)) {
-        let d = d as u32;
-        let lead = 1u32 << (k % DIGIT);
-        let (mut q, mut rem) = (u64::from(lead / d), lead % d);
-        for _ in 0..k / DIGIT {
-            let n = rem << DIGIT;
-            q = (q << DIGIT) | u64::from(n / d);
-            rem = n % d;
-        }
-        q as i64
+    } else if cfg!(target_pointer_width = "32") && d < (1 << (32 - RECIP_DIGIT)) {
+        recip_digits(k, d as u32)
     } else {
         (1i64 << k) / d
     }
+}
+
+/// Bits per digit of [`recip_digits`].
+const RECIP_DIGIT: u32 = 10;
+
+/// `floor(2^k / d)` for `0 < d < 2^22`, `k ≤ 62`, by long division in 10-bit digits with
+/// 32-bit divisions ([`recip`]).
+#[inline]
+fn recip_digits(k: u32, d: u32) -> i64 {
+    let lead = 1u32 << (k % RECIP_DIGIT);
+    let (mut q, mut rem) = (u64::from(lead / d), lead % d);
+    for _ in 0..k / RECIP_DIGIT {
+        let n = rem << RECIP_DIGIT;
+        q = (q << RECIP_DIGIT) | u64::from(n / d);
+        rem = n % d;
+    }
+    q as i64
 }
 
 #[cfg(test)]
@@ -391,6 +399,14 @@ mod tests {
     fn recip_equals_the_64_bit_quotient() {
         let mut next = splitmix(3);
         for k in 0..=62u32 {
+            // the 32-bit long division itself (the path of 32-bit targets)
+            for d in (1..=2000u32).chain([(1 << 22) - 1, (1 << 21) + 7, 65_537]) {
+                assert_eq!(
+                    recip_digits(k, d),
+                    (1i64 << k) / i64::from(d),
+                    "k {k} d {d}"
+                );
+            }
             let edge = 1i64 << 22;
             for d in (1..=300).chain([edge - 2, edge - 1, edge, edge + 1, 1 << 40, i64::MAX]) {
                 assert_eq!(recip(k, d), (1i64 << k) / d, "k {k} d {d}");
