@@ -362,9 +362,12 @@ fn memory_of<A: Activation>(blob: &[u8]) {
     println!("activations: {} bits", A::BITS);
     println!("blob (flash): {} bytes", blob.len());
     println!("model incl. state (RAM): {} bytes", size_of::<M<'_, A>>());
+    type S<A, const C: usize> =
+        QState<A, { ROBOT_SHAPE.dim as usize }, { ROBOT_SHAPE.inducing as usize }, C>;
+    println!("  of which state QState: {} bytes", size_of::<S<A, 0>>());
     println!(
-        "  of which state QState: {} bytes",
-        size_of::<QState<A, { ROBOT_SHAPE.dim as usize }, { ROBOT_SHAPE.inducing as usize }>>()
+        "activation cache (optional, RobotQuantModel<A, C>): {} bytes a task",
+        (size_of::<S<A, 64>>() - size_of::<S<A, 0>>()) / 64
     );
     for t in [64usize, 4096] {
         let (s, c) = if t == 64 {
