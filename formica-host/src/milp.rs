@@ -348,6 +348,32 @@ impl Policy for MilpPolicy {
 #[cfg(test)]
 pub(crate) mod testing {
     use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
+    use formica_core::{Robot, Task, World};
+
+    /// The hand-made case of both backends' tests: one robot with capacity 0.5 at the
+    /// origin; tasks of reward 1 at distance 1.5, 2.5, 3.5 (ε = 0.5): bids 0.5, 1/3, 0.25.
+    /// Best: {t0} = 0.5 (t1 + t2 = 0.583 > 0.5).
+    pub(crate) fn hand_made() -> ScenarioData {
+        let task = |x| Task {
+            x,
+            y: 0.0,
+            reward: 1.0,
+        };
+        ScenarioData {
+            world: World {
+                width: 10.0,
+                height: 1.0,
+                robots: 1,
+                eps: 0.5,
+            },
+            tasks: vec![task(1.5), task(2.5), task(3.5)],
+            robots: vec![Robot {
+                x: 0.0,
+                y: 0.0,
+                capacity: 0.5,
+            }],
+        }
+    }
 
     /// Best Σ b x by trying every assignment of each task to nobody or one robot.
     pub(crate) fn brute_force(scn: &ScenarioData, bids: &[f32]) -> f64 {
@@ -403,13 +429,13 @@ pub(crate) mod testing {
 
 #[cfg(all(test, feature = "milp"))]
 mod tests {
-    use super::testing::{brute_force, tiny};
+    use super::testing::{brute_force, hand_made, tiny};
     use super::*;
     use crate::auction::AuctionPolicy;
     use crate::metrics::evaluate;
     use crate::policy::CorePolicy;
     use crate::scenario::{generate, Domain, Preset, ScenarioParams};
-    use formica_core::{Greedy, Robot, Task, World};
+    use formica_core::Greedy;
 
     fn short(time_limit: f64, warm_start: bool) -> MilpOptions {
         MilpOptions {
@@ -438,27 +464,8 @@ mod tests {
 
     #[test]
     fn hand_made_case_and_nothing_fits() {
-        // One robot with capacity 0.5 at the origin; tasks of reward 1 at distance 1.5, 2.5,
-        // 3.5 (ε = 0.5): bids 0.5, 1/3, 0.25. Best: {t0} = 0.5 (t1 + t2 = 0.583 > 0.5).
-        let task = |x| Task {
-            x,
-            y: 0.0,
-            reward: 1.0,
-        };
-        let mut scn = ScenarioData {
-            world: World {
-                width: 10.0,
-                height: 1.0,
-                robots: 1,
-                eps: 0.5,
-            },
-            tasks: vec![task(1.5), task(2.5), task(3.5)],
-            robots: vec![Robot {
-                x: 0.0,
-                y: 0.0,
-                capacity: 0.5,
-            }],
-        };
+        // testing::hand_made: the best allocation is {t0} = 0.5
+        let mut scn = hand_made();
         let (a, info) = MilpPolicy {
             options: short(5.0, true),
         }

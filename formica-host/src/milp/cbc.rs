@@ -273,11 +273,10 @@ impl Policy for CbcPolicy {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{brute_force, tiny};
+    use super::super::testing::{brute_force, hand_made, tiny};
     use super::*;
     use crate::metrics::evaluate;
     use crate::scenario::{generate, Domain, Preset, ScenarioParams};
-    use formica_core::{Robot, Task, World};
 
     fn opts(time_limit: f64) -> MilpOptions {
         MilpOptions {
@@ -320,26 +319,8 @@ mod tests {
 
     #[test]
     fn hand_made_case_and_nothing_fits() {
-        // As in milp.rs: one robot of capacity 0.5, bids 0.5, 1/3, 0.25; best {t0} = 0.5.
-        let task = |x| Task {
-            x,
-            y: 0.0,
-            reward: 1.0,
-        };
-        let mut scn = ScenarioData {
-            world: World {
-                width: 10.0,
-                height: 1.0,
-                robots: 1,
-                eps: 0.5,
-            },
-            tasks: vec![task(1.5), task(2.5), task(3.5)],
-            robots: vec![Robot {
-                x: 0.0,
-                y: 0.0,
-                capacity: 0.5,
-            }],
-        };
+        // testing::hand_made: one robot of capacity 0.5, bids 0.5, 1/3, 0.25; best {t0} = 0.5
+        let mut scn = hand_made();
         let (a, info) = CbcPolicy {
             options: opts(5.0),
             clock: CbcClock::Cpu,
