@@ -1018,6 +1018,75 @@ impl<
 mod tests {
     use super::*;
 
+    /// A SplitMix64 stream (test inputs).
+    fn splitmix(mut z: u64) -> impl FnMut() -> u64 {
+        move || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut v = z;
+            v = (v ^ (v >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            v ^ (v >> 31)
+        }
+    }
+
+    /// `dot2` and `row_dots` against the one-row `dot` for `O` rows of `I` inputs: random
+    /// weights (all 256 byte values, −128 included) and activations, and the extremes that
+    /// make the low lane largest (|Σ| = I · 128 · 127).
+    fn pair_rows_equal_single_rows<const I: usize, const O: usize>(seed: u64) {
+        let mut next = splitmix(seed);
+        for round in 0..200 {
+            let mut w = [[0u8; I]; O];
+            let mut x = [0i8; I];
+            for (o, row) in w.iter_mut().enumerate() {
+                for b in row.iter_mut() {
+                    *b = match round {
+                        0 => 0x80, // −128 everywhere
+                        1 => {
+                            if o % 2 == 0 {
+                                0x80
+                            } else {
+                                0x7f
+                            }
+                        }
+                        _ => next() as u8,
+                    };
+                }
+            }
+            for v in x.iter_mut() {
+                *v = match round {
+                    0 | 1 => 127,
+                    2 => -127,
+                    _ => ((next() % 255) as i32 - 127) as i8,
+                };
+            }
+            let want: [i32; O] = core::array::from_fn(|o| dot(&w[o], &x));
+            let mut got = [i32::MIN; O];
+            row_dots(&w, &x, |o, acc| got[o] = acc);
+            assert_eq!(got, want, "I {I} O {O} round {round}");
+            if O >= 2 {
+                assert_eq!(
+                    dot2(&w[0], &w[1], &x),
+                    (want[0], want[1]),
+                    "I {I} round {round}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn two_rows_per_multiply_are_exact() {
+        pair_rows_equal_single_rows::<1, 2>(1);
+        pair_rows_equal_single_rows::<3, 5>(2);
+        pair_rows_equal_single_rows::<5, 8>(3);
+        pair_rows_equal_single_rows::<8, 16>(4);
+        pair_rows_equal_single_rows::<16, 64>(5);
+        pair_rows_equal_single_rows::<17, 7>(6);
+        pair_rows_equal_single_rows::<255, 3>(7);
+        // beyond PAIR_INPUTS the single-row path is taken (from 258 inputs on, the lanes
+        // would not separate: 258 · 128 · 127 > 2^22)
+        pair_rows_equal_single_rows::<300, 2>(8);
+    }
+
     #[test]
     fn softmax_q16_by_hand() {
         // logits 0 and −1 bit (−4096 in Q.12), the rest far below: masses 2/3 and 1/3
