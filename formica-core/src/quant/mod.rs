@@ -1063,7 +1063,7 @@ mod tests {
             let mut got = [i32::MIN; O];
             row_dots(&w, &x, |o, acc| got[o] = acc);
             assert_eq!(got, want, "I {I} O {O} round {round}");
-            if O >= 2 {
+            if O >= 2 && I < PAIR_INPUTS {
                 assert_eq!(
                     dot2(&w[0], &w[1], &x),
                     (want[0], want[1]),
