@@ -169,8 +169,8 @@ const PAIR_INPUTS: usize = 1 << 8;
 /// `acc = Σ p_i x_i = L + H · 2^23` with `L = Σ w_i x_i`, `|L| ≤ I · 128² < 2^22`, so the low
 /// 23 bits of `acc`, sign-extended, are `L` and `(acc − L) / 2^23` is `H = Σ v_i x_i`: both
 /// exact, the same values as two [`dot`]s. On the Cortex-M4 a term pair is `ldrsb`, `ldrsb`,
-/// `add … lsl #23`, `smlal` and the shared `ldrsb` of `x_i`: 2.5 instructions a multiply-add
-/// instead of 4.25.
+/// `add … lsl #23`, `smlal` and the shared `ldrsb` of `x_i`: about 2.8 instructions a
+/// multiply-add with the loop (measured), where one row at a time took 4.25.
 #[inline(always)]
 fn dot2<A: Activation, const I: usize>(w: &[u8; I], v: &[u8; I], x: &[A; I]) -> (i32, i32) {
     let term = |w: u8, v: u8, x: A| {
