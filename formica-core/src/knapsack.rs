@@ -51,8 +51,8 @@ fn candidate(v: f32, w: f32, capacity: f32) -> bool {
 }
 
 /// Orders candidate `a` before `b` (SPEC.md §4): ratio descending (exact cross products,
-/// compared by `cmp`: [`cmp_products`] or [`cmp_products_f64`]), then value descending, then
-/// index ascending.
+/// compared by `cmp`: [`cmp_products_quick`] on bare metal, [`cmp_products_f64`] on hosts),
+/// then value descending, then index ascending.
 #[inline]
 fn before(
     values: &[f32],
