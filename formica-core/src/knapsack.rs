@@ -15,8 +15,8 @@
 //! - bare-metal targets (`target_os = "none"`: the robots' Cortex-M) compare the products as
 //!   integers (a positive finite f32 is `m · 2^e` with an integer `m < 2^24`, so a product is
 //!   `(m_1 m_2) · 2^(e_1 + e_2)` with a 48-bit `m_1 m_2`: one 32 × 32 → 64 multiply,
-//!   [`cmp_products`]) where two f32 quotients do not already decide
-//!   ([`cmp_products_quick`]), and sort with a heapsort: no software double arithmetic on a
+//!   `cmp_products`) where two f32 quotients do not already decide
+//!   (`cmp_products_quick`), and sort with a heapsort: no software double arithmetic on a
 //!   single-precision FPU, 0.4 KB of code where `sort_unstable_by` takes 6 KB;
 //! - hosted targets multiply in f64 (exact: 48-bit significands) and use the library's
 //!   `sort_unstable_by`, faster where doubles are hardware.
