@@ -6,7 +6,7 @@
 //! a swarm with the float model (ĥ error in LSB, decision agreement over (robot, task) pairs,
 //! objective) and runs the fault curves (dropout, wrong swarm size, position noise; SVG by
 //! [`plot`]); [`report`] prints the firmware's per-robot report for the QEMU comparison;
-//! [`bench`] holds the marker functions for callgrind instruction counts.
+//! [`bench`](mod@bench) holds the marker functions for callgrind instruction counts.
 //! docs/quantization.md has the method and the measured figures.
 
 pub mod bench;
