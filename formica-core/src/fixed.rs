@@ -380,12 +380,12 @@ fn recip_digits(k: u32, d: u32) -> i64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     extern crate std;
     use super::*;
 
-    /// A SplitMix64 stream (test inputs).
-    fn splitmix(mut z: u64) -> impl FnMut() -> u64 {
+    /// A SplitMix64 stream (test inputs; the quantised model's tests use it too).
+    pub(crate) fn splitmix(mut z: u64) -> impl FnMut() -> u64 {
         move || {
             z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
             let mut v = z;

@@ -1017,17 +1017,7 @@ impl<
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A SplitMix64 stream (test inputs).
-    fn splitmix(mut z: u64) -> impl FnMut() -> u64 {
-        move || {
-            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut v = z;
-            v = (v ^ (v >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            v ^ (v >> 31)
-        }
-    }
+    use crate::fixed::tests::splitmix;
 
     /// `dot2` and `row_dots` against the one-row `dot` for `O` rows of `I` inputs: random
     /// weights (all 256 byte values, −128 included) and activations, and the extremes that
