@@ -34,20 +34,27 @@
 //!
 //! ĥ' is accumulated directly as `∫ (1 − F^(N−1))`, with F at the edges from the tail
 //! masses above them, so it is exactly 0 wherever nobody competes (see
-//! [`competing_accepted`]). Inside bin k, with `a = F(e_k)`, slope `s = p_k / (e_{k+1} − e_k)`, `u = s · (x − e_k)`
-//! and n = N − 1: `∫_{e_k}^{x} (a + s(y − e_k))^n dy = (x − e_k) · a^n · expm1(z) / ((n+1) t)`
-//! with `t = u/a` and `z = (n+1) · log1p(t)`, which does not cancel for `u ≪ a`; where
-//! `expm1(z)` would overflow (z ≥ 80) it is `((a + u)^{n+1} − a^{n+1}) / ((n+1) s)` from
-//! `ln F`; for `u ≤ 10⁻⁷ a` the limit `(x − e_k) · a^n`. At every edge `ln F = log1p(−tail)`
-//! (where F ≥ ½; below, `ln a + log1p(t)` from the bin) and `F^n = exp(n ln F)`.
+//! [`competing_accepted`]).
+//!
+//! # Evaluating the integral
+//! On a segment where F runs linearly from `a` to `b` (length `len`), with n = N − 1 and
+//! `m = n + 1 = N`, `∫ F^n = len · D_m / m` with `D_m = (b^m − a^m)/(b − a) = Σ_{i<m} a^i
+//! b^{m−1−i}` (and `= m a^n` for a = b), so the segment adds `len · D̄_m / m` with `D̄_m =
+//! m − D_m`. Because N is an integer, `D̄_m` comes out of square-and-multiply over the bits
+//! of m on the complements `1 − a^j`, `1 − b^j` (that is, on the tail masses themselves),
+//! with only sums of non-negative terms (`mean_competing`): no `libm` call, nothing that
+//! cancels where F is near 1 (where N − 1 amplifies any error of F), no special case for
+//! `b ≈ a`, a = 0 or empty bins.
 //!
 //! # Cost and accuracy
-//! O(B) per task and call: one pass over the bins below the bid, at most four cheap `libm`
-//! calls per non-empty bin (`log1pf` for the bin and for the next edge's ln F, `expm1f`,
-//! `expf` for F^(N−1); no `powf`), no allocation, no panic; f32. ĥ' is non-decreasing in b' and
-//! in `[0, b']`, exact for the reading above up to f32 rounding of the ≤ 64 terms; `v = b' −
-//! ĥ'` is within a few ulp of b' of that (it cancels where v ≪ b'). The f64 twin
-//! `formica_host::swarm_loss::marginal_value_f64` agrees within 10⁻⁵ b' (tested).
+//! O(B · log₂ N) per task and call: one pass over the bins below the bid, each
+//! `⌊log₂ N⌋` doublings (and as many increments as N has further one bits) of about ten
+//! f32 operations; no allocation, no panic. ĥ' is in `[0, b']` and exact for the reading
+//! above up to f32 rounding (a few ulp per bit of N in each segment); `v = b' − ĥ'` is
+//! within a few ulp of b' of that (it cancels where v ≪ b'). The f64 twin
+//! `formica_host::swarm_loss::marginal_value_f64` agrees within 10⁻⁵ b' (tested). Measured on
+//! the Cortex-M4 (docs/firmware.md): a T = 64 decision's rule took 0.63 M instructions
+//! with the `log1pf`/`expm1f`/`expf` evaluation this replaces.
 //!
 //! # Own randomness ([`Noise`])
 //! A deterministic best response to the equilibrium makes neighbouring robots pick the same
@@ -70,8 +77,6 @@ use crate::float::{max as fmax, min as fmin};
 use crate::grid::{Density, BINS, EDGES, EDGE_MAX};
 use crate::problem::{Robot, Scenario};
 
-/// Masses below this fraction of the CDF level use the linear limit of the bin integral.
-const LINEAR_LIMIT: f32 = 1e-7;
 /// The standard normal draws of [`Noise`] are clipped to ±`Z_CLIP`.
 const Z_CLIP: f32 = 3.0;
 
@@ -80,50 +85,50 @@ fn edge(k: usize) -> f32 {
     EDGES.get(k).copied().unwrap_or(EDGE_MAX)
 }
 
-/// A mass as it counts: finite and positive, else 0.
+/// A mass as it counts: finite and positive, else 0. One integer compare: the bits of a
+/// finite non-negative f32 are below those of +∞, and every negative value, −0 and NaN with
+/// the sign bit set lies above (+0 gives 0 either way).
 #[inline]
 fn mass(m: f32) -> f32 {
-    if m.is_finite() && m > 0.0 {
+    if m.to_bits() < f32::INFINITY.to_bits() {
         m
     } else {
         0.0
     }
 }
 
-/// One bin of the integral (module header): `∫_0^len (a + s·y)^n dy` for `a ∈ [0, 1]`,
-/// `s ≥ 0`, `len ≥ 0`, given `a^n` and `ln a`, and `ln(a + s·len)` for the next edge. With
-/// `t = s·len/a`, `L = log1p(t)` (so the next `ln F` is `ln a + L`, exactly what it is in
-/// real arithmetic) and `z = (n+1)·L`, the integral is `len · a^n · expm1(z) / ((n+1)·t)`;
-/// where `expm1(z)` would leave f32 (`z ≥ 80`) it is `((a + s·len)^(n+1) − a^(n+1)) / ((n+1)
-/// s)`; for `a = 0` it is `(s·len)^(n+1) / ((n+1) s)`; for `s·len ≤ 10⁻⁷ a` the first-order
-/// limit `len · a^n`.
+/// The mean of `1 − F^n` over a segment on which `F` runs linearly from `1 − g0` to
+/// `1 − g1` (`g0, g1 ∈ [0, 1]`, the tail masses above its ends), for `m = n + 1 ≥ 1`:
+/// `D̄_m / m` with `D_j = Σ_{i<j} a^i b^{j−1−i} = (b^j − a^j)/(b − a)` (a = 1 − g0,
+/// b = 1 − g1) and `D̄_j = j − D_j` (module header, "Evaluating the integral").
+///
+/// Square-and-multiply over the bits of `m` on the complements `Ā_j = 1 − a^j`,
+/// `B̄_j = 1 − b^j`, `D_j` and `D̄_j`; every update adds non-negative terms only:
+/// - `j → 2j`: `D̄ ← 2D̄ + D(Ā + B̄)`, `D ← D(2 − Ā − B̄)`, `Ā ← Ā(2 − Ā)`, `B̄ ← B̄(2 − B̄)`;
+/// - `j → j + 1`: `D̄ ← D̄ + B̄ + g0·D`, `D ← (1 − g0)D + (1 − B̄)`, `Ā ← Ā + g0(1 − Ā)`,
+///   `B̄ ← B̄ + g1(1 − B̄)`.
+///
+/// So nothing cancels and the result has a relative error of a few ulp per bit of `m`, also
+/// where `1 − F^n` is tiny; it is exactly 0 for `g0 = g1 = 0` (nobody competes) and exactly
+/// `1 − (1 − g)^n` evaluated the same way for `g0 = g1 = g` (an empty bin).
 #[inline]
-fn segment(a: f32, a_pow_n: f32, ln_a: f32, s: f32, len: f32, n: f32) -> (f32, f32) {
-    let u = s * len;
-    if u.is_nan() || u <= LINEAR_LIMIT * a {
-        let t = if a > 0.0 { u / a } else { 0.0 };
-        return (len * a_pow_n, ln_a + t);
-    }
-    let n1 = n + 1.0;
-    let (r, ln_top) = if a > 0.0 {
-        let t = u / a;
-        let l = libm::log1pf(t);
-        let z = n1 * l;
-        if z < 80.0 {
-            (len * a_pow_n * (libm::expm1f(z) / (n1 * t)), ln_a + l)
-        } else {
-            let top_pow = libm::expf(n * (ln_a + l));
-            (((a + u) * top_pow - a * a_pow_n) / (n1 * s), ln_a + l)
+fn mean_competing(g0: f32, g1: f32, m: u32) -> f32 {
+    let (mut a, mut b, mut d, mut dbar) = (g0, g1, 1.0f32, 0.0f32);
+    let top = u32::BITS - 1 - m.leading_zeros();
+    for bit in (0..top).rev() {
+        let s = a + b;
+        dbar = 2.0 * dbar + d * s;
+        d *= 2.0 - s;
+        a *= 2.0 - a;
+        b *= 2.0 - b;
+        if (m >> bit) & 1 == 1 {
+            dbar = dbar + b + g0 * d;
+            d = (1.0 - g0) * d + (1.0 - b);
+            a += g0 * (1.0 - a);
+            b += g1 * (1.0 - b);
         }
-    } else {
-        let ln_top = libm::logf(u);
-        (u * libm::expf(n * ln_top) / (n1 * s), ln_top)
-    };
-    if r.is_finite() && r >= 0.0 {
-        (r, ln_top)
-    } else {
-        (len * a_pow_n, ln_top)
     }
+    fmin(fmax(dbar / m as f32, 0.0), 1.0)
 }
 
 /// The competing estimate `ĥ'(x) = ∫_0^x (1 − F(y)^(robots−1)) dy = E[min(x, M)]`, M the
@@ -152,65 +157,45 @@ fn segment(a: f32, a_pow_n: f32, ln_a: f32, s: f32, len: f32, n: f32) -> (f32, f
 /// assert_eq!(competing_accepted(&d, 1.5, 1), 0.0);
 /// ```
 pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
-    if x.is_nan() || x <= 0.0 {
+    if x.is_nan() || x <= 0.0 || robots <= 1 {
         return 0.0;
     }
     let x = fmin(x, f32::MAX);
-    let n = robots.saturating_sub(1) as f32;
     let total = d.iter().fold(0.0f32, |s, &m| s + mass(m));
     let inv = 1.0 / total;
-    if n == 0.0 || !(total > 0.0 && total.is_finite() && inv.is_finite()) {
+    if !(total > 0.0 && total.is_finite() && inv.is_finite()) {
         return 0.0;
     }
-    // tail[k] = Σ_{i ≥ k} p_i, k = 1…64 (tail[64] = 0): F(e_k) = 1 − tail[k]
-    let mut tail = [0.0f32; BINS + 1];
-    let mut acc = 0.0f32;
-    for (t, &m) in tail.iter_mut().zip(d.iter()).skip(1).rev() {
-        acc += mass(m) * inv;
-        *t = fmin(acc, 1.0);
-    }
-    let at = |k: usize| tail.get(k).copied().unwrap_or(0.0);
-    // F at the current edge, ln F and F^n = exp(n ln F) (no `powf`)
-    let mut f = 1.0 - at(1);
-    let mut ln_f = libm::log1pf(-at(1));
-    let mut f_pow = libm::expf(n * ln_f);
-    let e1 = edge(1);
-    let mut h = fmin(x, e1) * (1.0 - f_pow);
-    if x <= e1 {
-        return fmin(h, x);
-    }
-    for k in 1..BINS {
-        let (lo, hi) = (edge(k), edge(k + 1));
-        let p = fmax(at(k) - at(k + 1), 0.0);
-        let end = if x < hi { x } else { hi };
-        let len = end - lo;
-        if p > 0.0 {
-            let (r, ln_top) = segment(f, f_pow, ln_f, p / (hi - lo), len, n);
-            h += fmax(len - r, 0.0);
-            if x <= hi {
-                return fmin(h, x);
-            }
-            // ln F at the next edge from its tail, log1p(−tail): accurate where F is near 1
-            // (N − 1 amplifies any error of ln F); F = 1 exactly above the highest non-empty
-            // bin, and so is F^n
-            let tail_next = at(k + 1);
-            f = 1.0 - tail_next;
-            (ln_f, f_pow) = if tail_next <= 0.0 {
-                (0.0, 1.0)
+    // One pass from the top bin down: `above` = Σ_{i > k} p_i and `tail` = Σ_{i ≥ k} p_i
+    // are the tail masses at bin k's edges (F(e_k) = 1 − tail/total), summed from the top so
+    // they stay accurate where F is near 1. Bins above the bid only add to the tail; above
+    // the highest non-empty bin the tail is exactly 0 and so is what the bins add.
+    let mut h = 0.0f32;
+    let mut above = 0.0f32;
+    for (&m, e) in d.iter().zip(EDGES.windows(2)).skip(1).rev() {
+        let tail = above + mass(m);
+        let (lo, hi) = match e {
+            [lo, hi] => (*lo, *hi),
+            _ => continue,
+        };
+        if x > lo && tail > 0.0 {
+            let g0 = fmin(tail * inv, 1.0);
+            let g_hi = fmin(above * inv, 1.0);
+            let (len, g1) = if x < hi {
+                // F rises linearly inside bin k: the tail at x
+                let p = fmax(g0 - g_hi, 0.0);
+                (x - lo, fmax(g0 - p * ((x - lo) / (hi - lo)), g_hi))
             } else {
-                let ln_f = if tail_next < 0.5 {
-                    libm::log1pf(-tail_next)
-                } else {
-                    fmin(ln_top, 0.0)
-                };
-                (ln_f, libm::expf(n * ln_f))
+                (hi - lo, g_hi)
             };
-        } else {
-            h += len * (1.0 - f_pow);
-            if x <= hi {
-                return fmin(h, x);
-            }
+            h += len * mean_competing(g0, g1, robots);
         }
+        above = tail;
+    }
+    // (0, e_1]: F = p_0 = 1 − tail[1]
+    let g = fmin(above * inv, 1.0);
+    if g > 0.0 {
+        h += fmin(x, edge(1)) * mean_competing(g, g, robots);
     }
     // above e_64 F = 1: nothing more
     fmin(h, x)
