@@ -12,7 +12,9 @@
 #                                in the root workspace without default features, so without
 #                                HiGHS, target dir $FORMICA_TARGET or ../target), bad-reward
 #                                and bad-crc derived from small-r0, and the blob
-#                                inputs/robot-w8a8.fmw copied from tests/golden/
+#                                inputs/robot-w8a8.fmw copied from tests/golden/, and
+#                                inputs/best-w8a8.fmw trained and exported (train --preset
+#                                best --seed 1, export --act-bits 8)
 # Always: inputs/bad-blob.fmw is robot-w8a8.fmw with bit 0 of byte 1000 flipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -28,6 +30,10 @@ if [ "${1:-}" = "--inputs" ]; then
   "$fhost" firmware-inputs --preset small --seed 0 --index 0 --robot 0,5,11 --out-dir inputs
   "$fhost" firmware-inputs --preset large --seed 0 --index 0 --robot 0,128 --out-dir inputs
   cp ../tests/golden/robot-w8a8.fmw inputs/robot-w8a8.fmw
+  best="$(mktemp -d)"
+  "$fhost" train --preset best --seed 1 --out "$best/best.ckpt" >/dev/null
+  "$fhost" export --model "$best/best.ckpt" --out inputs/best-w8a8.fmw --act-bits 8
+  rm -rf "$best"
 fi
 cargo build --release --quiet -p formica-fw-tools --target "$host"
 fsim="${FIRMWARE_SIM:-}"
