@@ -2,6 +2,10 @@
 //! computed in f64 and rounded once to f32; `ln_edges` holds ln of those f32 edges (computed in
 //! f64, rounded once), so `LN_EDGES[k]` is the correctly rounded logarithm of `EDGES[k]` and
 //! every target reads the same bits.
+//!
+//! It also sets `cfg(formica_dsp)` for the targets whose cores always have the Armv7E-M DSP
+//! instructions (`thumbv7em-*`: Cortex-M4 and M7), which `src/quant/dsp.rs` uses; stable
+//! Rust does not expose ARM's `target_feature = "dsp"` to `cfg`.
 use std::{env, fs, path::Path};
 
 fn main() {
@@ -18,5 +22,9 @@ fn main() {
     ln_edges.push(']');
     fs::write(Path::new(&out).join("edges.rs"), edges).expect("write edges");
     fs::write(Path::new(&out).join("ln_edges.rs"), ln_edges).expect("write ln_edges");
+    println!("cargo:rustc-check-cfg=cfg(formica_dsp)");
+    if env::var("TARGET").is_ok_and(|t| t.starts_with("thumbv7em-")) {
+        println!("cargo:rustc-cfg=formica_dsp");
+    }
     println!("cargo:rerun-if-changed=build.rs");
 }

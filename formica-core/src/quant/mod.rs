@@ -43,6 +43,8 @@
 //! for bit (tests/tests/quant_golden.rs runs the goldens with C = 0, 100 and 512). The
 //! small firmware profile caches all its 64 tasks (1 KiB); the T = 4096 profile none.
 
+#[cfg(formica_dsp)]
+mod dsp;
 pub mod layout;
 pub mod rule;
 
@@ -86,6 +88,8 @@ pub trait Activation:
     fn get(self) -> i32;
     /// Reads a little-endian value (0 if `b` is too short).
     fn read_le(b: &[u8]) -> Self;
+    /// The low byte of the two's-complement value (all of an i8).
+    fn low_byte(self) -> u8;
 }
 
 /// The two activation types: the same saturating arithmetic, their own width.
@@ -109,6 +113,10 @@ macro_rules! activation {
             #[inline(always)]
             fn get(self) -> i32 {
                 i32::from(self)
+            }
+            #[inline(always)]
+            fn low_byte(self) -> u8 {
+                self as u8
             }
             #[inline]
             fn read_le(b: &[u8]) -> Self {
@@ -142,6 +150,10 @@ const SCORE_LIMIT: i64 = 1 << 30;
 /// a term (`ldrsb`, `ldrsb`, `smlabb`, the step's counter) instead of 6 for a plain loop.
 #[inline(always)]
 fn dot<A: Activation, const I: usize>(w: &[u8; I], x: &[A; I]) -> i32 {
+    #[cfg(formica_dsp)]
+    if A::BITS == 8 {
+        return dsp_dot2(w, None, x).0;
+    }
     let term = |w: u8, x: A| i32::from(w as i8).wrapping_mul(x.get());
     // four terms per step even where the compiler does not unroll (opt-level "s")
     let quads = w
@@ -173,6 +185,10 @@ const PAIR_INPUTS: usize = 1 << 8;
 /// multiply-add with the loop (measured), where one row at a time took 4.25.
 #[inline(always)]
 fn dot2<A: Activation, const I: usize>(w: &[u8; I], v: &[u8; I], x: &[A; I]) -> (i32, i32) {
+    #[cfg(formica_dsp)]
+    if A::BITS == 8 {
+        return dsp_dot2(w, Some(v), x);
+    }
     let term = |w: u8, v: u8, x: A| {
         let p = i32::from(w as i8).wrapping_add(i32::from(v as i8) << 23);
         i64::from(p) * i64::from(x.get())
@@ -202,6 +218,47 @@ fn dot2<A: Activation, const I: usize>(w: &[u8; I], v: &[u8; I], x: &[A; I]) -> 
     let lo = ((acc as i32) << 9) >> 9;
     let hi = (acc.wrapping_sub(i64::from(lo)) >> 23) as i32;
     (lo, hi)
+}
+
+/// [`dot2`] (or [`dot`] with `v = None`) of i8 activations with the DSP instructions
+/// ([`dsp`]): per four inputs one load of the inputs and one of each row's weights, `SXTB16`
+/// twice for each, `SMLAD` twice per row; the same sums as the portable loops.
+#[cfg(formica_dsp)]
+#[inline(always)]
+fn dsp_dot2<A: Activation, const I: usize>(
+    w: &[u8; I],
+    v: Option<&[u8; I]>,
+    x: &[A; I],
+) -> (i32, i32) {
+    let word = |b: &[u8; 4]| u32::from_le_bytes(*b);
+    let (w4, wr) = w.as_chunks::<4>();
+    let (x4, xr) = x.as_chunks::<4>();
+    let (mut a, mut b) = (0i32, 0i32);
+    for (k, (wq, xq)) in w4.iter().zip(x4).enumerate() {
+        let xw = u32::from_le_bytes([
+            xq[0].low_byte(),
+            xq[1].low_byte(),
+            xq[2].low_byte(),
+            xq[3].low_byte(),
+        ]);
+        let (xe, xo) = (dsp::sxtb16(xw), dsp::sxtb16_ror8(xw));
+        let ww = word(wq);
+        a = dsp::smlad(dsp::sxtb16(ww), xe, a);
+        a = dsp::smlad(dsp::sxtb16_ror8(ww), xo, a);
+        if let Some(vq) = v.and_then(|v| v.as_chunks::<4>().0.get(k)) {
+            let vw = word(vq);
+            b = dsp::smlad(dsp::sxtb16(vw), xe, b);
+            b = dsp::smlad(dsp::sxtb16_ror8(vw), xo, b);
+        }
+    }
+    let vr = v.map_or(&[][..], |v| v.as_chunks::<4>().1);
+    for (k, (&wi, xi)) in wr.iter().zip(xr).enumerate() {
+        a = a.wrapping_add(i32::from(wi as i8).wrapping_mul(xi.get()));
+        if let Some(&vi) = vr.get(k) {
+            b = b.wrapping_add(i32::from(vi as i8).wrapping_mul(xi.get()));
+        }
+    }
+    (a, b)
 }
 
 /// `W_o x` for every row o of `weight` (i8 activations: two rows at a time, [`dot2`]).
