@@ -286,6 +286,162 @@ impl Requant2 {
     }
 }
 
+/// A [`Requant`] prepared once for many applications (a block's score or attention
+/// requantisation, hoisted out of the loop over keys), so that each application is one
+/// multiply and no test of the multiplier: one word, the same value as [`Requant::apply_i32`]
+/// for every input within the bound it was prepared for (tested).
+/// - `w ≥ 0`: the multiplier pre-shifts ([`Requant::apply_i32`]'s first case), `w = M ·
+///   2^(32−n)`: `y = round_high(x · w)`;
+/// - `−2^29 ≤ w < 0`: the value pre-shifts for every input of the row (its bound `|x| <
+///   2^(n−1)`, checked here; the second case), `−1 − w = M · 2^5 + (32 − n)`:
+///   `y = round_high((x << (32 − n)) · M)`;
+/// - `i32::MIN`: neither; [`Requant::apply_i32`] of the blob's `(M, n)`.
+///
+/// Either fast case gives `|y| < 2^30`, so it is also [`Requant::apply_i32_clamp30`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Prepared(i32);
+
+impl Prepared {
+    /// Neither fast case: the row takes [`Requant::apply_i32`].
+    pub const GENERIC: Self = Self(i32::MIN);
+
+    /// `r` prepared for a row whose pre-activations all satisfy `|x| ≤ bound`.
+    pub const fn new(r: &Requant, bound: u32) -> Self {
+        let n = r.shift as u32;
+        if !r.is_valid() {
+            return Self::GENERIC;
+        }
+        if let Some(m) = pre_shift(r.mult, n) {
+            return Self(m);
+        }
+        match value_shift(n, bound) {
+            // M < 2^24, so M · 2^5 + l < 2^29
+            Some(l) => Self(-1 - ((r.mult << 5) | l) as i32),
+            None => Self::GENERIC,
+        }
+    }
+
+    /// Whether this row takes one of the two fast cases.
+    pub const fn is_fast(self) -> bool {
+        self.0 != i32::MIN
+    }
+
+    /// `round(x · M · 2^−n)` saturated to i32, the value of [`Requant::apply_i32`], for `x`
+    /// within the bound given to [`Prepared::new`]; `slow` gives the blob's requantisation
+    /// for a [`Prepared::GENERIC`] row.
+    #[inline(always)]
+    pub fn apply(self, x: i32, slow: impl FnOnce() -> Requant) -> i32 {
+        if self.0 >= 0 {
+            return round_high((x as i64).wrapping_mul(self.0 as i64));
+        }
+        if self.0 != i32::MIN {
+            let v = (-1 - self.0) as u32;
+            return round_high((x.wrapping_shl(v & 31) as i64).wrapping_mul((v >> 5) as i64));
+        }
+        cold_apply(slow(), x)
+    }
+
+    /// [`Requant::apply_i32_clamp30`]: [`Prepared::apply`] where it is fast (within ±2^30
+    /// already), else the blob's requantisation clamped.
+    #[inline(always)]
+    pub fn apply_clamp30(self, x: i32, slow: impl FnOnce() -> Requant) -> i32 {
+        if self.is_fast() {
+            self.apply(x, slow)
+        } else {
+            cold_apply_clamp30(slow(), x)
+        }
+    }
+}
+
+/// The value pre-shift `32 − n` if every `|x| ≤ bound` stays below 2^(n−1) (`n ≤ 32`).
+const fn value_shift(n: u32, bound: u32) -> Option<u32> {
+    if n >= 1 && n <= 32 && (bound >> (n - 1)) == 0 {
+        Some(32 - n)
+    } else {
+        None
+    }
+}
+
+/// A row's [`Requant2`] (residual connection: the row's pre-activation `a` and the residual
+/// activation `b`) prepared as [`Prepared`]: both multipliers pre-shift (`a_w, b_w ≥ 0`:
+/// `y = round_high(a · a_w + b · b_w)`), or both values do (`a_w` as a negative
+/// [`Prepared`] word with `M_a`, `b_w = M_b`), or neither (`a_w = i32::MIN`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Prepared2 {
+    a: i32,
+    b: i32,
+}
+
+impl Prepared2 {
+    /// Neither fast case: the row takes [`Requant2::apply_i32`].
+    pub const GENERIC: Self = Self { a: i32::MIN, b: 0 };
+
+    /// `r` prepared for a row with `|a| ≤ bound_a` and `|b| ≤ bound_b`.
+    pub const fn new(r: &Requant2, bound_a: u32, bound_b: u32) -> Self {
+        let n = r.shift as u32;
+        if !r.is_valid() {
+            return Self::GENERIC;
+        }
+        if let (Some(a), Some(b)) = (pre_shift(r.mult_a, n), pre_shift(r.mult_b, n)) {
+            return Self { a, b };
+        }
+        let bound = if bound_a > bound_b { bound_a } else { bound_b };
+        match value_shift(n, bound) {
+            Some(l) => Self {
+                a: -1 - ((r.mult_a << 5) | l) as i32,
+                b: r.mult_b as i32,
+            },
+            None => Self::GENERIC,
+        }
+    }
+
+    /// Whether this row takes one of the two fast cases.
+    pub const fn is_fast(self) -> bool {
+        self.a != i32::MIN
+    }
+
+    /// The value of [`Requant2::apply_i32`] for `a`, `b` within the bounds given to
+    /// [`Prepared2::new`]; `slow` gives the blob's requantisation for a generic row.
+    #[inline(always)]
+    pub fn apply(self, a: i32, b: i32, slow: impl FnOnce() -> Requant2) -> i32 {
+        if self.a >= 0 {
+            let p = (a as i64)
+                .wrapping_mul(self.a as i64)
+                .wrapping_add((b as i64).wrapping_mul(self.b as i64));
+            return round_high(p);
+        }
+        if self.a != i32::MIN {
+            let v = (-1 - self.a) as u32;
+            let l = v & 31;
+            let p = (a.wrapping_shl(l) as i64)
+                .wrapping_mul((v >> 5) as i64)
+                .wrapping_add((b.wrapping_shl(l) as i64).wrapping_mul(self.b as i64));
+            return round_high(p);
+        }
+        cold_apply2(slow(), a, b)
+    }
+}
+
+// The generic rows' requantisations, out of line: a row that is neither fast case is rare
+// (none at all in most blobs), so its code is kept once instead of at every row loop.
+#[cold]
+#[inline(never)]
+fn cold_apply(r: Requant, x: i32) -> i32 {
+    r.apply_i32(x)
+}
+
+#[cold]
+#[inline(never)]
+fn cold_apply_clamp30(r: Requant, x: i32) -> i32 {
+    r.apply_i32_clamp30(x)
+}
+
+#[cold]
+#[inline(never)]
+fn cold_apply2(r: Requant2, a: i32, b: i32) -> i32 {
+    r.apply_i32(a, b)
+}
+
 /// `round(2^30 · 2^(−i/64))`, i = 0‥63 (Q1.30).
 pub const EXP2_COARSE: [u32; 64] = [
     0x40000000, 0x3F4F8303, 0x3EA0ECB7, 0x3DF437DD, 0x3D495F45, 0x3CA05DCF, 0x3BF92E67, 0x3B53CC08,
@@ -470,6 +626,108 @@ pub(crate) mod tests {
                 assert_eq!(r.apply_i32_clamp30(x), clamped, "{x} {r:?}");
             }
         }
+    }
+
+    /// A random input within `bound` (its extremes often).
+    fn within(v: u64, bound: u32) -> i32 {
+        let b = i64::from(bound);
+        let x = match v % 5 {
+            0 => b,
+            1 => -b,
+            _ => (v >> 8) as i64 % (b + 1) * if v & 8 == 0 { 1 } else { -1 },
+        };
+        x as i32
+    }
+
+    #[test]
+    fn prepared_equals_apply_i32_within_the_bound() {
+        let mut next = splitmix(11);
+        let top = (1 << MULT_BITS) - 1;
+        let (mut fast_mult, mut fast_value, mut generic) = (0, 0, 0);
+        for shift in SHIFT_MIN..=SHIFT_MAX {
+            for k in 0..600 {
+                let v = next();
+                let mult = match k % 4 {
+                    0 => top,
+                    1 => 1 << (MULT_BITS - 1),
+                    _ => (v >> 40) as u32 & top,
+                };
+                let r = Requant { mult, shift };
+                // bounds of every size, often right at 2^(n−1) − 1 or 2^(n−1)
+                let bound = match k % 3 {
+                    0 => (1u64 << (shift - 1).min(31)).saturating_sub(1 + (v & 1)) as u32,
+                    1 => (v >> 33) as u32,
+                    _ => u32::MAX >> (v % 32),
+                };
+                let p = Prepared::new(&r, bound.min(i32::MAX as u32));
+                match p.0 {
+                    w if w >= 0 => fast_mult += 1,
+                    i32::MIN => generic += 1,
+                    _ => fast_value += 1,
+                }
+                for _ in 0..8 {
+                    let x = within(next(), bound.min(i32::MAX as u32));
+                    assert_eq!(p.apply(x, || r), r.apply_i32(x), "{x} {r:?} {bound}");
+                    assert_eq!(
+                        p.apply_clamp30(x, || r),
+                        r.apply_i32_clamp30(x),
+                        "{x} {r:?} {bound}"
+                    );
+                }
+            }
+        }
+        // all three kinds were exercised
+        assert!(fast_mult > 1000 && fast_value > 1000 && generic > 1000);
+        let bad = Requant {
+            mult: 1 << MULT_BITS,
+            shift: 20,
+        };
+        assert_eq!(Prepared::new(&bad, 0), Prepared::GENERIC);
+    }
+
+    #[test]
+    fn prepared2_equals_apply_i32_within_the_bounds() {
+        let mut next = splitmix(12);
+        let top = (1 << MULT_BITS) - 1;
+        let mut kinds = [0u32; 3];
+        for shift in SHIFT_MIN..=SHIFT_MAX {
+            for k in 0..600 {
+                let (v, w) = (next(), next());
+                let r = Requant2 {
+                    mult_a: if k % 5 == 0 {
+                        top
+                    } else {
+                        (v >> 40) as u32 & top
+                    },
+                    mult_b: if k % 7 == 0 {
+                        top
+                    } else {
+                        (w >> 40) as u32 & top
+                    },
+                    shift,
+                };
+                let edge = (1u64 << (shift - 1).min(31)).saturating_sub(1) as u32;
+                let (ba, bb) = match k % 3 {
+                    0 => (edge, edge >> (w % 8)),
+                    1 => ((v >> 33) as u32, 32767),
+                    _ => (u32::MAX >> (v % 32), u32::MAX >> (w % 32)),
+                };
+                let (ba, bb) = (ba.min(i32::MAX as u32), bb.min(i32::MAX as u32));
+                let p = Prepared2::new(&r, ba, bb);
+                kinds[if !p.is_fast() {
+                    2
+                } else if p.a >= 0 {
+                    0
+                } else {
+                    1
+                }] += 1;
+                for _ in 0..8 {
+                    let (a, b) = (within(next(), ba), within(next(), bb));
+                    assert_eq!(p.apply(a, b, || r), r.apply_i32(a, b), "{a} {b} {r:?}");
+                }
+            }
+        }
+        assert!(kinds.iter().all(|&k| k > 1000), "{kinds:?}");
     }
 
     #[test]

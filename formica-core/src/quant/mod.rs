@@ -55,8 +55,8 @@ use crate::blob::{Blob, BlobError, LinearParts, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
-    exp2_neg, exp2_neg_u32, recip, round_shift_nz, Requant, Requant2, ATT_FRAC, MASS_FRAC,
-    PROB_FRAC,
+    exp2_neg, exp2_neg_u32, recip, round_shift_nz, Prepared, Prepared2, Requant, Requant2,
+    ATT_FRAC, MASS_FRAC, PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
 use crate::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
@@ -306,16 +306,18 @@ fn dot_act<A: Activation>(a: &[A], b: &[A]) -> i64 {
     pairs + odd
 }
 
-/// A `MAB_b` score `q_h · K_m,h` in Q.12 log2 units (within ±2^30).
+/// A `MAB_b` score `q_h · K_m,h` in Q.12 log2 units (within ±2^30); `p` is `r` prepared for
+/// `|q_h · K_m,h| ≤ dh · 127²` (used for i8 activations only).
 #[inline(always)]
-fn score<A: Activation>(r: &Requant, a: &[A], b: &[A]) -> i32 {
+fn score<A: Activation>(r: &Requant, p: Prepared, a: &[A], b: &[A]) -> i32 {
     if A::BITS == 8 {
         // |Σ a_i b_i| ≤ dh · 127² fits i32 (dh < 2^17): the same value in 32 bits
         let d = a
             .iter()
             .zip(b)
             .fold(0i32, |s, (x, y)| s.wrapping_add(x.get() * y.get()));
-        log2_acc(d, r)
+        // = log2_acc(d, r)
+        p.apply_clamp30(d, || *r)
     } else {
         r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT) as i32
     }
@@ -662,13 +664,28 @@ impl<
     ) -> [A; D] {
         let dh = D / H;
         let blk = self.block(layer);
+        // the block's score and attention requantisations, prepared once for this task: the
+        // bounds of a score (dh products of two activations) and of the attention terms
+        // (an activation; Σ_m p_m V ≤ (2^15 + M) · A::MAX)
+        let a_max = A::MAX as u32;
+        let score_p = Prepared::new(&blk.score_b, (dh as u32).saturating_mul(a_max * a_max));
+        let attn_p = Prepared2::new(
+            &blk.attn_b,
+            a_max,
+            ((1u32 << PROB_FRAC) + M as u32).saturating_mul(a_max),
+        );
         let q: [A; D] = linear(self.lin(block_linear(layer, op::B_QUERY)), x, false);
         let mut h = [A::default(); D];
         for (head, (qh, hh)) in q.chunks_exact(dh).zip(h.chunks_exact_mut(dh)).enumerate() {
             let lo = head * dh;
             let mut s = [0i32; M];
             for (sm, k) in s.iter_mut().zip(keys) {
-                *sm = score(&blk.score_b, qh, k.get(lo..lo + dh).unwrap_or_default());
+                *sm = score(
+                    &blk.score_b,
+                    score_p,
+                    qh,
+                    k.get(lo..lo + dh).unwrap_or_default(),
+                );
             }
             let mx = s.iter().copied().max().unwrap_or(0);
             let mut w = [0u32; M];
@@ -688,7 +705,7 @@ impl<
                 }
             }
             for ((hv, qv), a) in hh.iter_mut().zip(qh).zip(&att) {
-                *hv = A::sat32(blk.attn_b.apply_i32(qv.get(), *a));
+                *hv = A::sat32(attn_p.apply(qv.get(), *a, || blk.attn_b));
             }
         }
         let u: [A; F] = linear(self.lin(block_linear(layer, op::B_FF1)), &h, true);
