@@ -14,7 +14,7 @@
 //! - Scores and logits are Q.12 in log2 units (the exporter folds log2 e and 1/√(D/H) into
 //!   the multipliers); `MAB_a`'s key projection is folded into per-(inducing point, head)
 //!   score rows ([`layout`]); softmax weights `2^(s − max)` come from the table-driven
-//!   [`exp2_neg`] in Q0.15; `MAB_b` turns them into Q0.15 probabilities with one integer
+//!   [`exp2_neg`](crate::fixed::exp2_neg) in Q0.15; `MAB_b` turns them into Q0.15 probabilities with one integer
 //!   reciprocal per head, the set-level pass averages with an exact integer division.
 //! - Float appears in exactly two documented places: the input features (computed by
 //!   [`crate::model::features`] in f32 and quantised with `round(φ · inv_scale)`, `libm`), and
@@ -55,8 +55,8 @@ use crate::blob::{Blob, BlobError, LinearParts, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
-    exp2_neg, exp2_neg_u32, recip, round_shift_nz, Prepared, Prepared2, Requant, Requant2,
-    ATT_FRAC, MASS_FRAC, PROB_FRAC,
+    exp2_neg_u32, recip, round_shift_nz, Prepared, Prepared2, Requant, Requant2, ATT_FRAC,
+    MASS_FRAC, PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
 use crate::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
@@ -450,7 +450,7 @@ fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i
 }
 
 /// Softmax of Q.12 log2 logits into Q0.16 masses: `w_k = 2^(l_k − max)` in Q0.15
-/// ([`exp2_neg`]), `S = Σ w_k`, `p_k = round(w_k · floor(2^46 / S) · 2^−30)` (one reciprocal,
+/// ([`exp2_neg`](crate::fixed::exp2_neg)), `S = Σ w_k`, `p_k = round(w_k · floor(2^46 / S) · 2^−30)` (one reciprocal,
 /// then one rounding per mass). The masses sum to 2^16 within ±B.
 pub fn softmax_q16(logits: &[i32; BINS]) -> [u32; BINS] {
     let mx = logits.iter().copied().max().unwrap_or(0);
@@ -785,8 +785,9 @@ impl<
                 self.lin(block_linear(layer, op::A_VALUE)),
             );
             // running max (Q.12), denominator (Q0.15 sum) and weighted value sums per
-            // (inducing point, head); i64::MIN/2 as "no task yet" makes the first rescale 0
-            let mut mx = [[i64::MIN / 2; H]; M];
+            // (inducing point, head); i32::MIN as "no task yet" (every score is within
+            // ±2^30) makes the first rescale 0
+            let mut mx = [[i32::MIN; H]; M];
             let mut den = [[0i64; H]; M];
             let mut acc = [[0i64; D]; M];
             let score_parts = score_l.parts(D, M * H, false);
@@ -798,7 +799,7 @@ impl<
                 }
                 let v: [A; D] = linear(value_l, &x, false);
                 // the M·H scores of this task, Q.12 log2 units (row o = m·H + h)
-                let mut scores = [[0i64; H]; M];
+                let mut scores = [[0i32; H]; M];
                 row_dots(score_rows, &x, |o, dot| {
                     let (Some(b), Some(mult), Some(&shift), Some(s)) = (
                         score_parts.bias.as_chunks::<4>().0.get(o),
@@ -812,7 +813,7 @@ impl<
                         mult: u32::from_le_bytes(*mult),
                         shift,
                     };
-                    *s = i64::from(log2_acc(dot.wrapping_add(i32::from_le_bytes(*b)), &r));
+                    *s = log2_acc(dot.wrapping_add(i32::from_le_bytes(*b)), &r);
                 });
                 let per_point = mx.iter_mut().zip(&mut den).zip(&mut acc).zip(&scores);
                 for (((mxm, denm), accm), sm) in per_point {
@@ -822,9 +823,10 @@ impl<
                         .zip(mxm.iter_mut().zip(denm.iter_mut()))
                         .zip(sm);
                     for (((ah, vh), (m, dn)), &s) in heads {
+                        // s − m and m − s as u32: exact, both lie within ±2^30 or m is i32::MIN
                         if s > *m {
                             // new max: rescale what was summed by 2^(old − new), then add 1
-                            let c = i64::from(exp2_neg(s - *m));
+                            let c = i64::from(exp2_neg_u32((s as u32).wrapping_sub(*m as u32)));
                             *dn = round_shift_nz(*dn * c, PROB_FRAC) + (1 << PROB_FRAC);
                             for (a, vv) in ah.iter_mut().zip(vh) {
                                 *a = round_shift_nz(a.wrapping_mul(c), PROB_FRAC)
@@ -832,10 +834,11 @@ impl<
                             }
                             *m = s;
                         } else {
-                            let w = i64::from(exp2_neg(*m - s));
-                            *dn += w;
+                            // w ≤ 2^15: w · v fits i32, summed into the i64 (`smlal`)
+                            let w = exp2_neg_u32((*m as u32).wrapping_sub(s as u32)) as i32;
+                            *dn += i64::from(w);
                             for (a, vv) in ah.iter_mut().zip(vh) {
-                                *a += w * i64::from(vv.get());
+                                *a += i64::from(w) * i64::from(vv.get());
                             }
                         }
                     }
