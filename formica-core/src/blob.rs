@@ -23,10 +23,12 @@
 //! 4. content: a shape the model supports and within the core's limits ([`MAX_DIM`] …), an
 //!    activation width of 8 or 16 bits, a known and valid deployment rule, finite positive
 //!    scales, every
-//!    section of the exact length its shape calls for, every multiplier below 2^24 with a
-//!    shift in 1..=62 ([`crate::fixed`]), and every accumulator bounded:
-//!    `Σ_i |w_oi| · A_max + |b_o| ≤ i32::MAX` for each output channel, so the integer path
-//!    cannot overflow whatever the inputs are.
+//!    section of the exact length its shape calls for, every linear row's requantisation in
+//!    range (multipliers below 2^31, shift n in 1..=32, [`crate::fixed::RowRequant`]) with its
+//!    pre-activation bounded, `Σ_i |w_oi| · A_max + |b_o| < 2^(n−1)` (and `A_max < 2^(n−1)`
+//!    for a residual row), so the row's requantisation is one shift and one multiply and
+//!    nothing can overflow whatever the inputs are; every block requantisation a multiplier
+//!    below 2^24 with a shift in 1..=62 ([`crate::fixed::Requant`]).
 //!
 //! After that, accessors cannot fail. [`crate::quant::QuantWeights::new`] adds the check
 //! against the const-generic shape and activation type of the model that will run it.
@@ -35,7 +37,7 @@
 use core::fmt;
 
 use crate::crc::crc32;
-use crate::fixed::{Requant, Requant2};
+use crate::fixed::{Requant, Requant2, RowRequant, RowRequant2};
 use crate::model::{Shape, INPUTS, LAYERS};
 use crate::quant::layout::{linear_spec, tensor_name, ACT_TENSORS, LINEARS};
 use crate::quant::rule::BlobRule;
@@ -43,7 +45,12 @@ use crate::quant::rule::BlobRule;
 /// The file magic.
 pub const MAGIC: [u8; 4] = *b"FMWQ";
 /// The format version this core reads.
-pub const VERSION: u16 = 1;
+///
+/// Version 2 (format 2) gives every linear row a multiplier below 2^31 with a shift in
+/// 1..=32 ([`crate::fixed::RowRequant`]) and bounds the row's pre-activations below
+/// 2^(n−1); version 1 blobs (24-bit row multipliers, shifts up to 62) are refused with
+/// [`BlobError::UnsupportedVersion`]: export them again.
+pub const VERSION: u16 = 2;
 
 /// Largest model width D a blob may declare.
 pub const MAX_DIM: u32 = 64;
@@ -259,14 +266,15 @@ pub enum BlobError {
         /// Bytes the shape calls for.
         expected: u32,
     },
-    /// A multiplier ≥ 2^24 or a shift outside 1..=62.
+    /// A row multiplier ≥ 2^31 or a row shift outside 1..=32.
     InvalidRequant {
         /// Linear id.
         linear: u8,
         /// Output channel.
         channel: u16,
     },
-    /// An output channel whose accumulator could leave the i32 range.
+    /// An output channel whose pre-activation could reach 2^(n−1) (n its shift), so the
+    /// requantisation could overflow.
     AccumulatorBound {
         /// Linear id.
         linear: u8,
@@ -358,7 +366,7 @@ impl fmt::Display for BlobError {
             ),
             BlobError::AccumulatorBound { linear, channel } => write!(
                 f,
-                "{} channel {channel}: accumulator may overflow i32",
+                "{} channel {channel}: pre-activation bound too large for its shift",
                 linear_name(linear as usize)
             ),
             BlobError::InducingLength {
@@ -669,7 +677,7 @@ fn check_linear(p: &Payload<'_>, id: usize) -> Result<(), BlobError> {
     for (channel, (((w, b), m), &shift)) in rows {
         let channel = u16::try_from(channel).unwrap_or(u16::MAX);
         let res = l.residual.get(4 * channel as usize..).map_or(0, le_u32);
-        let r = Requant2 {
+        let r = RowRequant2 {
             mult_a: le_u32(m),
             mult_b: res,
             shift,
@@ -679,7 +687,13 @@ fn check_linear(p: &Payload<'_>, id: usize) -> Result<(), BlobError> {
         }
         let bias = i64::from(le_u32(b) as i32);
         let wsum: i64 = w.iter().map(|&v| i64::from((v as i8).unsigned_abs())).sum();
-        if wsum * amax + bias.abs() > i64::from(i32::MAX) {
+        let bound = (wsum * amax + bias.abs()).unsigned_abs();
+        let row = RowRequant {
+            mult: r.mult_a,
+            shift,
+        };
+        // a residual row's second term is an activation, |b| ≤ A_max
+        if !row.admits(bound) || (residual && !row.admits(amax.unsigned_abs())) {
             return Err(BlobError::AccumulatorBound { linear, channel });
         }
     }
@@ -877,25 +891,28 @@ mod tests {
             Blob::parse(b"FMWQ"),
             Err(BlobError::Truncated { offset: 4 })
         );
+        // format 1 (24-bit row multipliers) and anything newer are refused
+        for v in [b"FMWQ\x01", b"FMWQ\x03"] {
+            assert_eq!(
+                Blob::parse(v),
+                Err(BlobError::UnsupportedVersion { found: v[4].into() })
+            );
+        }
         assert_eq!(
-            Blob::parse(b"FMWQ\x02"),
-            Err(BlobError::UnsupportedVersion { found: 2 })
-        );
-        assert_eq!(
-            Blob::parse(b"FMWQ\x01\x05ab"),
+            Blob::parse(b"FMWQ\x02\x05ab"),
             Err(BlobError::Truncated { offset: 6 })
         );
         // empty payload with a correct CRC (CRC of nothing is 0): decoding fails
         assert_eq!(
-            Blob::parse(b"FMWQ\x01\x00\x00\x00\x00\x00"),
+            Blob::parse(b"FMWQ\x02\x00\x00\x00\x00\x00"),
             Err(BlobError::PayloadTruncated { offset: 0 })
         );
         assert_eq!(
-            Blob::parse(b"FMWQ\x01\x00\x00\x00\x00\x00!"),
+            Blob::parse(b"FMWQ\x02\x00\x00\x00\x00\x00!"),
             Err(BlobError::TrailingBytes { count: 1 })
         );
         assert_eq!(
-            Blob::parse(b"FMWQ\x01\x00\x01\x00\x00\x00"),
+            Blob::parse(b"FMWQ\x02\x00\x01\x00\x00\x00"),
             Err(BlobError::CrcMismatch {
                 stored: 1,
                 computed: 0

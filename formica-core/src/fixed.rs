@@ -286,6 +286,84 @@ impl Requant2 {
     }
 }
 
+/// Bits of a linear row's multiplier (blob format 2): `M < 2^ROW_MULT_BITS`.
+pub const ROW_MULT_BITS: u32 = 31;
+/// Largest shift of a linear row (blob format 2): `1 ≤ n ≤ 32`.
+pub const ROW_SHIFT_MAX: u8 = 32;
+
+/// A linear row's requantisation (blob format 2, one per output channel):
+/// `y = round(x · M · 2^−n)` with `M < 2^31` ([`ROW_MULT_BITS`]) and `1 ≤ n ≤ 32`
+/// ([`ROW_SHIFT_MAX`]), for pre-activations `|x| < 2^(n−1)` (the blob check bounds every row
+/// so, [`RowRequant::admits`]). Then `x · 2^(32−n)` fits i32 and the value is
+/// `round_high((x << (32 − n)) · M)`: one shift, one signed 32 × 32 → 64 multiply, and the
+/// rounding reads the high word and the top bit of the low word; no test and no 64-bit
+/// shift, whatever the row. The exporter takes `n = 32` (the most precise) unless the ratio
+/// is ≥ ½; the multiplier's own rounding then costs at most ¼ output LSB (`|x · 2^(32−n)| <
+/// 2^31`, and M is within ½ of its real value).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct RowRequant {
+    /// Multiplier M < 2^31.
+    pub mult: u32,
+    /// Shift n in 1..=32.
+    pub shift: u8,
+}
+
+impl RowRequant {
+    /// Whether `mult` and `shift` are in range.
+    pub const fn is_valid(&self) -> bool {
+        self.mult < (1 << ROW_MULT_BITS) && self.shift >= 1 && self.shift <= ROW_SHIFT_MAX
+    }
+
+    /// Whether every `|x| ≤ bound` satisfies `|x| < 2^(n−1)` (for a valid requantisation).
+    pub const fn admits(&self, bound: u64) -> bool {
+        self.shift >= 1 && (bound >> ((self.shift - 1) & 63)) == 0
+    }
+
+    /// `round(x · M · 2^−n)` for a valid requantisation and an `x` it admits (so `|y| <
+    /// 2^30`); wrapping, never panicking, otherwise.
+    #[inline(always)]
+    pub const fn apply(&self, x: i32) -> i32 {
+        let up = 32u32.wrapping_sub(self.shift as u32) & 31;
+        round_high((x.wrapping_shl(up) as i64).wrapping_mul(self.mult as i64))
+    }
+}
+
+/// A residual row's requantisation (blob format 2): `y = round((a · M_a + b · M_b) ·
+/// 2^−n)`, both multipliers below 2^31 and `1 ≤ n ≤ 32`, for `|a|, |b| < 2^(n−1)`: both terms
+/// shifted up by `32 − n`, two multiplies summed exactly in i64 (`< 2^63`), one rounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct RowRequant2 {
+    /// Multiplier of the row's pre-activation, < 2^31.
+    pub mult_a: u32,
+    /// Multiplier of the residual activation, < 2^31.
+    pub mult_b: u32,
+    /// Common shift, 1..=32.
+    pub shift: u8,
+}
+
+impl RowRequant2 {
+    /// Whether both multipliers and the shift are in range.
+    pub const fn is_valid(&self) -> bool {
+        self.mult_b < (1 << ROW_MULT_BITS)
+            && RowRequant {
+                mult: self.mult_a,
+                shift: self.shift,
+            }
+            .is_valid()
+    }
+
+    /// `round((a · M_a + b · M_b) · 2^−n)` for a valid requantisation and `a`, `b` it admits
+    /// ([`RowRequant::admits`] of both bounds).
+    #[inline(always)]
+    pub const fn apply(&self, a: i32, b: i32) -> i32 {
+        let up = 32u32.wrapping_sub(self.shift as u32) & 31;
+        let p = (a.wrapping_shl(up) as i64)
+            .wrapping_mul(self.mult_a as i64)
+            .wrapping_add((b.wrapping_shl(up) as i64).wrapping_mul(self.mult_b as i64));
+        round_high(p)
+    }
+}
+
 /// A [`Requant`] prepared once for many applications (a block's score or attention
 /// requantisation, hoisted out of the loop over keys), so that each application is one
 /// multiply and no test of the multiplier: one word, the same value as [`Requant::apply_i32`]
@@ -626,6 +704,64 @@ pub(crate) mod tests {
                 assert_eq!(r.apply_i32_clamp30(x), clamped, "{x} {r:?}");
             }
         }
+    }
+
+    /// `round(v · 2^−n)`, half up, of an exact i128 value.
+    fn exact_round(v: i128, n: u32) -> i128 {
+        (v + (1i128 << (n - 1))) >> n
+    }
+
+    #[test]
+    fn row_requant_is_one_rounding_of_the_exact_product() {
+        let mut next = splitmix(13);
+        let top = (1u32 << ROW_MULT_BITS) - 1;
+        for shift in 1..=ROW_SHIFT_MAX {
+            let edge = (1u32 << (shift - 1)) - 1; // the largest admitted |x|
+            for k in 0..3000 {
+                let v = next();
+                let mult = match k % 5 {
+                    0 => top,
+                    1 => 1 << (ROW_MULT_BITS - 1),
+                    2 => (v >> 60) as u32,
+                    _ => (v >> 33) as u32 & top,
+                };
+                let r = RowRequant { mult, shift };
+                assert!(
+                    r.is_valid() && r.admits(u64::from(edge)) && !r.admits(u64::from(edge) + 1)
+                );
+                let x = within(next(), edge);
+                let want = exact_round(i128::from(x) * i128::from(mult), u32::from(shift));
+                assert_eq!(i128::from(r.apply(x)), want, "{x} {r:?}");
+                assert!(want.abs() < 1 << 30);
+                let mb = (next() >> 33) as u32 & top;
+                let r2 = RowRequant2 {
+                    mult_a: mult,
+                    mult_b: mb,
+                    shift,
+                };
+                let b = within(next(), edge);
+                let want2 = exact_round(
+                    i128::from(x) * i128::from(mult) + i128::from(b) * i128::from(mb),
+                    u32::from(shift),
+                );
+                assert_eq!(i128::from(r2.apply(x, b)), want2, "{x} {b} {r2:?}");
+            }
+        }
+        let bad = [
+            RowRequant {
+                mult: 1 << 31,
+                shift: 32,
+            },
+            RowRequant { mult: 1, shift: 0 },
+            RowRequant { mult: 1, shift: 33 },
+        ];
+        assert!(bad.iter().all(|r| !r.is_valid()));
+        assert!(!RowRequant2 {
+            mult_a: 1,
+            mult_b: 1 << 31,
+            shift: 32
+        }
+        .is_valid());
     }
 
     /// A random input within `bound` (its extremes often).

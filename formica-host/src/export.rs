@@ -14,9 +14,12 @@
 //!    The `a.score` linears are derived here: `U_{m,h} = W_{k,h}ᵀ q_{I,m,h} / √(D/H)` (f64, from
 //!    the float inducing queries), bias 0 (`formica_core::quant::layout` explains the fold);
 //! 4. requantisation multipliers: every real ratio `m` (e.g. `s_in · s_w[o] / s_out`, with
-//!    `log2 e · 2^12` for logits and scores, `/ √(D/H)` for the `MAB_b` scores) as a 24-bit `M` and
-//!    a shift `n` with `m ≈ M · 2^−n`, `2^23 ≤ M < 2^24` (relative error ≤ 2^−24); two-term
-//!    requantisations take `n` from the larger ratio;
+//!    `log2 e · 2^12` for logits and scores, `/ √(D/H)` for the `MAB_b` scores) as a multiplier
+//!    `M` and a shift `n` with `m ≈ M · 2^−n`: a linear row's ([`row_requant`]) with `M < 2^31`
+//!    and the largest `n ≤ 32` (so `n = 32` for every ratio below ½; the core's check then
+//!    bounds the row's pre-activations below 2^(n−1)), a block's ([`requant`]) with
+//!    `2^23 ≤ M < 2^24` (relative error ≤ 2^−24); two-term requantisations take `n` from the
+//!    larger ratio;
 //! 5. the blob: a core [`Payload`] written with postcard, framed with magic, version and the
 //!    payload's CRC-32, then read back with the core's own check.
 //!
@@ -30,7 +33,8 @@ use formica_core::blob::{
     Blob, BlobError, Frame, Payload, Provenance, QBlock, QLinear, MAGIC, VERSION,
 };
 use formica_core::fixed::{
-    Requant, Requant2, ATT_FRAC, LOG2_FRAC, MULT_BITS, PROB_FRAC, SHIFT_MAX,
+    Requant, Requant2, RowRequant, RowRequant2, ATT_FRAC, LOG2_FRAC, MULT_BITS, PROB_FRAC,
+    ROW_MULT_BITS, ROW_SHIFT_MAX, SHIFT_MAX,
 };
 use formica_core::model::{Shape, INPUTS, LAYERS};
 use formica_core::quant::layout::{
@@ -171,6 +175,58 @@ pub fn requant2(what: &str, ma: f64, mb: f64) -> Result<Requant2, ExportError> {
         }
     };
     Ok(Requant2 {
+        mult_a: at(ma)?,
+        mult_b: at(mb)?,
+        shift: r.shift,
+    })
+}
+
+/// A linear row's ratio as `M · 2^−n` with `M < 2^31` and the largest `n ≤ 32` (blob format
+/// 2, [`RowRequant`]): `n = 32` for every ratio below ½.
+///
+/// # Errors
+/// [`ExportError::Multiplier`] for non-finite, non-positive or too large values (≥ 2^30).
+pub fn row_requant(what: &str, m: f64) -> Result<RowRequant, ExportError> {
+    if !(m.is_finite() && m > 0.0) {
+        return Err(ExportError::Multiplier {
+            what: what.to_string(),
+            value: m,
+        });
+    }
+    let top = f64::from(1u32 << ROW_MULT_BITS);
+    for n in (1..=i32::from(ROW_SHIFT_MAX)).rev() {
+        let mult = (m * 2f64.powi(n)).round();
+        if mult < top {
+            return Ok(RowRequant {
+                mult: mult as u32,
+                shift: n as u8,
+            });
+        }
+    }
+    Err(ExportError::Multiplier {
+        what: what.to_string(),
+        value: m,
+    })
+}
+
+/// Two ratios of a residual row at a common shift (chosen for the larger one).
+///
+/// # Errors
+/// As [`row_requant`].
+pub fn row_requant2(what: &str, ma: f64, mb: f64) -> Result<RowRequant2, ExportError> {
+    let r = row_requant(what, ma.max(mb))?;
+    let at = |m: f64| {
+        let v = (m * 2f64.powi(i32::from(r.shift))).round();
+        if m.is_finite() && m >= 0.0 && v < f64::from(1u32 << ROW_MULT_BITS) {
+            Ok(v as u32)
+        } else {
+            Err(ExportError::Multiplier {
+                what: what.to_string(),
+                value: m,
+            })
+        }
+    };
+    Ok(RowRequant2 {
         mult_a: at(ma)?,
         mult_b: at(mb)?,
         shift: r.shift,
@@ -341,20 +397,20 @@ fn quantise(
             match spec.kind {
                 Kind::Plain | Kind::Relu => {
                     let s_out = scales[spec.output.unwrap_or(0)];
-                    let r = requant(&what, acc_scale / s_out)?;
+                    let r = row_requant(&what, acc_scale / s_out)?;
                     out.mult.extend(r.mult.to_le_bytes());
                     out.shift.push(r.shift);
                 }
                 Kind::Residual => {
                     let s_out = scales[spec.output.unwrap_or(0)];
                     let s_res = scales[spec.residual.unwrap_or(0)];
-                    let r = requant2(&what, acc_scale / s_out, s_res / s_out)?;
+                    let r = row_requant2(&what, acc_scale / s_out, s_res / s_out)?;
                     out.mult.extend(r.mult_a.to_le_bytes());
                     out.residual.extend(r.mult_b.to_le_bytes());
                     out.shift.push(r.shift);
                 }
                 Kind::Logits => {
-                    let r = requant(&what, acc_scale * log2e * q12)?;
+                    let r = row_requant(&what, acc_scale * log2e * q12)?;
                     out.mult.extend(r.mult.to_le_bytes());
                     out.shift.push(r.shift);
                 }
@@ -645,5 +701,37 @@ mod tests {
         assert!(requant("t", 1e12).is_err());
         let r2 = requant2("t", 0.5, 2.0).unwrap();
         assert_eq!(r2.mult_b, 4 * r2.mult_a); // 2.0 / 0.5
+    }
+
+    #[test]
+    fn row_multipliers_take_the_largest_shift_up_to_32() {
+        for m in [
+            1e-9,
+            3.7e-5,
+            2f64.powi(-9),
+            0.25,
+            0.4999,
+            0.6,
+            1.0,
+            3.0,
+            12345.678,
+        ] {
+            let r = row_requant("t", m).unwrap();
+            assert!(r.is_valid(), "{m}: {r:?}");
+            // n = 32 below ½, else the largest n with M < 2^31 (so M ≥ 2^30)
+            if m < 0.5 {
+                assert_eq!(r.shift, 32, "{m}");
+            } else {
+                assert!(r.mult >= 1 << 30, "{m}: {r:?}");
+            }
+            // the multiplier is within ½ of m · 2^n
+            let exact = m * 2f64.powi(i32::from(r.shift));
+            assert!((f64::from(r.mult) - exact).abs() <= 0.5, "{m}: {r:?}");
+        }
+        assert!(row_requant("t", 0.0).is_err());
+        assert!(row_requant("t", f64::INFINITY).is_err());
+        assert!(row_requant("t", 2f64.powi(30)).is_err());
+        let r2 = row_requant2("t", 0.25, 1.0).unwrap();
+        assert_eq!((r2.shift, r2.mult_a, r2.mult_b), (30, 1 << 28, 1 << 30));
     }
 }

@@ -28,7 +28,7 @@ fn the_sample_blobs_are_valid() {
     // the tiny blob is small enough for an exhaustive test, and framed as documented
     assert!(TINY.len() < 4096, "{}", TINY.len());
     assert_eq!(&TINY[..4], &MAGIC);
-    assert_eq!(TINY[4], 1, "version 1, one varint byte");
+    assert_eq!(TINY[4], 2, "version 2, one varint byte");
 }
 
 #[test]
@@ -167,18 +167,20 @@ fn each_content_check_has_its_own_error() {
     let spec = linear_spec(&p.shape, HEAD2).expect("spec");
     let (o, i) = (spec.outputs, spec.inputs);
     let (bias_at, mult_at, shift_at) = (o * i, o * i + 4 * o, o * i + 8 * o);
-    // a shift of 0 and a multiplier of 2^24 on channel 1 of the logit layer
-    let mut shifts = p.linears[HEAD2].data.to_vec();
-    shifts[shift_at + 1] = 0;
-    assert_eq!(
-        with_payload(|p| p.linears[HEAD2].data = &shifts),
-        Err(BlobError::InvalidRequant {
-            linear: HEAD2 as u8,
-            channel: 1
-        })
-    );
+    // a row shift of 0 or 33 and a row multiplier of 2^31 on channel 1 of the logit layer
+    for bad in [0u8, 33] {
+        let mut shifts = p.linears[HEAD2].data.to_vec();
+        shifts[shift_at + 1] = bad;
+        assert_eq!(
+            with_payload(|p| p.linears[HEAD2].data = &shifts),
+            Err(BlobError::InvalidRequant {
+                linear: HEAD2 as u8,
+                channel: 1
+            })
+        );
+    }
     let mut mult = p.linears[HEAD2].data.to_vec();
-    mult[mult_at + 4..mult_at + 8].copy_from_slice(&(1u32 << 24).to_le_bytes());
+    mult[mult_at + 4..mult_at + 8].copy_from_slice(&(1u32 << 31).to_le_bytes());
     assert_eq!(
         with_payload(|p| p.linears[HEAD2].data = &mult),
         Err(BlobError::InvalidRequant {
@@ -186,11 +188,21 @@ fn each_content_check_has_its_own_error() {
             channel: 1
         })
     );
-    // a bias so large that Σ|w|·127 + |b| leaves i32
+    // a pre-activation bound Σ|w|·127 + |b| that reaches 2^(n−1): a bias of i32::MAX, or a
+    // shift so small that even the weights' bound does
     let mut bias = p.linears[HEAD2].data.to_vec();
     bias[bias_at..bias_at + 4].copy_from_slice(&i32::MAX.to_le_bytes());
     assert_eq!(
         with_payload(|p| p.linears[HEAD2].data = &bias),
+        Err(BlobError::AccumulatorBound {
+            linear: HEAD2 as u8,
+            channel: 0
+        })
+    );
+    let mut low = p.linears[HEAD2].data.to_vec();
+    low[shift_at] = 2;
+    assert_eq!(
+        with_payload(|p| p.linears[HEAD2].data = &low),
         Err(BlobError::AccumulatorBound {
             linear: HEAD2 as u8,
             channel: 0

@@ -420,28 +420,30 @@ fn random_blob(r: &mut SplitMix, act_bits: u8) -> Vec<u8> {
                     }
                 })
                 .collect();
-            let bound = i64::from(i32::MAX)
-                - row.iter().map(|v| i64::from(v.unsigned_abs())).sum::<i64>() * amax;
-            let bias = if wide {
-                [bound, -bound][r.next() as usize % 2]
+            // format 2: a row shift n in 1..=32 whose 2^(n−1) exceeds the pre-activation bound
+            // Σ|w|·A_max + |b| (and A_max for a residual row); the bias takes the room left
+            let wsum = row.iter().map(|v| i64::from(v.unsigned_abs())).sum::<i64>() * amax;
+            let floor = wsum.max(if has_residual { amax } else { 0 });
+            let n_min = (1..=32i64).find(|n| floor < 1 << (n - 1)).unwrap();
+            let n = if wide {
+                [n_min, 32][r.next() as usize % 2]
             } else {
-                r.range(-bound / 1000, bound / 1000)
+                r.range(n_min.max(20), 32)
+            };
+            let room = (1i64 << (n - 1)) - 1 - wsum;
+            let bias = if wide {
+                [room, -room][r.next() as usize % 2]
+            } else {
+                r.range(-room / 1000, room / 1000)
             };
             w.extend(row.iter().map(|v| *v as u8));
             b.extend((bias as i32).to_le_bytes());
-            let mult = if wide {
-                (1 << 24) - 1
-            } else {
-                r.range(1 << 20, (1 << 24) - 1)
-            } as u32;
+            let top = (1i64 << 31) - 1;
+            let mult = if wide { top } else { r.range(1 << 20, top) } as u32;
             m.extend(mult.to_le_bytes());
-            s.push(if wide {
-                r.range(1, 62)
-            } else {
-                r.range(20, 36)
-            } as u8);
+            s.push(n as u8);
             if has_residual {
-                res.extend((r.range(0, (1 << 24) - 1) as u32).to_le_bytes());
+                res.extend((r.range(0, top) as u32).to_le_bytes());
             }
         }
         owned.push([w, b, m, s, res].concat());

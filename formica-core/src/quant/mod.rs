@@ -55,8 +55,8 @@ use crate::blob::{Blob, BlobError, LinearParts, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
-    exp2_neg_u32, recip, round_shift_nz, Prepared, Prepared2, Requant, Requant2, ATT_FRAC,
-    MASS_FRAC, PROB_FRAC,
+    exp2_neg_u32, recip, round_shift_nz, Prepared, Prepared2, Requant, RowRequant, RowRequant2,
+    ATT_FRAC, MASS_FRAC, PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
 use crate::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
@@ -316,7 +316,7 @@ fn score<A: Activation>(r: &Requant, p: Prepared, a: &[A], b: &[A]) -> i32 {
             .iter()
             .zip(b)
             .fold(0i32, |s, (x, y)| s.wrapping_add(x.get() * y.get()));
-        // = log2_acc(d, r)
+        // = apply_i32_clamp30(d) of the block's requantisation
         p.apply_clamp30(d, || *r)
     } else {
         r.apply(dot_act(a, b)).clamp(-SCORE_LIMIT, SCORE_LIMIT) as i32
@@ -362,14 +362,14 @@ impl<'a, const I: usize, const O: usize> Rows<'a, I, O> {
     /// Row o's pre-activation `W_o x + b_o` and its requantisation, for every row (i8
     /// activations: two rows at a time, [`dot2`]).
     #[inline(always)]
-    fn each<A: Activation>(&self, x: &[A; I], mut f: impl FnMut(usize, i32, Requant)) {
+    fn each<A: Activation>(&self, x: &[A; I], mut f: impl FnMut(usize, i32, RowRequant)) {
         let row = |o: usize, acc: i32| {
             let (Some(b), Some(m), Some(&shift)) =
                 (self.bias.get(o), self.mult.get(o), self.shift.get(o))
             else {
                 return;
             };
-            let r = Requant {
+            let r = RowRequant {
                 mult: u32::from_le_bytes(*m),
                 shift,
             };
@@ -389,7 +389,7 @@ fn linear<A: Activation, const I: usize, const O: usize>(
     let mut y = [A::default(); O];
     if let Some(rows) = Rows::<I, O>::of(&l.parts(I, O, false)) {
         rows.each(x, |o, acc, r| {
-            let v = r.apply_i32(acc);
+            let v = r.apply(acc);
             if let Some(yo) = y.get_mut(o) {
                 *yo = A::sat32(if relu { v.max(0) } else { v });
             }
@@ -417,22 +417,14 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
         let (Some(yo), Some(hv), Some(res)) = (y.get_mut(o), h.get(o), res.get(o)) else {
             return;
         };
-        let r2 = Requant2 {
+        let r2 = RowRequant2 {
             mult_a: r.mult,
             mult_b: u32::from_le_bytes(*res),
             shift: r.shift,
         };
-        *yo = A::sat32(r2.apply_i32(acc, hv.get()));
+        *yo = A::sat32(r2.apply(acc, hv.get()));
     });
     y
-}
-
-/// A row's output in Q.12 log2 units (logits and scores), from its pre-activation.
-#[inline(always)]
-fn log2_acc(acc: i32, r: &Requant) -> i32 {
-    // = apply_i32(acc) clamped to ±SCORE_LIMIT
-    const { assert!(SCORE_LIMIT == 1 << 30) };
-    r.apply_i32_clamp30(acc)
 }
 
 /// The logits in Q.12 log2 units.
@@ -442,7 +434,8 @@ fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i
     if let Some(rows) = Rows::<I, BINS>::of(&l.parts(I, BINS, false)) {
         rows.each(x, |o, acc, r| {
             if let Some(yo) = y.get_mut(o) {
-                *yo = log2_acc(acc, &r);
+                // within ±2^30 (= SCORE_LIMIT): the row's bound (blob check)
+                *yo = r.apply(acc);
             }
         });
     }
@@ -809,11 +802,12 @@ impl<
                     ) else {
                         return;
                     };
-                    let r = Requant {
+                    let r = RowRequant {
                         mult: u32::from_le_bytes(*mult),
                         shift,
                     };
-                    *s = log2_acc(dot.wrapping_add(i32::from_le_bytes(*b)), &r);
+                    // within ±2^30: the row's bound (blob check)
+                    *s = r.apply(dot.wrapping_add(i32::from_le_bytes(*b)));
                 });
                 let per_point = mx.iter_mut().zip(&mut den).zip(&mut acc).zip(&scores);
                 for (((mxm, denm), accm), sm) in per_point {
