@@ -74,7 +74,7 @@
 use crate::decide::{CompetitionModel, DensitySource};
 use crate::error::{Error, Result};
 use crate::float::{max as fmax, min as fmin};
-use crate::grid::{Density, BINS, EDGES, EDGE_MAX};
+use crate::grid::{mass, Density, BINS, EDGES, EDGE_MAX};
 use crate::problem::{Robot, Scenario};
 
 /// The standard normal draws of [`Noise`] are clipped to ±`Z_CLIP`.
@@ -83,18 +83,6 @@ const Z_CLIP: f32 = 3.0;
 #[inline]
 fn edge(k: usize) -> f32 {
     EDGES.get(k).copied().unwrap_or(EDGE_MAX)
-}
-
-/// A mass as it counts: finite and positive, else 0. One integer compare: the bits of a
-/// finite non-negative f32 are below those of +∞, and every negative value, −0 and NaN with
-/// the sign bit set lies above (+0 gives 0 either way).
-#[inline]
-fn mass(m: f32) -> f32 {
-    if m.to_bits() < f32::INFINITY.to_bits() {
-        m
-    } else {
-        0.0
-    }
 }
 
 /// The mean of `1 − F^n` over a segment on which `F` runs linearly from `1 − g0` to

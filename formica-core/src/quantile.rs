@@ -49,7 +49,7 @@
 
 use crate::error::{Error, Result};
 use crate::float::{max, min};
-use crate::grid::{bin_of, Density, BINS, EDGE_MAX, EDGE_MIN, LN_EDGES};
+use crate::grid::{bin_of, mass, Density, BINS, EDGE_MAX, EDGE_MIN, LN_EDGES};
 use crate::problem::Scenario;
 
 /// Bins below `γ · TINY_BIN` of probability use the derivative form of the soft clamp.
@@ -58,16 +58,6 @@ const TINY_BIN: f32 = 1e-2;
 #[inline]
 fn ln_edge(k: usize) -> f32 {
     LN_EDGES.get(k).copied().unwrap_or(0.0)
-}
-
-/// A mass as it counts: finite and positive, else 0.
-#[inline]
-fn mass(m: f32) -> f32 {
-    if m.is_finite() && m > 0.0 {
-        m
-    } else {
-        0.0
-    }
 }
 
 /// `1 / S`, S the sum of the usable masses; `None` if there is no usable mass.
