@@ -69,6 +69,19 @@ pub trait DensitySource {
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()>;
     /// Writes the density of task `j` (B bin masses summing to 1) into `out`.
     fn density(&self, scn: &Scenario<'_>, j: usize, out: &mut Density);
+
+    /// `f` of the density of task `j`: [`DensitySource::density`] into a zeroed array on
+    /// this frame, unless the source builds the array itself (the quantised model does, so
+    /// the rules that read its densities do not clear and copy 256 bytes per task).
+    #[inline(always)]
+    fn with_density<R>(&self, scn: &Scenario<'_>, j: usize, f: impl FnOnce(&Density) -> R) -> R
+    where
+        Self: Sized,
+    {
+        let mut d = [0.0; crate::grid::BINS];
+        self.density(scn, j, &mut d);
+        f(&d)
+    }
 }
 
 /// Turns a density source into a competition model through a quantile rule
@@ -100,9 +113,8 @@ impl<D: DensitySource> CompetitionModel for DensityCompetition<D> {
         self.source.prepare(scn)
     }
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, _robot: &Robot, _bid: f32) -> f32 {
-        let mut d: Density = [0.0; crate::grid::BINS];
-        self.source.density(scn, j, &mut d);
-        self.rule.competing_bid(scn, &d)
+        self.source
+            .with_density(scn, j, |d| self.rule.competing_bid(scn, d))
     }
 }
 

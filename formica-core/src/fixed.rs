@@ -324,7 +324,8 @@ impl RowRequant {
     #[inline(always)]
     pub const fn apply(&self, x: i32) -> i32 {
         let up = 32u32.wrapping_sub(self.shift as u32) & 31;
-        round_high((x.wrapping_shl(up) as i64).wrapping_mul(self.mult as i64))
+        // M < 2^31 as i32: a signed 32 × 32 multiply (one `smull`), not u32 × i32
+        round_high((x.wrapping_shl(up) as i64).wrapping_mul(self.mult as i32 as i64))
     }
 }
 
@@ -358,8 +359,8 @@ impl RowRequant2 {
     pub const fn apply(&self, a: i32, b: i32) -> i32 {
         let up = 32u32.wrapping_sub(self.shift as u32) & 31;
         let p = (a.wrapping_shl(up) as i64)
-            .wrapping_mul(self.mult_a as i64)
-            .wrapping_add((b.wrapping_shl(up) as i64).wrapping_mul(self.mult_b as i64));
+            .wrapping_mul(self.mult_a as i32 as i64)
+            .wrapping_add((b.wrapping_shl(up) as i64).wrapping_mul(self.mult_b as i32 as i64));
         round_high(p)
     }
 }

@@ -74,7 +74,7 @@
 use crate::decide::{CompetitionModel, DensitySource};
 use crate::error::{Error, Result};
 use crate::float::{max as fmax, min as fmin};
-use crate::grid::{mass, Density, BINS, EDGES, EDGE_MAX};
+use crate::grid::{mass, Density, EDGES, EDGE_MAX};
 use crate::problem::{Robot, Scenario};
 
 /// The standard normal draws of [`Noise`] are clipped to ±`Z_CLIP`.
@@ -338,10 +338,12 @@ impl<D: DensitySource> CompetitionModel for MarginalValue<D> {
     }
 
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
-        let mut d: Density = [0.0; BINS];
-        self.source.density(scn, j, &mut d);
         let k = scn.to_normalised();
-        let h = (competing_accepted(&d, bid * k, scn.world().robots) / k).min(bid);
+        let robots = scn.world().robots;
+        let h = self
+            .source
+            .with_density(scn, j, |d| competing_accepted(d, bid * k, robots) / k)
+            .min(bid);
         let factor = self.noise.factor(robot, j);
         if factor == 1.0 {
             h
@@ -398,6 +400,7 @@ impl<M: CompetitionModel> CompetitionModel for Jitter<M> {
 mod tests {
     use super::*;
     use crate::decide::{decide, Choice, Scratch};
+    use crate::grid::BINS;
     use crate::problem::{Task, World};
 
     fn close(a: f32, b: f32, tol: f32) -> bool {

@@ -447,18 +447,11 @@ fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i
 /// then one rounding per mass). The masses sum to 2^16 within ±B.
 pub fn softmax_q16(logits: &[i32; BINS]) -> [u32; BINS] {
     let mx = logits.iter().copied().max().unwrap_or(0);
-    let mut w = [0u32; BINS];
-    let mut total = 0i64;
-    for (wk, &l) in w.iter_mut().zip(logits) {
-        // logits lie within ±2^30: 0 ≤ mx − l ≤ 2^31, exact as u32
-        *wk = exp2_neg_u32(mx.wrapping_sub(l) as u32);
-        total += i64::from(*wk);
-    }
+    // logits lie within ±2^30: 0 ≤ mx − l ≤ 2^31, exact as u32 (`map`: nothing cleared first)
+    let w = logits.map(|l| exp2_neg_u32(mx.wrapping_sub(l) as u32));
+    let total = w.iter().fold(0i64, |t, &wk| t + i64::from(wk));
     let r = recip(PROB_FRAC + MASS_FRAC + 15, total);
-    for wk in w.iter_mut() {
-        *wk = scale_weight(*wk, r, 30) as u32;
-    }
-    w
+    w.map(|wk| scale_weight(wk, r, 30) as u32)
 }
 
 /// Per-core state left by [`QuantWeights::prepare`]: keys and values of both summaries, and
@@ -958,10 +951,19 @@ impl<
         j: usize,
         out: &mut Density,
     ) {
-        let m = self.masses(state, scn, j);
-        for (o, v) in out.iter_mut().zip(&m) {
-            *o = *v as f32 * (1.0 / (1u32 << MASS_FRAC) as f32);
-        }
+        *out = self.density_of(state, scn, j);
+    }
+
+    /// [`Self::density`] by value (built by `map`, nothing cleared first).
+    #[inline]
+    pub fn density_of<const C: usize>(
+        &self,
+        state: &QState<A, D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+    ) -> Density {
+        self.masses(state, scn, j)
+            .map(|v| v as f32 * (1.0 / (1u32 << MASS_FRAC) as f32))
     }
 }
 
@@ -1082,6 +1084,10 @@ impl<
     }
     fn density(&self, scn: &Scenario<'_>, j: usize, out: &mut Density) {
         self.weights.density(&self.state, scn, j, out);
+    }
+    #[inline(always)]
+    fn with_density<R>(&self, scn: &Scenario<'_>, j: usize, f: impl FnOnce(&Density) -> R) -> R {
+        f(&self.weights.density_of(&self.state, scn, j))
     }
 }
 

@@ -21,7 +21,6 @@
 
 use crate::decide::{CompetitionModel, DensityCompetition, DensitySource};
 use crate::error::{Error, Result};
-use crate::grid::{Density, BINS};
 use crate::marginal::{marginal_value, robot_seed, MarginalValue, Noise};
 use crate::problem::{Robot, Scenario};
 use crate::quantile::QuantileRule;
@@ -125,13 +124,14 @@ impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
     }
 
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
-        let mut d: Density = [0.0; BINS];
-        self.source.density(scn, j, &mut d);
         let x = bid * scn.to_normalised();
         if x.is_nan() || x <= 0.0 {
             return bid;
         }
-        let v = marginal_value(&d, x, scn.world().robots);
+        let robots = scn.world().robots;
+        let v = self
+            .source
+            .with_density(scn, j, |d| marginal_value(d, x, robots));
         let key = robot_seed(self.seed, robot);
         let r = v / x + logistic_draw(key, j as u64) / self.beta;
         if r.is_nan() || r <= 0.0 {
