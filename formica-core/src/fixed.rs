@@ -497,6 +497,12 @@ impl Prepared2 {
                 .wrapping_add((b.wrapping_shl(l) as i64).wrapping_mul(self.b as i64));
             return round_high(p);
         }
+        // On 64-bit hosts the generic two-term case (16-bit activations' attention sums, too
+        // large to pre-shift) is a few 64-bit operations: inline. On 32-bit cores it is out
+        // of line (no blob for them takes it).
+        #[cfg(target_pointer_width = "64")]
+        return slow().apply_i32(a, b);
+        #[cfg(not(target_pointer_width = "64"))]
         cold_apply2(slow(), a, b)
     }
 }
@@ -515,6 +521,7 @@ fn cold_apply_clamp30(r: Requant, x: i32) -> i32 {
     r.apply_i32_clamp30(x)
 }
 
+#[cfg(not(target_pointer_width = "64"))]
 #[cold]
 #[inline(never)]
 fn cold_apply2(r: Requant2, a: i32, b: i32) -> i32 {
