@@ -129,12 +129,9 @@ pub struct ExportReport {
     pub crc: u32,
 }
 
-/// A real multiplier as `M · 2^−n`, `M < 2^24`, `n ≤ 62` (the largest `n` that keeps `M`
-/// below 2^24, so the most precise).
-///
-/// # Errors
-/// [`ExportError::Multiplier`] for non-finite, non-positive or too large values.
-pub fn requant(what: &str, m: f64) -> Result<Requant, ExportError> {
+/// The largest shift `n ≤ max_shift` (and ≥ 1) with `round(m · 2^n) < 2^bits`, and that
+/// multiplier: the most precise representation of the real ratio `m` in that range.
+fn multiplier(what: &str, m: f64, max_shift: u8, bits: u32) -> Result<(u32, u8), ExportError> {
     let bad = || ExportError::Multiplier {
         what: what.to_string(),
         value: m,
@@ -142,19 +139,38 @@ pub fn requant(what: &str, m: f64) -> Result<Requant, ExportError> {
     if !(m.is_finite() && m > 0.0) {
         return Err(bad());
     }
-    let top = f64::from(1u32 << MULT_BITS);
-    let mut n = i32::from(SHIFT_MAX);
-    while n >= 1 {
-        let mult = (m * 2f64.powi(n)).round();
-        if mult < top {
-            return Ok(Requant {
-                mult: mult as u32,
-                shift: n as u8,
-            });
-        }
-        n -= 1;
+    let top = f64::from(1u32 << bits);
+    (1..=max_shift)
+        .rev()
+        .find_map(|n| {
+            let mult = (m * 2f64.powi(i32::from(n))).round();
+            (mult < top).then_some((mult as u32, n))
+        })
+        .ok_or_else(bad)
+}
+
+/// `round(m · 2^shift)` if it is below 2^bits (the second ratio of a two-term
+/// requantisation at the first one's shift).
+fn at_shift(what: &str, m: f64, shift: u8, bits: u32) -> Result<u32, ExportError> {
+    let v = (m * 2f64.powi(i32::from(shift))).round();
+    if m.is_finite() && m >= 0.0 && v < f64::from(1u32 << bits) {
+        Ok(v as u32)
+    } else {
+        Err(ExportError::Multiplier {
+            what: what.to_string(),
+            value: m,
+        })
     }
-    Err(bad())
+}
+
+/// A real multiplier as `M · 2^−n`, `M < 2^24`, `n ≤ 62` (the largest `n` that keeps `M`
+/// below 2^24, so the most precise): a block's scalar requantisation.
+///
+/// # Errors
+/// [`ExportError::Multiplier`] for non-finite, non-positive or too large values.
+pub fn requant(what: &str, m: f64) -> Result<Requant, ExportError> {
+    let (mult, shift) = multiplier(what, m, SHIFT_MAX, MULT_BITS)?;
+    Ok(Requant { mult, shift })
 }
 
 /// Two ratios at a common shift (chosen for the larger one).
@@ -163,20 +179,9 @@ pub fn requant(what: &str, m: f64) -> Result<Requant, ExportError> {
 /// As [`requant`].
 pub fn requant2(what: &str, ma: f64, mb: f64) -> Result<Requant2, ExportError> {
     let r = requant(what, ma.max(mb))?;
-    let at = |m: f64| {
-        let v = (m * 2f64.powi(i32::from(r.shift))).round();
-        if m.is_finite() && m >= 0.0 && v < f64::from(1u32 << MULT_BITS) {
-            Ok(v as u32)
-        } else {
-            Err(ExportError::Multiplier {
-                what: what.to_string(),
-                value: m,
-            })
-        }
-    };
     Ok(Requant2 {
-        mult_a: at(ma)?,
-        mult_b: at(mb)?,
+        mult_a: at_shift(what, ma, r.shift, MULT_BITS)?,
+        mult_b: at_shift(what, mb, r.shift, MULT_BITS)?,
         shift: r.shift,
     })
 }
@@ -187,26 +192,8 @@ pub fn requant2(what: &str, ma: f64, mb: f64) -> Result<Requant2, ExportError> {
 /// # Errors
 /// [`ExportError::Multiplier`] for non-finite, non-positive or too large values (≥ 2^30).
 pub fn row_requant(what: &str, m: f64) -> Result<RowRequant, ExportError> {
-    if !(m.is_finite() && m > 0.0) {
-        return Err(ExportError::Multiplier {
-            what: what.to_string(),
-            value: m,
-        });
-    }
-    let top = f64::from(1u32 << ROW_MULT_BITS);
-    for n in (1..=i32::from(ROW_SHIFT_MAX)).rev() {
-        let mult = (m * 2f64.powi(n)).round();
-        if mult < top {
-            return Ok(RowRequant {
-                mult: mult as u32,
-                shift: n as u8,
-            });
-        }
-    }
-    Err(ExportError::Multiplier {
-        what: what.to_string(),
-        value: m,
-    })
+    let (mult, shift) = multiplier(what, m, ROW_SHIFT_MAX, ROW_MULT_BITS)?;
+    Ok(RowRequant { mult, shift })
 }
 
 /// Two ratios of a residual row at a common shift (chosen for the larger one).
@@ -215,20 +202,9 @@ pub fn row_requant(what: &str, m: f64) -> Result<RowRequant, ExportError> {
 /// As [`row_requant`].
 pub fn row_requant2(what: &str, ma: f64, mb: f64) -> Result<RowRequant2, ExportError> {
     let r = row_requant(what, ma.max(mb))?;
-    let at = |m: f64| {
-        let v = (m * 2f64.powi(i32::from(r.shift))).round();
-        if m.is_finite() && m >= 0.0 && v < f64::from(1u32 << ROW_MULT_BITS) {
-            Ok(v as u32)
-        } else {
-            Err(ExportError::Multiplier {
-                what: what.to_string(),
-                value: m,
-            })
-        }
-    };
     Ok(RowRequant2 {
-        mult_a: at(ma)?,
-        mult_b: at(mb)?,
+        mult_a: at_shift(what, ma, r.shift, ROW_MULT_BITS)?,
+        mult_b: at_shift(what, mb, r.shift, ROW_MULT_BITS)?,
         shift: r.shift,
     })
 }
