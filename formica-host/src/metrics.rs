@@ -220,38 +220,12 @@ pub fn evaluate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use formica_core::{Robot, Task, World};
 
     /// Two robots at x = 0 and x = 10 on a line, three tasks of reward 1 at x = 0.5, 4.5, 9.5
     /// (ε = 0.5). Bids: robot 0 → 1/1 = 1, 1/5 = 0.2, 1/10 = 0.1; robot 1 → 1/10 = 0.1,
     /// 1/6 ≈ 0.166667, 1/1 = 1. Capacities 1.5.
     fn line() -> ScenarioData {
-        let t = |x| Task {
-            x,
-            y: 0.0,
-            reward: 1.0,
-        };
-        ScenarioData {
-            world: World {
-                width: 10.0,
-                height: 1.0,
-                robots: 2,
-                eps: 0.5,
-            },
-            tasks: vec![t(0.5), t(4.5), t(9.5)],
-            robots: vec![
-                Robot {
-                    x: 0.0,
-                    y: 0.0,
-                    capacity: 1.5,
-                },
-                Robot {
-                    x: 10.0,
-                    y: 0.0,
-                    capacity: 1.5,
-                },
-            ],
-        }
+        crate::scenario::on_a_line(10.0, &[0.5, 4.5, 9.5], &[(0.0, 1.5), (10.0, 1.5)])
     }
 
     #[test]

@@ -348,31 +348,12 @@ impl Policy for MilpPolicy {
 #[cfg(test)]
 pub(crate) mod testing {
     use crate::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
-    use formica_core::{Robot, Task, World};
 
     /// The hand-made case of both backends' tests: one robot with capacity 0.5 at the
     /// origin; tasks of reward 1 at distance 1.5, 2.5, 3.5 (ε = 0.5): bids 0.5, 1/3, 0.25.
     /// Best: {t0} = 0.5 (t1 + t2 = 0.583 > 0.5).
     pub(crate) fn hand_made() -> ScenarioData {
-        let task = |x| Task {
-            x,
-            y: 0.0,
-            reward: 1.0,
-        };
-        ScenarioData {
-            world: World {
-                width: 10.0,
-                height: 1.0,
-                robots: 1,
-                eps: 0.5,
-            },
-            tasks: vec![task(1.5), task(2.5), task(3.5)],
-            robots: vec![Robot {
-                x: 0.0,
-                y: 0.0,
-                capacity: 0.5,
-            }],
-        }
+        crate::scenario::on_a_line(10.0, &[1.5, 2.5, 3.5], &[(0.0, 0.5)])
     }
 
     /// Best Σ b x by trying every assignment of each task to nobody or one robot.

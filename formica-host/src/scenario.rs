@@ -121,6 +121,36 @@ pub struct ScenarioData {
     pub robots: Vec<Robot>,
 }
 
+/// A hand-made test scenario on the line y = 0 of a `width` × 1 world (ε = 0.5): tasks of
+/// reward 1 at `task_xs`, robots at `(x, capacity)`.
+#[cfg(test)]
+pub(crate) fn on_a_line(width: f32, task_xs: &[f32], robots: &[(f32, f32)]) -> ScenarioData {
+    ScenarioData {
+        world: World {
+            width,
+            height: 1.0,
+            robots: robots.len() as u32,
+            eps: 0.5,
+        },
+        tasks: task_xs
+            .iter()
+            .map(|&x| Task {
+                x,
+                y: 0.0,
+                reward: 1.0,
+            })
+            .collect(),
+        robots: robots
+            .iter()
+            .map(|&(x, capacity)| Robot {
+                x,
+                y: 0.0,
+                capacity,
+            })
+            .collect(),
+    }
+}
+
 fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
