@@ -82,6 +82,19 @@ pub trait DensitySource {
         self.density(scn, j, &mut d);
         f(&d)
     }
+
+    /// The hard quantile `Q_j(q)` of task `j`'s density in normalised units: by default
+    /// [`crate::quantile::quantile`] of [`DensitySource::with_density`]. A source whose
+    /// densities are integer weights reads it off them with exact sums instead
+    /// ([`crate::quantile::quantile_of_weights`]; the quantised model does, with no f32
+    /// density formed).
+    #[inline(always)]
+    fn quantile_of(&self, scn: &Scenario<'_>, j: usize, q: f32) -> f32
+    where
+        Self: Sized,
+    {
+        self.with_density(scn, j, |d| crate::quantile::quantile(d, q))
+    }
 }
 
 /// Turns a density source into a competition model through a quantile rule
@@ -113,8 +126,8 @@ impl<D: DensitySource> CompetitionModel for DensityCompetition<D> {
         self.source.prepare(scn)
     }
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, _robot: &Robot, _bid: f32) -> f32 {
-        self.source
-            .with_density(scn, j, |d| self.rule.competing_bid(scn, d))
+        let q = self.source.quantile_of(scn, j, self.rule.level);
+        self.rule.competing_bid_at(scn, q)
     }
 }
 

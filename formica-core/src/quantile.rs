@@ -189,6 +189,56 @@ pub fn quantile(d: &Density, q: f32) -> f32 {
     }
 }
 
+/// Integer bin weights: the density `w_k / Σ w` (u16, so the sum of 64 stays below 2^22 and
+/// every partial sum is exact in u32 and in f32). The quantised model's head gives its
+/// softmax weights `2^(l_k − max)` in Q0.15 this way ([`crate::DensitySource::quantile_of`]).
+pub type BinWeights = [u16; BINS];
+
+/// The hard [`quantile`] at level `q` of the density `w_k / Σ w`, in normalised units, with
+/// the cumulative masses exact: the bin is the first non-empty one whose cumulative weight
+/// reaches `t = q · Σ w` (one f32 rounding; as integers, `≥ ⌈t⌉`), and inside it `u = (t −
+/// below) / w_k` (one rounding), read in ln b' as [`quantile`] does. The same quantile as
+/// [`quantile`] of the normalised f32 masses up to the latter's rounding of every `p_k` and
+/// of its running sum (a few f32 ulps of probability); no array of f32 masses is formed.
+/// No weight at all gives `e_0`, as a density without usable mass.
+///
+/// # Examples
+/// ```
+/// use formica_core::{grid::EDGES, quantile::{quantile, quantile_of_weights}};
+/// let (mut w, mut d) = ([0u16; 64], [0.0f32; 64]);
+/// (w[10], w[20]) = (1, 3);
+/// (d[10], d[20]) = (0.25, 0.75);
+/// // F is flat at 1/4 from e_11 to e_20: the smallest x is e_11
+/// assert!((quantile_of_weights(&w, 0.25) / EDGES[11] - 1.0).abs() < 1e-6);
+/// assert!((quantile_of_weights(&w, 0.7) / quantile(&d, 0.7) - 1.0).abs() < 1e-6);
+/// assert_eq!(quantile_of_weights(&[0; 64], 0.7), EDGES[0]);
+/// ```
+pub fn quantile_of_weights(w: &BinWeights, q: f32) -> f32 {
+    let total = w.iter().fold(0u32, |s, &wk| s + u32::from(wk));
+    if total == 0 {
+        return EDGE_MIN;
+    }
+    let t = level(q) * total as f32;
+    // ⌈t⌉ (t ≥ 0 below 2^22: the truncation is exact, and so is the u32 → f32 conversion)
+    let floor = t as u32;
+    let need = if (floor as f32) < t { floor + 1 } else { floor };
+    let mut below = 0u32;
+    let mut top = BINS;
+    for (k, &wk) in w.iter().enumerate() {
+        if wk > 0 {
+            let above = below + u32::from(wk);
+            if above >= need {
+                let u = ((t - below as f32) / f32::from(wk)).clamp(0.0, 1.0);
+                return libm::expf(ln_in_bin(k, u));
+            }
+            below = above;
+            top = k + 1;
+        }
+    }
+    // unreachable for q ≤ 1 (⌈q · Σ w⌉ ≤ Σ w); kept total
+    libm::expf(ln_edge(top))
+}
+
 /// `softplus(x) − max(x, 0) = ln(1 + e^{−|x|})`, in [0, ln 2], stable for all x.
 #[inline]
 fn softplus_excess(x: f32) -> f32 {
@@ -303,6 +353,12 @@ impl QuantileRule {
     pub fn competing_bid(&self, scn: &Scenario<'_>, d: &Density) -> f32 {
         self.competing_normalised(d) / scn.to_normalised()
     }
+
+    /// [`Self::competing_bid`] given the quantile `Q(q_h)` itself (normalised units), as a
+    /// source's [`crate::DensitySource::quantile_of`] gives it: `max(0, q − Δb') · R̄ / ℓ`.
+    pub fn competing_bid_at(&self, scn: &Scenario<'_>, quantile: f32) -> f32 {
+        positive_part(quantile - self.shift) / scn.to_normalised()
+    }
 }
 
 #[inline]
@@ -324,6 +380,122 @@ mod tests {
         d[10] = 0.25;
         d[20] = 0.75;
         d
+    }
+
+    /// The f64 quantile of integer weights (the definition, exact sums) and the bin it lies
+    /// in; `None` for no weight.
+    fn weights_quantile_f64(w: &BinWeights, q: f64) -> Option<(f64, usize)> {
+        let total: f64 = w.iter().map(|&v| f64::from(v)).sum();
+        if total == 0.0 {
+            return None;
+        }
+        let t = q.clamp(0.0, 1.0) * total;
+        let mut below = 0.0;
+        for (k, &v) in w.iter().enumerate() {
+            let v = f64::from(v);
+            if v > 0.0 && below + v >= t {
+                let u = ((t - below) / v).clamp(0.0, 1.0);
+                let (lo, hi) = (f64::from(LN_EDGES[k]), f64::from(LN_EDGES[k + 1]));
+                return Some((lo + (hi - lo) * u, k));
+            }
+            below += v;
+        }
+        None
+    }
+
+    #[test]
+    fn quantile_of_weights_against_the_f64_definition() {
+        let mut next = crate::fixed::tests::splitmix(11);
+        let mut checked = 0;
+        for case in 0..2000 {
+            // dense, sparse and one-bin weight vectors, up to the model's 2^15 per bin
+            let mut w = [0u16; BINS];
+            for v in w.iter_mut() {
+                let r = next();
+                *v = match case % 3 {
+                    0 => (r % 32769) as u16,
+                    1 if r.is_multiple_of(5) => (r >> 8) as u16 % 32769,
+                    2 if r.is_multiple_of(37) => 1 + (r >> 8) as u16 % 64,
+                    _ => 0,
+                };
+            }
+            let total: u32 = w.iter().map(|&v| u32::from(v)).sum();
+            for i in 0..=20 {
+                let q = if i == 20 {
+                    (next() >> 40) as f32 / (1u64 << 24) as f32
+                } else {
+                    i as f32 / 19.0
+                };
+                let got = quantile_of_weights(&w, q);
+                let Some((want, k)) = weights_quantile_f64(&w, f64::from(q)) else {
+                    assert_eq!(got, EDGE_MIN);
+                    continue;
+                };
+                // at a cumulative weight (to the rounding of t) Q may jump across empty
+                // bins: either side is right there, the ends and monotonicity are checked below
+                let t = f64::from(q) * f64::from(total);
+                let near = w.iter().scan(0u32, |c, &v| {
+                    *c += u32::from(v);
+                    Some(*c)
+                });
+                if near
+                    .into_iter()
+                    .any(|c| (f64::from(c) - t).abs() <= f64::from(total) * 2f64.powi(-23))
+                {
+                    continue;
+                }
+                // t = q · Σw rounds once in f32 (≤ 2^-24 relative), u once more: the error in
+                // ln b' is the bin's width times that error over the bin's weight, plus the
+                // f32 rounding of the interpolation and of expf
+                let width = f64::from(LN_EDGES[k + 1] - LN_EDGES[k]);
+                let tol =
+                    width * (f64::from(total) * 2f64.powi(-23) + 1e-6) / f64::from(w[k]) + 2e-6;
+                let err = (f64::from(got).ln() - want).abs();
+                assert!(
+                    err <= tol,
+                    "case {case} q {q}: {got} vs {} (k {k})",
+                    want.exp()
+                );
+                checked += 1;
+            }
+            // the ends: q = 0 is the lowest non-empty bin's lower edge, q = 1 the highest's
+            // upper edge; monotone in q
+            if let (Some(a), Some(z)) = (
+                w.iter().position(|&v| v > 0),
+                w.iter().rposition(|&v| v > 0),
+            ) {
+                // (exp of ln e_k: within an ulp or two of e_k)
+                assert!((quantile_of_weights(&w, 0.0) / EDGES[a] - 1.0).abs() < 3e-7);
+                assert!((quantile_of_weights(&w, 1.0) / EDGES[z + 1] - 1.0).abs() < 3e-7);
+                assert_eq!(
+                    quantile_of_weights(&w, f32::NAN),
+                    quantile_of_weights(&w, 0.0)
+                );
+            }
+            let mut last = 0.0f32;
+            for i in 0..=64 {
+                let v = quantile_of_weights(&w, i as f32 / 64.0);
+                assert!(v >= last, "case {case}: not monotone at {i}");
+                last = v;
+            }
+        }
+        assert!(checked > 30_000);
+    }
+
+    #[test]
+    fn quantile_of_weights_matches_the_f32_quantile_of_the_masses() {
+        // what the parity of the quantised model with the float one rests on: the same
+        // quantile as the normalised f32 density, up to that path's rounding
+        let mut next = crate::fixed::tests::splitmix(12);
+        for _ in 0..2000 {
+            let w: BinWeights = core::array::from_fn(|_| (next() % 32769) as u16);
+            let total: u32 = w.iter().map(|&v| u32::from(v)).sum();
+            let d: Density = core::array::from_fn(|k| f32::from(w[k]) / total as f32);
+            for q in [0.1f32, 0.3, 0.5, 0.7, 0.9] {
+                let (a, b) = (quantile_of_weights(&w, q), quantile(&d, q));
+                assert!((a / b - 1.0).abs() < 2e-4, "q {q}: {a} vs {b}");
+            }
+        }
     }
 
     #[test]

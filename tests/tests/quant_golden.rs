@@ -7,10 +7,12 @@
 //! and T = 300 with N = 40 on a 1000 × 700 workspace), with and without the activation cache
 //! (none, the first 100 tasks, every task).
 
+use formica_core::grid::BINS;
 use formica_core::model::LAYERS;
 use formica_core::quant::{Activation, QuantModel};
+use formica_core::quantile::{quantile, quantile_of_weights};
 use formica_core::{
-    decide_prepared, Choice, CompetitionModel, Robot, Scenario, Scratch, Task, World,
+    decide_prepared, Choice, CompetitionModel, DensitySource, Robot, Scenario, Scratch, Task, World,
 };
 use serde_json::Value;
 
@@ -98,6 +100,25 @@ fn check_case<
             q.masses(&scn, j),
             "{name}: trace and masses agree"
         );
+        // the head's two readings: the softmax weights, whose quantile the quantile rule
+        // takes with exact sums, and the f32 density the marginal rules read
+        let w = q.weights().softmax_weights(q.state(), &scn, j);
+        let total: u32 = w.iter().map(|&v| u32::from(v)).sum();
+        assert_eq!(
+            w.iter().max(),
+            Some(&(1 << 15)),
+            "{name}: the largest weight is 2^15"
+        );
+        let mut d = [0.0; BINS];
+        q.density(&scn, j, &mut d);
+        let inv = 1.0 / total as f32;
+        assert!(d.iter().zip(&w).all(|(&p, &wk)| p == f32::from(wk) * inv));
+        for level in [0.0, 0.3, 0.7, 1.0] {
+            let got = q.quantile_of(&scn, j, level);
+            assert_eq!(got, quantile_of_weights(&w, level), "{name}: task {j}");
+            let float = quantile(&d, level);
+            assert!((got / float - 1.0).abs() < 1e-4, "{name}: {got} vs {float}");
+        }
         masses.extend(tr.masses.iter().flat_map(|m| m.to_le_bytes()));
         logits.extend(tr.logits.iter().flat_map(|m| m.to_le_bytes()));
         for full in case["full"].as_array().expect("full") {

@@ -64,6 +64,7 @@ use crate::fixed::{
 use crate::grid::{Density, BINS};
 use crate::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
 use crate::problem::{Scenario, Task};
+use crate::quantile::{quantile_of_weights, BinWeights};
 use layout::{block_linear, op, EMBED, HEAD1, HEAD2};
 use rule::{BlobRule, Deployed};
 
@@ -430,8 +431,9 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
     y
 }
 
-/// The logits in Q.12 log2 units.
-#[inline]
+/// The logits in Q.12 log2 units (inlined as [`QuantWeights::logits`] is).
+#[cfg_attr(formica_dsp, inline(always))]
+#[cfg_attr(not(formica_dsp), inline)]
 fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i32; BINS] {
     let mut y = [0i32; BINS];
     if let Some(rows) = Rows::<I, BINS>::of(&l.parts(I, BINS, false)) {
@@ -910,6 +912,13 @@ impl<
     }
 
     /// The logits of task `j` in Q.12 log2 units (zeros for `j` out of range).
+    ///
+    /// Inlined into both of its rule paths ([`Self::softmax_weights`], [`Self::density_of`])
+    /// on the Cortex-M4 (`formica_dsp`), where that measured 1.126 M / 1.454 M instructions
+    /// per T = 64 decision (quantile / marginal rule) against 1.137 M / 1.467 M with the call
+    /// (1.3 KB more flash); on x86-64 the call measured faster (0.92 M against 1.02 M for the
+    /// quantile rule, w8a16 with the cache).
+    #[cfg_attr(formica_dsp, inline(always))]
     pub fn logits<const C: usize>(
         &self,
         state: &QState<A, D, M, C>,
@@ -971,14 +980,47 @@ impl<
         if j >= scn.len() {
             return [0.0; BINS];
         }
-        // the softmax weights 2^(l − max) (Q0.15 integers, exact in f32) times one f32
-        // reciprocal of their sum (exact as f32: below 2^22)
+        // the softmax weights of `softmax_weights` (exact in f32) times one f32 reciprocal of
+        // their sum (exact as f32: below 2^22)
         let logits = self.logits(state, scn, j);
         let mx = logits.iter().copied().max().unwrap_or(0);
         let w = logits.map(|l| exp2_neg_u32(mx.wrapping_sub(l) as u32));
         let total = w.iter().fold(0u32, |t, &wk| t.wrapping_add(wk));
         let inv = 1.0 / total as f32;
         w.map(|wk| wk as f32 * inv)
+    }
+
+    /// The head's softmax weights `w_k = 2^(l_k − max)` of task `j` in Q0.15 (each in
+    /// `0..=2^15`, the largest exactly 2^15): the density is `w_k / Σ w`. Zeros for `j` out
+    /// of range.
+    #[inline(always)]
+    pub fn softmax_weights<const C: usize>(
+        &self,
+        state: &QState<A, D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+    ) -> BinWeights {
+        if j >= scn.len() {
+            return [0; BINS];
+        }
+        let logits = self.logits(state, scn, j);
+        let mx = logits.iter().copied().max().unwrap_or(0);
+        // logits lie within ±2^30: 0 ≤ mx − l ≤ 2^31, exact as u32; each weight ≤ 2^15
+        logits.map(|l| exp2_neg_u32(mx.wrapping_sub(l) as u32) as u16)
+    }
+
+    /// The hard quantile at level `q` of task `j`'s density in normalised units, read off
+    /// the softmax weights with exact integer sums ([`quantile_of_weights`]); `e_0` for `j`
+    /// out of range. No f32 density is formed.
+    #[inline(always)]
+    pub fn quantile_of<const C: usize>(
+        &self,
+        state: &QState<A, D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+        q: f32,
+    ) -> f32 {
+        quantile_of_weights(&self.softmax_weights(state, scn, j), q)
     }
 }
 
@@ -1103,6 +1145,11 @@ impl<
     #[inline(always)]
     fn with_density<R>(&self, scn: &Scenario<'_>, j: usize, f: impl FnOnce(&Density) -> R) -> R {
         f(&self.weights.density_of(&self.state, scn, j))
+    }
+    /// [`QuantWeights::quantile_of`]: no f32 density is formed.
+    #[inline(always)]
+    fn quantile_of(&self, scn: &Scenario<'_>, j: usize, q: f32) -> f32 {
+        self.weights.quantile_of(&self.state, scn, j, q)
     }
 }
 
