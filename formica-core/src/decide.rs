@@ -95,6 +95,20 @@ pub trait DensitySource {
     {
         self.with_density(scn, j, |d| crate::quantile::quantile(d, q))
     }
+
+    /// The competing estimate ĥ'(x) of the marginal rules for normalised bid `x` and
+    /// `robots` robots: by default [`crate::marginal::competing_accepted`] of
+    /// [`DensitySource::with_density`]; a source of integer weights reads it with exact
+    /// tail sums ([`crate::marginal::competing_accepted_weights`]; the quantised model does).
+    #[inline(always)]
+    fn competing_accepted_of(&self, scn: &Scenario<'_>, j: usize, x: f32, robots: u32) -> f32
+    where
+        Self: Sized,
+    {
+        self.with_density(scn, j, |d| {
+            crate::marginal::competing_accepted(d, x, robots)
+        })
+    }
 }
 
 /// Turns a density source into a competition model through a quantile rule

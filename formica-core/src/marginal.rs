@@ -74,8 +74,9 @@
 use crate::decide::{CompetitionModel, DensitySource};
 use crate::error::{Error, Result};
 use crate::float::{max as fmax, min as fmin};
-use crate::grid::{mass, Density, EDGES, EDGE_MAX};
+use crate::grid::{bin_of, mass, Density, BINS, EDGES, EDGE_MAX};
 use crate::problem::{Robot, Scenario};
+use crate::quantile::BinWeights;
 
 /// The standard normal draws of [`Noise`] are clipped to ±`Z_CLIP`.
 const Z_CLIP: f32 = 3.0;
@@ -167,26 +168,90 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
             _ => continue,
         };
         if x > lo && tail > 0.0 {
-            let g0 = fmin(tail * inv, 1.0);
-            let g_hi = fmin(above * inv, 1.0);
-            let (len, g1) = if x < hi {
-                // F rises linearly inside bin k: the tail at x
-                let p = fmax(g0 - g_hi, 0.0);
-                (x - lo, fmax(g0 - p * ((x - lo) / (hi - lo)), g_hi))
-            } else {
-                (hi - lo, g_hi)
-            };
-            h += len * mean_competing(g0, g1, robots);
+            h += bin_term(
+                x,
+                lo,
+                hi,
+                fmin(tail * inv, 1.0),
+                fmin(above * inv, 1.0),
+                robots,
+            );
         }
         above = tail;
     }
-    // (0, e_1]: F = p_0 = 1 − tail[1]
-    let g = fmin(above * inv, 1.0);
+    // (0, e_1]: F = p_0 = 1 − tail[1]; above e_64 F = 1: nothing more
+    fmin(h + bin0_term(x, fmin(above * inv, 1.0), robots), x)
+}
+
+/// What bin k = `[lo, hi)` adds to ĥ'(x) for `x > lo`, given the tail masses `g0` at `lo`
+/// and `g_hi` at `hi` as fractions (`g0 ≥ g_hi`): its length below x times the mean of
+/// `1 − F^(N−1)` over it, F linear inside the bin.
+#[inline(always)]
+fn bin_term(x: f32, lo: f32, hi: f32, g0: f32, g_hi: f32, robots: u32) -> f32 {
+    let (len, g1) = if x < hi {
+        // F rises linearly inside bin k: the tail at x
+        let p = fmax(g0 - g_hi, 0.0);
+        (x - lo, fmax(g0 - p * ((x - lo) / (hi - lo)), g_hi))
+    } else {
+        (hi - lo, g_hi)
+    };
+    len * mean_competing(g0, g1, robots)
+}
+
+/// What `(0, e_1]` adds to ĥ'(x), `g` the tail mass above bin 0 (F = 1 − g there).
+#[inline(always)]
+fn bin0_term(x: f32, g: f32, robots: u32) -> f32 {
     if g > 0.0 {
-        h += fmin(x, edge(1)) * mean_competing(g, g, robots);
+        fmin(x, edge(1)) * mean_competing(g, g, robots)
+    } else {
+        0.0
     }
-    // above e_64 F = 1: nothing more
-    fmin(h, x)
+}
+
+/// [`competing_accepted`] of the density `w_k / Σ w` given by integer bin weights, with the
+/// tail masses exact: `Σ_{i ≥ k} w_i` is an integer (below 2^22), so the pass starts at the
+/// bid's own bin (`Σ w` minus the weights up to it is the tail above) instead of summing
+/// down from the top, and each tail fraction is one rounding of `tail · fl(1/Σw)`. The same
+/// ĥ' as [`competing_accepted`] of the normalised f32 masses up to that function's rounding
+/// of the masses and of its running sums. The quantised model's marginal rules read its
+/// softmax weights this way ([`crate::DensitySource::competing_accepted_of`]).
+///
+/// # Examples
+/// ```
+/// use formica_core::{grid::EDGES, marginal::{competing_accepted, competing_accepted_weights}};
+/// let (mut w, mut d) = ([0u16; 64], [0.0f32; 64]);
+/// (w[0], w[40]) = (1, 1);
+/// (d[0], d[40]) = (0.5, 0.5);
+/// let x = EDGES[41] * 1.01;
+/// let (a, b) = (competing_accepted_weights(&w, x, 2), competing_accepted(&d, x, 2));
+/// assert!((a - b).abs() <= 1e-6 * x);
+/// assert_eq!(competing_accepted_weights(&[0; 64], x, 2), 0.0);
+/// ```
+pub fn competing_accepted_weights(w: &BinWeights, x: f32, robots: u32) -> f32 {
+    if x.is_nan() || x <= 0.0 || robots <= 1 {
+        return 0.0;
+    }
+    let x = fmin(x, f32::MAX);
+    let total = w.iter().fold(0u32, |s, &wk| s + u32::from(wk));
+    if total == 0 {
+        return 0.0;
+    }
+    let inv = 1.0 / total as f32;
+    let frac = |t: u32| fmin(t as f32 * inv, 1.0);
+    // bins above the bid's only add to the tail: start at k_x (e_k ≤ x, clamped to 63; a
+    // bin with lo = x adds 0, as in competing_accepted where it is skipped)
+    let kx = bin_of(x);
+    let (low, _) = w.split_at(kx.saturating_add(1).min(BINS));
+    let mut above = total - low.iter().fold(0u32, |s, &wk| s + u32::from(wk));
+    let mut h = 0.0f32;
+    for (k, &wk) in low.iter().enumerate().skip(1).rev() {
+        let tail = above + u32::from(wk);
+        if tail > 0 {
+            h += bin_term(x, edge(k), edge(k + 1), frac(tail), frac(above), robots);
+        }
+        above = tail;
+    }
+    fmin(h + bin0_term(x, frac(above), robots), x)
 }
 
 /// The marginal value `v(x) = ∫_0^x F(y)^(robots−1) dy = x − ĥ'(x)` of normalised bid `x`
@@ -340,10 +405,7 @@ impl<D: DensitySource> CompetitionModel for MarginalValue<D> {
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
         let k = scn.to_normalised();
         let robots = scn.world().robots;
-        let h = self
-            .source
-            .with_density(scn, j, |d| competing_accepted(d, bid * k, robots) / k)
-            .min(bid);
+        let h = (self.source.competing_accepted_of(scn, j, bid * k, robots) / k).min(bid);
         let factor = self.noise.factor(robot, j);
         if factor == 1.0 {
             h
@@ -399,6 +461,47 @@ impl<M: CompetitionModel> CompetitionModel for Jitter<M> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn integer_weights_match_the_f32_masses() {
+        let mut next = crate::fixed::tests::splitmix(21);
+        let mut worst = 0.0f32;
+        for case in 0..600 {
+            let w: BinWeights = core::array::from_fn(|_| {
+                let r = next();
+                match case % 3 {
+                    0 => (r % 32769) as u16,
+                    1 if r.is_multiple_of(4) => (r >> 8) as u16 % 32769,
+                    2 if r.is_multiple_of(29) => 1 + (r >> 8) as u16 % 64,
+                    _ => 0,
+                }
+            });
+            let total: u32 = w.iter().map(|&v| u32::from(v)).sum();
+            let d: Density = core::array::from_fn(|k| f32::from(w[k]) / total.max(1) as f32);
+            for robots in [1u32, 2, 16, 256] {
+                // below e_1, on edges, inside bins, above e_64
+                let edges = EDGES.iter().copied().step_by(7);
+                let xs = [0.001f32, 0.5, 1.7, 9.0, 100.0, f32::MAX, f32::INFINITY];
+                for x in edges.chain(xs) {
+                    let (a, b) = (
+                        competing_accepted_weights(&w, x, robots),
+                        competing_accepted(&d, x, robots),
+                    );
+                    let err = (a - b).abs() / fmin(x, f32::MAX);
+                    worst = fmax(worst, err);
+                    assert!(err <= 2e-6, "case {case} N {robots} x {x}: {a} vs {b}");
+                    assert!((0.0..=fmin(x, f32::MAX)).contains(&a));
+                    if total == 0 || robots == 1 {
+                        assert_eq!(a, 0.0);
+                    }
+                }
+            }
+            for bad in [f32::NAN, 0.0, -1.0] {
+                assert_eq!(competing_accepted_weights(&w, bad, 16), 0.0);
+            }
+        }
+        assert!(worst > 0.0, "the two paths round differently somewhere");
+    }
     use crate::decide::{decide, Choice, Scratch};
     use crate::grid::BINS;
     use crate::problem::{Task, World};

@@ -945,6 +945,35 @@ mod tests {
     }
 
     #[test]
+    fn marginal_value_of_integer_weights_matches_the_core() {
+        use formica_core::marginal::competing_accepted_weights;
+        // the quantised model's path: Q0.15 softmax weights, exact integer tails
+        let mut worst = 0.0f64;
+        for seed in 0..30 {
+            let p = density(seed, if seed % 2 == 0 { 4.0 } else { 12.0 });
+            let top = p.iter().cloned().fold(0.0, f64::max);
+            let w: [u16; BINS] = std::array::from_fn(|k| (p[k] / top * 32768.0).round() as u16);
+            let total: f64 = w.iter().map(|&v| f64::from(v)).sum();
+            let pw: Vec<f64> = w.iter().map(|&v| f64::from(v) / total).collect();
+            for robots in [2u32, 16, 256] {
+                for i in 0..200 {
+                    let x = 0.01f32 * 1.05f32.powi(i);
+                    let host = marginal_value_f64(&pw, f64::from(x), robots);
+                    let x1 = f64::from(x);
+                    let core = (x1 - f64::from(competing_accepted_weights(&w, x, robots))).max(0.0);
+                    let err = (host - core).abs() / x1;
+                    worst = worst.max(err);
+                    assert!(
+                        err < 1e-5,
+                        "seed {seed} N {robots} x {x}: host {host} core {core}"
+                    );
+                }
+            }
+        }
+        println!("worst |host f64 − core f32 (weights)| / b': {worst:.2e}");
+    }
+
+    #[test]
     fn segment_derivatives_match_finite_differences() {
         for &(a, s, len, n) in &[
             (0.3, 0.5, 0.2, 15),

@@ -65,6 +65,7 @@ use crate::fixed::{
     ATT_FRAC, MASS_FRAC, PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
+use crate::marginal::competing_accepted_weights;
 use crate::model::{features, Shape, INPUTS, LAYERS, ROBOT_SHAPE};
 use crate::problem::{Scenario, Task};
 use crate::quantile::{quantile_of_weights, BinWeights};
@@ -1153,6 +1154,13 @@ impl<
     #[inline(always)]
     fn quantile_of(&self, scn: &Scenario<'_>, j: usize, q: f32) -> f32 {
         self.weights.quantile_of(&self.state, scn, j, q)
+    }
+    /// [`competing_accepted_weights`] of the softmax weights: exact tail sums, no f32
+    /// density formed.
+    #[inline(always)]
+    fn competing_accepted_of(&self, scn: &Scenario<'_>, j: usize, x: f32, robots: u32) -> f32 {
+        let w = self.weights.softmax_weights(&self.state, scn, j);
+        competing_accepted_weights(&w, x, robots)
     }
 }
 

@@ -21,7 +21,7 @@
 
 use crate::decide::{CompetitionModel, DensityCompetition, DensitySource};
 use crate::error::{Error, Result};
-use crate::marginal::{marginal_value, robot_seed, MarginalValue, Noise};
+use crate::marginal::{robot_seed, MarginalValue, Noise};
 use crate::problem::{Robot, Scenario};
 use crate::quantile::QuantileRule;
 
@@ -129,9 +129,12 @@ impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
             return bid;
         }
         let robots = scn.world().robots;
-        let v = self
-            .source
-            .with_density(scn, j, |d| marginal_value(d, x, robots));
+        // marginal_value, through the source's competing_accepted_of
+        let x = crate::float::min(x, f32::MAX);
+        let v = crate::float::max(
+            x - self.source.competing_accepted_of(scn, j, x, robots),
+            0.0,
+        );
         let key = robot_seed(self.seed, robot);
         let r = v / x + logistic_draw(key, j as u64) / self.beta;
         if r.is_nan() || r <= 0.0 {
