@@ -347,6 +347,19 @@ struct Rows<'a, const I: usize, const O: usize> {
     bias: &'a [[u8; 4]; O],
     mult: &'a [[u8; 4]; O],
     shift: &'a [u8; O],
+    /// Every row's shift is 32 (no pre-shift; [`Lin::shift32`]).
+    shift32: bool,
+}
+
+/// A linear map of the blob, with whether every one of its rows has the shift 32 (found once,
+/// when the weights are made: [`QuantWeights::new`]). Such rows need no pre-shift, and their
+/// loop is compiled with the shift as a constant: `RowRequant::apply` is one `smull` and the
+/// rounding, with no per-row shift loaded (the exporter picks n = 32 wherever the row's
+/// requantisation scale is below 1/2, nearly every non-residual row).
+#[derive(Clone, Copy)]
+struct Lin<'b, 'a> {
+    linear: &'b QLinear<'a>,
+    shift32: bool,
 }
 
 /// The first `O` items of `s` as an array (`None` if `s` is shorter).
@@ -358,22 +371,38 @@ fn first<T, const O: usize>(s: &[T]) -> Option<&[T; O]> {
 impl<'a, const I: usize, const O: usize> Rows<'a, I, O> {
     /// The rows of `l` (`None` for short sections: never for a checked blob).
     #[inline(always)]
-    fn of(l: &LinearParts<'a>) -> Option<Self> {
+    fn of(l: &LinearParts<'a>, shift32: bool) -> Option<Self> {
         Some(Self {
             weight: first(l.weight.as_chunks::<I>().0)?,
             bias: first(l.bias.as_chunks::<4>().0)?,
             mult: first(l.mult.as_chunks::<4>().0)?,
             shift: first(l.shift)?,
+            shift32,
         })
     }
 
     /// Row o's pre-activation `W_o x + b_o` and its requantisation, for every row (i8
-    /// activations: two rows at a time, [`dot2`]).
+    /// activations: two rows at a time, [`dot2`]); the loop is compiled twice, once with
+    /// the shift 32 as a constant ([`Lin`]).
     #[inline(always)]
     fn each<A: Activation>(&self, x: &[A; I], mut f: impl FnMut(usize, i32, RowRequant)) {
+        // on x86-64 the second loop measured slower (inlining), so hosts keep one
+        if cfg!(formica_dsp) && self.shift32 {
+            self.each_shift(x, |_| Some(32), &mut f);
+        } else {
+            self.each_shift(x, |o| self.shift.get(o).copied(), &mut f);
+        }
+    }
+
+    #[inline(always)]
+    fn each_shift<A: Activation>(
+        &self,
+        x: &[A; I],
+        shift: impl Fn(usize) -> Option<u8>,
+        f: &mut impl FnMut(usize, i32, RowRequant),
+    ) {
         let row = |o: usize, acc: i32| {
-            let (Some(b), Some(m), Some(&shift)) =
-                (self.bias.get(o), self.mult.get(o), self.shift.get(o))
+            let (Some(b), Some(m), Some(shift)) = (self.bias.get(o), self.mult.get(o), shift(o))
             else {
                 return;
             };
@@ -390,12 +419,12 @@ impl<'a, const I: usize, const O: usize> Rows<'a, I, O> {
 /// `y = requant(W x + b)` (optionally clamped at 0).
 #[inline]
 fn linear<A: Activation, const I: usize, const O: usize>(
-    l: &QLinear<'_>,
+    l: Lin<'_, '_>,
     x: &[A; I],
     relu: bool,
 ) -> [A; O] {
     let mut y = [A::default(); O];
-    if let Some(rows) = Rows::<I, O>::of(&l.parts(I, O, false)) {
+    if let Some(rows) = Rows::<I, O>::of(&l.linear.parts(I, O, false), l.shift32) {
         rows.each(x, |o, acc, r| {
             let v = r.apply(acc);
             if let Some(yo) = y.get_mut(o) {
@@ -409,14 +438,15 @@ fn linear<A: Activation, const I: usize, const O: usize>(
 /// `y = requant(W u + b, residual h)`: both terms, one rounding.
 #[inline]
 fn linear_res<A: Activation, const I: usize, const O: usize>(
-    l: &QLinear<'_>,
+    l: Lin<'_, '_>,
     u: &[A; I],
     h: &[A; O],
 ) -> [A; O] {
     let mut y = [A::default(); O];
-    let l = l.parts(I, O, true);
+    let l = l.linear.parts(I, O, true);
+    // residual rows take the generic loop (their scale is near 1: shifts below 32)
     let (Some(rows), Some(res)) = (
-        Rows::<I, O>::of(&l),
+        Rows::<I, O>::of(&l, false),
         first::<_, O>(l.residual.as_chunks::<4>().0),
     ) else {
         return y;
@@ -438,9 +468,9 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
 /// The logits in Q.12 log2 units (inlined as [`QuantWeights::logits`] is).
 #[cfg_attr(formica_dsp, inline(always))]
 #[cfg_attr(not(formica_dsp), inline)]
-fn logit_layer<A: Activation, const I: usize>(l: &QLinear<'_>, x: &[A; I]) -> [i32; BINS] {
+fn logit_layer<A: Activation, const I: usize>(l: Lin<'_, '_>, x: &[A; I]) -> [i32; BINS] {
     let mut y = [0i32; BINS];
-    if let Some(rows) = Rows::<I, BINS>::of(&l.parts(I, BINS, false)) {
+    if let Some(rows) = Rows::<I, BINS>::of(&l.linear.parts(I, BINS, false), l.shift32) {
         rows.each(x, |o, acc, r| {
             if let Some(yo) = y.get_mut(o) {
                 // within ±2^30 (= SCORE_LIMIT): the row's bound (blob check)
@@ -523,6 +553,8 @@ pub struct QuantWeights<
     const G: usize,
 > {
     blob: Blob<'a>,
+    /// Bit `id` set: every row of linear `id` has the shift 32 ([`Lin`]).
+    shift32: u32,
     _act: PhantomData<fn() -> A>,
 }
 
@@ -583,8 +615,19 @@ impl<
                 expected: A::BITS,
             });
         }
+        let mut shift32 = 0u32;
+        for (id, l) in blob.payload().linears.iter().enumerate() {
+            let Some(spec) = layout::linear_spec(&Self::SHAPE, id) else {
+                continue;
+            };
+            let parts = l.parts(spec.inputs, spec.outputs, spec.residual_bytes() > 0);
+            if id < 32 && !parts.shift.is_empty() && parts.shift.iter().all(|&n| n == 32) {
+                shift32 |= 1 << id;
+            }
+        }
         Ok(Self {
             blob,
+            shift32,
             _act: PhantomData,
         })
     }
@@ -609,9 +652,12 @@ impl<
     }
 
     #[inline(always)]
-    fn lin(&self, id: usize) -> &QLinear<'a> {
+    fn lin(&self, id: usize) -> Lin<'_, 'a> {
         const EMPTY: QLinear<'static> = QLinear { data: &[] };
-        self.blob.payload().linears.get(id).unwrap_or(&EMPTY)
+        Lin {
+            linear: self.blob.payload().linears.get(id).unwrap_or(&EMPTY),
+            shift32: id < 32 && (self.shift32 >> id) & 1 == 1,
+        }
     }
 
     #[inline(always)]
@@ -785,7 +831,7 @@ impl<
             let mut mx = [[i32::MIN; H]; M];
             let mut den = [[0i64; H]; M];
             let mut acc = [[0i64; D]; M];
-            let score_parts = score_l.parts(D, M * H, false);
+            let score_parts = score_l.linear.parts(D, M * H, false);
             let score_rows = score_parts.weight.as_chunks::<D>().0;
             for (j, task) in scn.tasks().iter().enumerate() {
                 let x = self.pass_input(state, layer, scn, j, task);
@@ -917,10 +963,11 @@ impl<
 
     /// The logits of task `j` in Q.12 log2 units (zeros for `j` out of range).
     ///
-    /// Inlined into both of its rule paths ([`Self::softmax_weights`], [`Self::density_of`])
-    /// on the Cortex-M4 (`formica_dsp`), where that measured 1.126 M / 1.454 M instructions
-    /// per T = 64 decision (quantile / marginal rule) against 1.137 M / 1.467 M with the call
-    /// (1.3 KB more flash); on x86-64 the call measured faster (0.92 M against 1.02 M for the
+    /// Inlined on the Cortex-M4 (`formica_dsp`) into [`Self::softmax_weights`], which both
+    /// rules call there: measured 1.101 M / 1.350 M instructions per T = 64 decision
+    /// (quantile / marginal rule), against 1.117 M / 1.362 M with `logits` called and
+    /// 1.089 M / 1.350 M with the weights inlined into both rules (1.5 KB more flash, 12 B
+    /// under 64 KiB). On x86-64 the call measured faster (0.92 M against 1.02 M for the
     /// quantile rule, w8a16 with the cache).
     #[cfg_attr(formica_dsp, inline(always))]
     pub fn logits<const C: usize>(
@@ -996,8 +1043,9 @@ impl<
 
     /// The head's softmax weights `w_k = 2^(l_k − max)` of task `j` in Q0.15 (each in
     /// `0..=2^15`, the largest exactly 2^15): the density is `w_k / Σ w`. Zeros for `j` out
-    /// of range.
-    #[inline(always)]
+    /// of range. One shared copy on the Cortex-M4 ([`Self::logits`]), inlined elsewhere.
+    #[cfg_attr(formica_dsp, inline(never))]
+    #[cfg_attr(not(formica_dsp), inline(always))]
     pub fn softmax_weights<const C: usize>(
         &self,
         state: &QState<A, D, M, C>,
@@ -1225,6 +1273,61 @@ mod tests {
         // beyond PAIR_INPUTS the single-row path is taken (from 258 inputs on, the lanes
         // would not separate: 258 · 128 · 127 > 2^22)
         pair_rows_equal_single_rows::<300, 2>(8);
+    }
+
+    #[test]
+    fn rows_with_the_constant_shift_equal_the_generic_loop() {
+        // the loop the Cortex-M4 compiles for linears whose shifts are all 32, run here
+        // directly: the same requantised rows as the generic one
+        let mut next = splitmix(31);
+        for _ in 0..300 {
+            let w: [[u8; 16]; 64] =
+                core::array::from_fn(|_| core::array::from_fn(|_| next() as u8));
+            let bias: [[u8; 4]; 64] =
+                core::array::from_fn(|_| ((next() % 200_001) as i32 - 100_000).to_le_bytes());
+            let mult: [[u8; 4]; 64] =
+                core::array::from_fn(|_| ((next() >> 33) as u32).to_le_bytes());
+            let shift = [32u8; 64];
+            let rows = Rows::<16, 64> {
+                weight: &w,
+                bias: &bias,
+                mult: &mult,
+                shift: &shift,
+                shift32: true,
+            };
+            let x: [i8; 16] = core::array::from_fn(|_| ((next() % 255) as i32 - 127) as i8);
+            let (mut fast, mut any) = ([0i32; 64], [0i32; 64]);
+            rows.each_shift(&x, |_| Some(32), &mut |o, acc, r: RowRequant| {
+                fast[o] = r.apply(acc)
+            });
+            rows.each_shift(
+                &x,
+                |o| shift.get(o).copied(),
+                &mut |o, acc, r: RowRequant| any[o] = r.apply(acc),
+            );
+            assert_eq!(fast, any);
+        }
+    }
+
+    #[test]
+    fn the_constant_shift_is_found_where_every_row_has_it() {
+        let blob = include_bytes!("../../../tests/golden/robot-w8a8.fmw");
+        let q = RobotQuantWeights::<i8>::from_bytes(blob).expect("golden blob");
+        for id in 0..layout::LINEARS {
+            let spec = layout::linear_spec(&ROBOT_SHAPE, id).expect("linear");
+            let parts =
+                q.lin(id)
+                    .linear
+                    .parts(spec.inputs, spec.outputs, spec.residual_bytes() > 0);
+            assert_eq!(
+                q.lin(id).shift32,
+                parts.shift.iter().all(|&n| n == 32),
+                "linear {id}"
+            );
+        }
+        // the golden blob: the head's logit layer has it, the residual rows do not
+        assert!(q.lin(HEAD2).shift32);
+        assert!(!q.lin(block_linear(0, op::A_FF2)).shift32);
     }
 
     #[test]
