@@ -55,6 +55,10 @@
 //! `formica_host::swarm_loss::marginal_value_f64` agrees within 10⁻⁵ b' (tested). Measured on
 //! the Cortex-M4 (docs/firmware.md): a T = 64 decision's rule took 0.63 M instructions
 //! with the `log1pf`/`expm1f`/`expf` evaluation this replaces.
+//! [`competing_accepted_weights`] is the same integral on integer bin weights (the
+//! quantised model's softmax weights): its tail masses are exact integers, so it starts at
+//! the bid's own bin and skips the bins above (0.26 M instructions for that decision's rule,
+//! against 0.33 M on the f32 masses).
 //!
 //! # Own randomness ([`Noise`])
 //! A deterministic best response to the equilibrium makes neighbouring robots pick the same

@@ -21,9 +21,10 @@
 //!   the density the deployment rule reads: the quantile rule takes the quantile of the
 //!   head's integer softmax weights `2^(l − max)` directly, with exact integer sums
 //!   ([`QuantWeights::quantile_of`], [`crate::quantile::quantile_of_weights`]: one f32
-//!   product `q · Σw`, one division inside the bin), the marginal rules read the f32 density
-//!   ([`QuantWeights::density_of`]: the same weights, exact in f32, times one f32 reciprocal
-//!   of their sum); and the rule itself ([`rule::Deployed`]: the quantile rule or a marginal-value rule, f32
+//!   product `q · Σw`, one division inside the bin), the marginal rules their exact integer
+//!   tail sums times one f32 reciprocal of `Σw`
+//!   ([`crate::marginal::competing_accepted_weights`]); [`QuantWeights::density_of`] is the
+//!   same weights as an f32 density; and the rule itself ([`rule::Deployed`]: the quantile rule or a marginal-value rule, f32
 //!   through `libm`). Everything in between is integer and the float steps are IEEE single
 //!   operations, so the result is the same bit for bit on every target (the firmware's
 //!   Cortex-M4F reports equal firmware-sim's, docs/quantization.md). [`QuantWeights::masses`]
