@@ -1032,14 +1032,13 @@ impl<
         if j >= scn.len() {
             return [0.0; BINS];
         }
-        // the softmax weights of `softmax_weights` (exact in f32) times one f32 reciprocal of
-        // their sum (exact as f32: below 2^22)
-        let logits = self.logits(state, scn, j);
-        let mx = logits.iter().copied().max().unwrap_or(0);
-        let w = logits.map(|l| exp2_neg_u32(mx.wrapping_sub(l) as u32));
-        let total = w.iter().fold(0u32, |t, &wk| t.wrapping_add(wk));
+        // the softmax weights (exact in f32; their largest is 2^15, so the sum is positive)
+        // times one f32 reciprocal of their sum (exact as f32: below 2^22). Neither rule
+        // reads this on the robot any more (both take the weights themselves).
+        let w = self.softmax_weights(state, scn, j);
+        let total = w.iter().fold(0u32, |t, &wk| t + u32::from(wk));
         let inv = 1.0 / total as f32;
-        w.map(|wk| wk as f32 * inv)
+        w.map(|wk| f32::from(wk) * inv)
     }
 
     /// The head's softmax weights `w_k = 2^(l_k − max)` of task `j` in Q0.15 (each in
