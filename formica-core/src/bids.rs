@@ -1,8 +1,9 @@
 //! Bids and their normalisation (SPEC.md §2).
 //!
 //! Method: `b_kj = R_j / (‖p_k − p_j‖ + ε)`; normalised `b' = b · ℓ / R̄`
-//! ([`Scenario::to_normalised`]). f32 throughout, the distance by `libm::hypotf` (no
-//! intermediate overflow, the same bits on every platform).
+//! ([`Scenario::to_normalised`]). f32 throughout, the distance by [`crate::float::hypot`]
+//! (`libm::hypotf` bit for bit, its f64 sum of squares done in integers: no intermediate
+//! overflow, the same bits on every platform, no software f64 on a Cortex-M4F).
 //!
 //! Complexity O(1) per bid. Error bound: hypot, the addition and the division each round once
 //! (≤ 1.5 ulp relative in total); for validated inputs (finite positions, ε > 0, R > 0) the bid
@@ -21,7 +22,7 @@ use crate::problem::{Robot, Scenario, Task};
 /// ```
 #[inline]
 pub fn bid(x: f32, y: f32, task: &Task, eps: f32) -> f32 {
-    task.reward / (libm::hypotf(x - task.x, y - task.y) + eps)
+    task.reward / (crate::float::hypot(x - task.x, y - task.y) + eps)
 }
 
 /// The bid of `robot` on `task` (one of the scenario's tasks), with the scenario's ε.

@@ -6,6 +6,11 @@
 //! Both follow IEEE 754 minNum/maxNum for a NaN argument (the other argument is returned) and
 //! the `libm` definitions for everything else: `min(x, y) = x` if `y` is NaN or `x < y`, else
 //! `y`; `max(x, y) = y` if `x` is NaN or `x < y`, else `x`.
+//!
+//! [`hypot`] is `libm::hypotf` bit for bit without its f64 arithmetic: `libm` forms
+//! `x² + y²` in f64 and rounds it to f32, which a Cortex-M4F (single-precision FPU) does in
+//! software (≈ 0.35 k instructions a bid); here the same two roundings are done on the exact
+//! integer sum of the squared significands.
 
 /// The smaller of `x` and `y`; the other one if either is NaN (module header).
 ///
@@ -41,9 +46,245 @@ pub fn max(x: f32, y: f32) -> f32 {
     }
 }
 
+/// `(m, e)` with `x = m · 2^e` exactly, `m < 2^24`, for a positive finite f32 (normal:
+/// the significand with its hidden bit; subnormal: the fraction at the smallest exponent).
+#[inline]
+pub(crate) fn split(x: f32) -> (u32, i32) {
+    let bits = x.to_bits();
+    let (exp, frac) = ((bits >> 23) & 0xff, bits & 0x7f_ffff);
+    if exp == 0 {
+        (frac, -149)
+    } else {
+        (frac | 0x80_0000, exp as i32 - 150)
+    }
+}
+
+/// `s · 2^e` (`s > 0`) rounded to `bits ≤ 62` significant bits, to nearest, ties to even:
+/// `(m, e')` with `m < 2^bits`. When `s` carries a sticky bit (bit 0 standing for "more
+/// below"), the cut must be at least two bits above it, which every call here has.
+#[inline]
+fn round_to(s: u64, e: i32, bits: u32) -> (u64, i32) {
+    let n = u64::BITS - s.leading_zeros();
+    if n <= bits {
+        return (s, e);
+    }
+    let sh = n - bits;
+    let keep = s >> sh;
+    let rem = s & ((1u64 << sh) - 1);
+    let half = 1u64 << (sh - 1);
+    let keep = keep + u64::from(rem > half || (rem == half && keep & 1 == 1));
+    if keep >> bits != 0 {
+        // rounded up to 2^bits: one bit fewer, exactly
+        (keep >> 1, e + sh as i32 + 1)
+    } else {
+        (keep, e + sh as i32)
+    }
+}
+
+/// `(x² + y²)` as `libm::hypotf` forms it, `((x as f64)² + (y as f64)²) as f32`, for
+/// positive finite `x ≥ y` whose sum of squares is a normal f32 (what [`hypot`]'s scaling
+/// guarantees). The squared significands are exact (below 2^48); their sum `x²·2^d + y²`,
+/// `d` twice the exponent difference, is exact in u64 for `d ≤ 15`, and beyond that `y²` is
+/// shifted down to fit with the bits it loses ORed into bit 0 (a sticky bit: the sum keeps
+/// at least 62 bits, so both cuts below lie 9 or more bits above it and see the same
+/// round-or-tie decision as the exact sum). Then it is rounded to 53 bits (the f64 sum) and
+/// to 24 (the conversion), as the f64 path rounds.
+#[inline]
+fn sum_of_squares(x: f32, y: f32) -> f32 {
+    let (m53, e53) = sum_of_squares_53(x, y);
+    let (m24, e24) = round_to(m53, e53, 24);
+    // m24 < 2^24 with its top bit set (the sum has at least 47 bits): a normal f32
+    let biased = (e24 + 23 + 127).clamp(1, 254) as u32;
+    f32::from_bits(biased << 23 | (m24 as u32 & 0x7f_ffff))
+}
+
+/// The f64 sum `x² + y²` of [`sum_of_squares`] as `(m, e)`, `m < 2^53`: the exact integer
+/// sum (with its sticky bit) rounded once to 53 bits.
+#[inline]
+fn sum_of_squares_53(x: f32, y: f32) -> (u64, i32) {
+    let ((mx, ex), (my, ey)) = (split(x), split(y));
+    let (xx, yy) = (u64::from(mx) * u64::from(mx), u64::from(my) * u64::from(my));
+    let d = (2 * (ex - ey)).max(0) as u32;
+    let (s, e) = if d <= 15 {
+        ((xx << d) + yy, 2 * ey)
+    } else {
+        let k = d - 15;
+        let (low, lost) = if k < 64 {
+            (yy >> k, yy & ((1u64 << k) - 1))
+        } else {
+            (0, yy)
+        };
+        (((xx << 15) + low) | u64::from(lost != 0), 2 * ey + k as i32)
+    };
+    round_to(s, e, 53)
+}
+
+/// `sqrt(x² + y²)`, bit for bit `libm::hypotf` (its special cases, its scaling by 2^±90 for
+/// large and small arguments, its `sqrtf`), with the f64 sum of squares done in integers
+/// ([`sum_of_squares`], module header).
+///
+/// ```
+/// use formica_core::float::hypot;
+/// assert_eq!(hypot(3.0, 4.0), 5.0);
+/// assert_eq!(hypot(-3.0, 0.0), 3.0);
+/// assert_eq!(hypot(1.5, 2.5), libm::hypotf(1.5, 2.5));
+/// assert_eq!(hypot(f32::NAN, f32::INFINITY), f32::INFINITY);
+/// assert!(hypot(f32::NAN, 1.0).is_nan());
+/// ```
+pub fn hypot(x: f32, y: f32) -> f32 {
+    let (a, b) = (x.to_bits() & 0x7fff_ffff, y.to_bits() & 0x7fff_ffff);
+    let (a, b) = if a < b { (b, a) } else { (a, b) };
+    let (big, small) = (f32::from_bits(a), f32::from_bits(b));
+    const INF: u32 = 0xff << 23;
+    if b == INF {
+        return small;
+    }
+    if a >= INF || b == 0 || a - b >= 25 << 23 {
+        return big + small;
+    }
+    let (up, down) = (f32::from_bits(0x6c80_0000), f32::from_bits(0x1280_0000)); // 2^90, 2^-90
+    let (z, big, small) = if a >= (0x7f + 60) << 23 {
+        (up, big * down, small * down)
+    } else if b < (0x7f - 60) << 23 {
+        (down, big * up, small * up)
+    } else {
+        (1.0, big, small)
+    };
+    z * libm::sqrtf(sum_of_squares(big, small))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// libm's sum of squares, in f64.
+    fn sum_of_squares_f64(x: f32, y: f32) -> f32 {
+        (f64::from(x) * f64::from(x) + f64::from(y) * f64::from(y)) as f32
+    }
+
+    /// `(m, e)` of a positive normal f64, `m` with its hidden bit.
+    fn f64_parts(v: f64) -> (u64, i32) {
+        let b = v.to_bits();
+        (
+            (b & ((1 << 52) - 1)) | 1 << 52,
+            ((b >> 52) & 0x7ff) as i32 - 1075,
+        )
+    }
+
+    #[test]
+    fn the_two_roundings_each_equal_the_hardware_ones() {
+        let mut next = crate::fixed::tests::splitmix(43);
+        for _ in 0..3_000_000 {
+            // the f64 sum, sticky bit included: exponent differences up to 25 (d up to 50),
+            // so every shift of y² and every cut position is met, ties among them (about
+            // one pair in a thousand is a tie at the 53-bit cut of the shifted sum)
+            let r = next();
+            let ex = (r % 121) as i32 - 60;
+            let ey = ex - ((r >> 8) % 26) as i32;
+            let x = f32::from_bits(((ex + 127) as u32) << 23 | (next() as u32 & 0x7f_ffff));
+            let y = f32::from_bits(((ey + 127) as u32) << 23 | (next() as u32 & 0x7f_ffff));
+            let (x, y) = if x >= y { (x, y) } else { (y, x) };
+            let exact = f64::from(x) * f64::from(x) + f64::from(y) * f64::from(y);
+            let (m, e) = sum_of_squares_53(x, y);
+            let (m, e) = (
+                m << (53 - (64 - m.leading_zeros())),
+                e - (53 - (64 - m.leading_zeros()) as i32),
+            );
+            assert_eq!((m, e), f64_parts(exact), "{x:e} {y:e}");
+        }
+        // the conversion: f64 values in the f32 normal range, with their low 29 bits random,
+        // all zero, exactly a tie (1 then zeros) or a tie plus or minus one
+        for i in 0..3_000_000u64 {
+            let r = next();
+            let tail = match i % 5 {
+                0 => r & ((1 << 29) - 1),
+                1 => 0,
+                2 => 1 << 28,
+                3 => (1 << 28) + 1,
+                _ => (1 << 28) - 1,
+            };
+            let bits = ((((r >> 40) % 240) + 1023 - 120) << 52)
+                | (r & !((1u64 << 29) - 1) & ((1 << 52) - 1))
+                | tail;
+            let v = f64::from_bits(bits);
+            let (m, e) = f64_parts(v);
+            let (m24, e24) = round_to(m, e, 24);
+            let got = f32::from_bits(((e24 + 23 + 127) as u32) << 23 | (m24 as u32 & 0x7f_ffff));
+            assert_eq!(got.to_bits(), (v as f32).to_bits(), "{v:e}");
+        }
+    }
+
+    #[test]
+    fn sum_of_squares_rounds_as_the_f64_path() {
+        let mut next = crate::fixed::tests::splitmix(41);
+        let mut n = 0;
+        for _ in 0..3_000_000 {
+            let r = next();
+            // exponents within ±60 of 1 (hypot's unscaled range), differences 0..=25, random
+            // significands, and significands with short tails (ties and near-ties)
+            let ex = (r % 121) as i32 - 60;
+            let ey = ex - ((r >> 8) % 26) as i32;
+            let sig = |v: u64| {
+                if (v >> 40).is_multiple_of(4) {
+                    (v as u32 & 0xff) << 15 // few significant bits
+                } else {
+                    v as u32 & 0x7f_ffff
+                }
+            };
+            let x = f32::from_bits(((ex + 127) as u32) << 23 | sig(next()));
+            let y = f32::from_bits(((ey + 127).max(1) as u32) << 23 | sig(next()));
+            let (x, y) = if x >= y { (x, y) } else { (y, x) };
+            let (got, want) = (sum_of_squares(x, y), sum_of_squares_f64(x, y));
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "{x:e} {y:e}: {got:e} vs {want:e}"
+            );
+            n += 1;
+        }
+        assert_eq!(n, 3_000_000);
+    }
+
+    #[test]
+    fn hypot_is_libm_hypotf_bit_for_bit() {
+        let mut next = crate::fixed::tests::splitmix(42);
+        let same = |x: f32, y: f32| {
+            let (a, b) = (hypot(x, y), libm::hypotf(x, y));
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "hypot({x:e}, {y:e}) = {a:e}, libm {b:e}"
+            );
+        };
+        // every bit pattern class: random bits (NaN, ∞, subnormal, huge, tiny, negative)
+        for _ in 0..2_000_000 {
+            let r = next();
+            same(f32::from_bits(r as u32), f32::from_bits((r >> 32) as u32));
+        }
+        // the bids' range: coordinate differences on workspaces up to 3000 × 2000, exact
+        // zeros, near-equal and exponent differences around the early return at 25
+        for _ in 0..2_000_000 {
+            let r = next();
+            let u = |v: u64| (v >> 40) as f32 / (1u64 << 24) as f32;
+            let (x, y) = (u(r) * 3000.0 - 1500.0, u(next()) * 2000.0 - 1000.0);
+            same(x, y);
+            same(x, 0.0);
+            same(x, x * (1.0 + f32::EPSILON));
+            same(x, x * (-(((r >> 8) % 30) as f32)).exp2());
+        }
+        for (x, y) in [
+            (0.0, -0.0),
+            (f32::MAX, f32::MAX),
+            (f32::MIN_POSITIVE, f32::MIN_POSITIVE),
+            (1e-45, 1e-45),
+            (1e-45, 3.0),
+            (f32::INFINITY, f32::NAN),
+            (1e19, 1e19),
+            (1e-19, 1e-19),
+        ] {
+            same(x, y);
+            same(y, x);
+        }
+    }
 
     #[test]
     fn agree_with_the_library_except_for_the_sign_of_zero() {

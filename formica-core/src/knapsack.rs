@@ -42,6 +42,7 @@
 //! equal ratios and divisible (e.g. power-of-two) or super-increasing weights the greedy is
 //! optimal. The tests check all three against brute force.
 
+use crate::float::split;
 use core::cmp::Ordering;
 
 /// Whether (value, weight) makes a candidate under capacity `capacity`.
@@ -103,19 +104,6 @@ fn cmp_products_quick(a: f32, b: f32, c: f32, d: f32) -> Ordering {
 #[inline]
 fn cmp_products_f64(a: f32, b: f32, c: f32, d: f32) -> Ordering {
     (f64::from(a) * f64::from(b)).total_cmp(&(f64::from(c) * f64::from(d)))
-}
-
-/// `(m, e)` with `x = m · 2^e` exactly, `m < 2^24`, for a positive finite f32 (normal:
-/// the significand with its hidden bit; subnormal: the fraction at the smallest exponent).
-#[inline]
-fn split(x: f32) -> (u32, i32) {
-    let bits = x.to_bits();
-    let (exp, frac) = ((bits >> 23) & 0xff, bits & 0x7f_ffff);
-    if exp == 0 {
-        (frac, -149)
-    } else {
-        (frac | 0x80_0000, exp as i32 - 150)
-    }
 }
 
 /// The exact order of the products `a·b` and `c·d` of positive finite f32 (module header):
