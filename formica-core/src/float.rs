@@ -121,7 +121,7 @@ fn sum_of_squares_53(x: f32, y: f32) -> (u64, i32) {
 
 /// `sqrt(x² + y²)`, bit for bit `libm::hypotf` (its special cases, its scaling by 2^±90 for
 /// large and small arguments, its `sqrtf`), with the f64 sum of squares done in integers
-/// ([`sum_of_squares`], module header).
+/// (module header).
 ///
 /// ```
 /// use formica_core::float::hypot;
