@@ -37,8 +37,8 @@ budgets() {
   case "$1" in
     small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     large-r0) echo "ram_total 65536" ;;
-    # int8 at T = 64 misses the 1 M instructions (docs/firmware.md; 1.09 M measured
-    # for the golden blob's quantile rule, 1.34 M for the best blob's marginal-value rule):
+    # int8 at T = 64 misses the 1 M instructions (docs/firmware.md; 1.07 M measured
+    # for the golden blob's quantile rule, 1.32 M for the best blob's marginal-value rule):
     # regression bounds about 10 % above those instead, and the miss is printed, not hidden.
     int8-small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1200000" ;;
     best-small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1480000" ;;

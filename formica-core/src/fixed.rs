@@ -621,6 +621,45 @@ fn recip_digits(k: u32, d: u32) -> i64 {
     q as i64
 }
 
+/// `⌊n / d⌋` for `d > 0` (0 for `d ≤ 0`): `n.div_euclid(d)`. On 32-bit targets, for
+/// `d < 2^23` and `|n| < 2^62` (every attention average of `prepare` at T = 64: numerators
+/// below 2^46, denominators at most 2^22), a long division of `|n|` in 9-bit digits with the
+/// 32-bit hardware divide ([`div_floor_digits`]) instead of a software 64-bit division, the
+/// same value.
+#[inline]
+pub fn div_floor(n: i64, d: i64) -> i64 {
+    if d <= 0 {
+        0
+    } else if cfg!(target_pointer_width = "32") && d < (1 << 23) && n.unsigned_abs() < (1 << 62) {
+        div_floor_digits(n, d as u32)
+    } else {
+        n.div_euclid(d)
+    }
+}
+
+/// [`div_floor`]'s 32-bit path, for `0 < d < 2^23` and `|n| < 2^62`: `⌊n/d⌋ = ⌊|n|/d⌋` for
+/// `n ≥ 0` and `−⌊(|n| + d − 1)/d⌋` for `n < 0`, the quotient in eight digits of 9 bits
+/// (the remainder stays below `d`, so `rem · 2^9 + digit < 2^32`).
+#[inline]
+fn div_floor_digits(n: i64, d: u32) -> i64 {
+    let m = if n >= 0 {
+        n as u64
+    } else {
+        n.unsigned_abs() + u64::from(d - 1)
+    };
+    let (mut q, mut rem) = (0u64, 0u32);
+    for i in (0..8).rev() {
+        let cur = (rem << 9) | ((m >> (9 * i)) & 0x1ff) as u32;
+        q = (q << 9) | u64::from(cur / d);
+        rem = cur % d;
+    }
+    if n >= 0 {
+        q as i64
+    } else {
+        -(q as i64)
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     extern crate std;
@@ -635,6 +674,54 @@ pub(crate) mod tests {
             v = (v ^ (v >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
             v ^ (v >> 31)
         }
+    }
+
+    #[test]
+    fn the_digit_division_is_the_euclidean_one() {
+        let mut next = splitmix(5);
+        let edges = [1u32, 2, 3, 511, 512, (1 << 22) + 1, (1 << 23) - 1];
+        for i in 0..2_000_000u64 {
+            let r = next();
+            let d = if i % 7 == 0 {
+                edges[(r % edges.len() as u64) as usize]
+            } else {
+                1 + ((r >> 40) as u32 % ((1 << 23) - 1))
+            };
+            let bits = (next() >> 2) as i64; // below 2^62
+            let n = match i % 4 {
+                0 => bits,
+                1 => -bits,
+                2 => bits >> (r % 60), // small magnitudes
+                _ => -(bits >> (r % 60)),
+            };
+            let n = n.clamp(-(1 << 62) + 1, (1 << 62) - 1);
+            assert_eq!(
+                div_floor_digits(n, d),
+                n.div_euclid(i64::from(d)),
+                "{n} / {d}"
+            );
+            assert_eq!(div_floor(n, i64::from(d)), n.div_euclid(i64::from(d)));
+        }
+        // exact multiples and their neighbours, both signs
+        for d in [1u32, 7, 4096, (1 << 23) - 1] {
+            for k in [0i64, 1, 2, 1000, (1 << 30) + 3] {
+                for n in [k * i64::from(d), k * i64::from(d) - 1, k * i64::from(d) + 1] {
+                    for n in [n, -n] {
+                        assert_eq!(
+                            div_floor_digits(n, d),
+                            n.div_euclid(i64::from(d)),
+                            "{n} / {d}"
+                        );
+                    }
+                }
+            }
+        }
+        assert_eq!(div_floor(5, 0), 0);
+        assert_eq!(div_floor(-5, -2), 0);
+        assert_eq!(
+            div_floor(-(1 << 62) - 5, 3),
+            (-(1i64 << 62) - 5).div_euclid(3)
+        );
     }
 
     #[test]

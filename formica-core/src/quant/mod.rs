@@ -62,8 +62,8 @@ use crate::blob::{Blob, BlobError, LinearParts, QBlock, QLinear};
 use crate::decide::DensitySource;
 use crate::error::Result;
 use crate::fixed::{
-    exp2_neg_u32, recip, round_shift_nz, Prepared, Prepared2, Requant, RowRequant, RowRequant2,
-    ATT_FRAC, MASS_FRAC, PROB_FRAC,
+    div_floor, exp2_neg_u32, recip, round_shift_nz, Prepared, Prepared2, Requant, RowRequant,
+    RowRequant2, ATT_FRAC, MASS_FRAC, PROB_FRAC,
 };
 use crate::grid::{Density, BINS};
 use crate::marginal::competing_accepted_weights;
@@ -912,12 +912,9 @@ impl<
                     .zip(denm);
                 for (((hh, qh), ah), &dn) in heads {
                     for ((hv, qv), &a) in hh.iter_mut().zip(qh).zip(ah) {
-                        // round(a · 2^8 / den), half up, exact integer division
-                        let att = if dn > 0 {
-                            ((a << (ATT_FRAC + 1)) + dn).div_euclid(2 * dn)
-                        } else {
-                            0
-                        };
+                        // round(a · 2^8 / den), half up, exact integer division (0 for
+                        // den = 0)
+                        let att = div_floor((a << (ATT_FRAC + 1)) + dn, 2 * dn);
                         *hv = A::sat(blk.attn_a.apply(i64::from(qv.get()), att));
                     }
                 }
