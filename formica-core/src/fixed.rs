@@ -624,8 +624,7 @@ fn recip_digits(k: u32, d: u32) -> i64 {
 /// `⌊n / d⌋` for `d > 0` (0 for `d ≤ 0`): `n.div_euclid(d)`. On 32-bit targets, for
 /// `d < 2^23` and `|n| < 2^62` (every attention average of `prepare` at T = 64: numerators
 /// below 2^46, denominators at most 2^22), a long division of `|n|` in 9-bit digits with the
-/// 32-bit hardware divide ([`div_floor_digits`]) instead of a software 64-bit division, the
-/// same value.
+/// 32-bit hardware divide instead of a software 64-bit division, the same value.
 #[inline]
 pub fn div_floor(n: i64, d: i64) -> i64 {
     if d <= 0 {

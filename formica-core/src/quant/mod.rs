@@ -18,15 +18,15 @@
 //!   reciprocal per head, the set-level pass averages with an exact integer division.
 //! - Float appears in exactly two documented places: the input features (computed by
 //!   [`crate::model::features`] in f32 and quantised with `round(φ · inv_scale)`, `libm`), and
-//!   the density the deployment rule reads: the quantile rule takes the quantile of the
-//!   head's integer softmax weights `2^(l − max)` directly, with exact integer sums
-//!   ([`QuantWeights::quantile_of`], [`crate::quantile::quantile_of_weights`]: one f32
-//!   product `q · Σw`, one division inside the bin), the marginal rules their exact integer
-//!   tail sums times one f32 reciprocal of `Σw`
-//!   ([`crate::marginal::competing_accepted_weights`]); [`QuantWeights::density_of`] is the
-//!   same weights as an f32 density; and the rule itself ([`rule::Deployed`]: the quantile rule or a marginal-value rule, f32
-//!   through `libm`). Everything in between is integer and the float steps are IEEE single
-//!   operations, so the result is the same bit for bit on every target (the firmware's
+//!   the deployment rule's reading of the head's integer softmax weights `2^(l − max)` and
+//!   the rule itself ([`rule::Deployed`], f32 through `libm`). The quantile rule takes the
+//!   quantile of the weights with exact integer sums ([`QuantWeights::quantile_of`],
+//!   [`crate::quantile::quantile_of_weights`]: one f32 product `q · Σw`, one division inside
+//!   the bin); the marginal rules take their exact integer tail sums times one f32
+//!   reciprocal of `Σw` ([`crate::marginal::competing_accepted_weights`]);
+//!   [`QuantWeights::density_of`] is the same weights as an f32 density. Everything in
+//!   between is integer and the float steps are IEEE single operations, so the result is
+//!   the same bit for bit on every target (the firmware's
 //!   Cortex-M4F reports equal firmware-sim's, docs/quantization.md). [`QuantWeights::masses`]
 //!   gives the same density in integer Q0.16 masses (the golden vectors pin both).
 //!
