@@ -110,7 +110,8 @@ fn robot<'a>(
         outcome,
     };
     run.intervals += 1;
-    let mut model = match markers::measure((), |()| model::build()) {
+    let mut slot = core::mem::MaybeUninit::uninit();
+    let model = match markers::measure(&mut slot, model::build) {
         Ok(m) => m,
         Err(e) => return report(Outcome::Blob(e)),
     };
@@ -122,16 +123,14 @@ fn robot<'a>(
     let me = h.robot;
     run.intervals += 1;
     let decided = markers::measure((&scn, &me), |(scn, me)| {
-        decide(scn, me, &mut model, scratch, out)
+        decide(scn, me, model, scratch, out)
     });
     run.stack_decide = Some(stack::peak());
     if let Err(e) = decided {
         return report(Outcome::Core(e));
     }
     run.intervals += 1;
-    let h_fnv1a64 = markers::measure((&scn, &me), |(scn, me)| {
-        h_checksum(scn, me, &model, scratch)
-    });
+    let h_fnv1a64 = markers::measure((&scn, &me), |(scn, me)| h_checksum(scn, me, model, scratch));
     let b_fnv1a64 = bid_checksum(&scn, scratch);
     report(Outcome::Decided {
         chosen: out.as_slice(),

@@ -46,14 +46,29 @@ pub const NAME: &str = if cfg!(feature = "int8") {
     "amf-paper"
 };
 
-/// Builds the model (for a learned model: from the validated [`WEIGHTS`]).
+/// Builds the model into `slot` (for a learned model: from the validated [`WEIGHTS`]) and
+/// returns it there.
+///
+/// Never inlined, and written into the caller's one slot: the temporaries of the
+/// construction (the core returns its model by value) live in this function's frame, which
+/// is gone before the decision, instead of as extra copies of the model (2–4 KiB each with
+/// the int8 model's state) in `main`'s frame for the whole run.
 ///
 /// # Errors
 /// None for the analytic models; the learned model returns the core's [`BlobError`], which
 /// the image reports as `error blob: …`.
-pub fn build() -> Result<Model, BlobError> {
+#[inline(never)]
+pub fn build(slot: &mut core::mem::MaybeUninit<Model>) -> Result<&mut Model, BlobError> {
     #[cfg(feature = "int8")]
-    let model = formica_core::quant::RobotQuantModel::<i8, CACHE>::from_bytes(&WEIGHTS)?.deployed();
+    let model = {
+        // the small weights view first; the model (with its state) only once, in the rule
+        let weights = formica_core::quant::RobotQuantWeights::<i8>::from_bytes(&WEIGHTS)?;
+        let rule = weights.rule();
+        formica_core::quant::rule::Deployed::new(
+            formica_core::quant::RobotQuantModel::<i8, CACHE>::new(weights),
+            rule,
+        )
+    };
     #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
     let model = formica_core::DensityCompetition {
         source: formica_core::density::Amf,
@@ -65,7 +80,7 @@ pub fn build() -> Result<Model, BlobError> {
     };
     #[cfg(all(feature = "greedy", not(feature = "int8")))]
     let model = formica_core::Greedy;
-    Ok(model)
+    Ok(slot.write(model))
 }
 
 const _: fn() = || {

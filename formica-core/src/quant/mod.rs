@@ -501,6 +501,10 @@ pub struct QState<A, const D: usize, const M: usize, const C: usize = 0> {
     keys: [[[A; D]; M]; LAYERS],
     values: [[[A; D]; M]; LAYERS],
     cache: [[[A; D]; LAYERS]; C],
+    /// On the Cortex-M4/M7: the head's output rows laid out for the DSP row loop
+    /// ([`dsp::HeadRow`], 2 816 bytes), built by [`QuantWeights::prepare`] for G = 16.
+    #[cfg(formica_dsp)]
+    head: [dsp::HeadRow; BINS],
 }
 
 impl<A: Activation, const D: usize, const M: usize, const C: usize> QState<A, D, M, C> {
@@ -510,6 +514,8 @@ impl<A: Activation, const D: usize, const M: usize, const C: usize> QState<A, D,
             keys: [[[A::default(); D]; M]; LAYERS],
             values: [[[A::default(); D]; M]; LAYERS],
             cache: [[[A::default(); D]; LAYERS]; C],
+            #[cfg(formica_dsp)]
+            head: [dsp::HeadRow::default(); BINS],
         }
     }
     /// Summary keys of block `layer` (scale `isab{l}.b.k`).
@@ -813,6 +819,8 @@ impl<
     /// when it returns, instead of widening the caller's.
     #[inline(never)]
     pub fn prepare<const C: usize>(&self, scn: &Scenario<'_>, state: &mut QState<A, D, M, C>) {
+        #[cfg(formica_dsp)]
+        self.head_rows(&mut state.head);
         let dh = D / H;
         for layer in 0..LAYERS {
             let blk = self.block(layer);
@@ -988,7 +996,40 @@ impl<
         };
         let z = self.mab_task(last, &x, keys, values);
         let u: [A; G] = linear(self.lin(HEAD1), &z, true);
+        #[cfg(formica_dsp)]
+        if let Ok(u) = <&[A; dsp::HEAD_INPUTS]>::try_from(&u[..]) {
+            return dsp::head_logits(&state.head, &dsp::pack_quads(u));
+        }
         logit_layer(self.lin(HEAD2), &u)
+    }
+
+    /// The head's output rows for [`dsp::head_logits`] (G = 16; left as they are otherwise).
+    #[cfg(formica_dsp)]
+    fn head_rows(&self, rows: &mut [dsp::HeadRow; BINS]) {
+        if G != dsp::HEAD_INPUTS {
+            return;
+        }
+        let Some(src) = Rows::<G, BINS>::of(&self.lin(HEAD2).linear.parts(G, BINS, false), false)
+        else {
+            return;
+        };
+        let parts = src.weight.iter().zip(src.bias).zip(src.mult).zip(src.shift);
+        for (row, (((w, b), m), &n)) in rows.iter_mut().zip(parts) {
+            row.bias = i32::from_le_bytes(*b);
+            // the order of `dsp::pack_quads`: per four inputs 0, 2, then 1, 3
+            for (h, q) in row
+                .w
+                .as_chunks_mut::<4>()
+                .0
+                .iter_mut()
+                .zip(w.as_chunks::<4>().0)
+            {
+                let s = |k: usize| q.get(k).map_or(0, |&b| i16::from(b as i8));
+                *h = [s(0), s(2), s(1), s(3)];
+            }
+            row.mult = u32::from_le_bytes(*m);
+            row.up = 32u32.wrapping_sub(u32::from(n)) & 31;
+        }
     }
 
     /// The Q0.16 density masses of task `j` (zeros for `j` out of range).
