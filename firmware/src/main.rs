@@ -111,7 +111,8 @@ fn robot<'a>(
     };
     run.intervals += 1;
     let mut slot = core::mem::MaybeUninit::uninit();
-    let model = match markers::measure(&mut slot, model::build) {
+    let mut tables = model::new_tables();
+    let model = match markers::measure((&mut slot, &mut tables), |(s, t)| model::build(s, t)) {
         Ok(m) => m,
         Err(e) => return report(Outcome::Blob(e)),
     };
@@ -149,7 +150,7 @@ fn measurements(w: &mut Host, run: &Run) -> fmt::Result {
     writeln!(w)?;
     writeln!(w, "# sizeof_scratch {}", size_of::<Scratch<CAPACITY>>())?;
     writeln!(w, "# sizeof_choice {}", size_of::<Choice<CAPACITY>>())?;
-    writeln!(w, "# sizeof_model {}", size_of::<model::Model>())?;
+    writeln!(w, "# sizeof_model {}", size_of::<model::Model<'static>>())?;
     writeln!(w, "# weights_bytes {}", model::WEIGHTS.len())?;
     writeln!(w, "# stack_region_bytes {}", stack::region())?;
     if let Some(s) = run.stack_decide {

@@ -24,16 +24,34 @@ pub const CACHE: usize = if cfg!(feature = "small") {
 } else {
     0
 };
-/// The model type.
+/// The model type (borrowing the DSP tables, [`Tables`]).
 #[cfg(feature = "int8")]
-pub type Model =
-    formica_core::quant::rule::Deployed<formica_core::quant::RobotQuantModel<'static, i8, CACHE>>;
+pub type Model<'t> =
+    formica_core::quant::rule::Deployed<formica_core::quant::RobotQuantModel<'t, i8, CACHE>>;
 /// The model type.
 #[cfg(all(not(feature = "greedy"), not(feature = "int8")))]
-pub type Model = formica_core::DensityCompetition<formica_core::density::Amf>;
+pub type Model<'t> = formica_core::DensityCompetition<formica_core::density::Amf>;
 /// The model type.
 #[cfg(all(feature = "greedy", not(feature = "int8")))]
-pub type Model = formica_core::Greedy;
+pub type Model<'t> = formica_core::Greedy;
+
+/// The int8 model's rows laid out for the core's DSP loops (formica-core
+/// `quant::DspTables`, 5 964 bytes on the Cortex-M4), which its weights borrow; the
+/// analytic models need none.
+#[cfg(feature = "int8")]
+pub type Tables = formica_core::quant::DspTables;
+/// The int8 model's rows laid out for the core's DSP loops: none for the analytic models.
+#[cfg(not(feature = "int8"))]
+pub struct Tables;
+
+/// Empty [`Tables`], made in place (all zeros: a `memset` of the caller's slot, no copy).
+#[inline(always)]
+pub const fn new_tables() -> Tables {
+    #[cfg(feature = "int8")]
+    return formica_core::quant::DspTables::new();
+    #[cfg(not(feature = "int8"))]
+    Tables
+}
 
 /// The model's name in the report (`model <NAME>`).
 pub const NAME: &str = if cfg!(feature = "int8") {
@@ -58,11 +76,15 @@ pub const NAME: &str = if cfg!(feature = "int8") {
 /// None for the analytic models; the learned model returns the core's [`BlobError`], which
 /// the image reports as `error blob: …`.
 #[inline(never)]
-pub fn build(slot: &mut core::mem::MaybeUninit<Model>) -> Result<&mut Model, BlobError> {
+pub fn build<'t>(
+    slot: &'t mut core::mem::MaybeUninit<Model<'t>>,
+    tables: &'t mut Tables,
+) -> Result<&'t mut Model<'t>, BlobError> {
     #[cfg(feature = "int8")]
     let model = {
         // the small weights view first; the model (with its state) only once, in the rule
-        let weights = formica_core::quant::RobotQuantWeights::<i8>::from_bytes(&WEIGHTS)?;
+        let weights = formica_core::quant::RobotQuantWeights::<i8>::from_bytes(&WEIGHTS)?
+            .with_dsp_tables(tables);
         let rule = weights.rule();
         formica_core::quant::rule::Deployed::new(
             formica_core::quant::RobotQuantModel::<i8, CACHE>::new(weights),
@@ -80,10 +102,12 @@ pub fn build(slot: &mut core::mem::MaybeUninit<Model>) -> Result<&mut Model, Blo
     };
     #[cfg(all(feature = "greedy", not(feature = "int8")))]
     let model = formica_core::Greedy;
+    #[cfg(not(feature = "int8"))]
+    let Tables = *tables;
     Ok(slot.write(model))
 }
 
 const _: fn() = || {
     fn is_model<M: CompetitionModel>() {}
-    is_model::<Model>();
+    is_model::<Model<'static>>();
 };

@@ -28,6 +28,8 @@
 
 use core::arch::asm;
 
+use crate::blob::LinearParts;
+
 /// Bytes 0 and 2 of `x`, sign-extended into the low and high halfword.
 #[inline(always)]
 pub(super) fn sxtb16(x: u32) -> u32 {
@@ -65,12 +67,15 @@ pub(super) fn smlad(a: u32, b: u32, acc: i32) -> i32 {
     r
 }
 
-/// The head's inputs `u` as halfword pairs in the order `SXTB16` unpacks four int8 values:
-/// per four inputs `(u_4q, u_4q+2)`, then `(u_4q+1, u_4q+3)` (the rows of [`HeadRow`] are laid
-/// out the same way). For i8 activations one load and two `SXTB16`s a quad.
+/// Inputs `u` as halfword pairs in the order `SXTB16` unpacks four int8 values: per four
+/// inputs `(u_4q, u_4q+2)`, then `(u_4q+1, u_4q+3)` (the rows of [`HeadRow`] and [`Row8`] are
+/// laid out the same way). For i8 activations one load and two `SXTB16`s a quad. `W` is
+/// `N / 2`.
 #[inline(always)]
-pub(super) fn pack_quads<A: super::Activation>(u: &[A; HEAD_INPUTS]) -> [u32; HEAD_INPUTS / 2] {
-    let mut p = [0u32; HEAD_INPUTS / 2];
+pub(super) fn pack_quads<A: super::Activation, const N: usize, const W: usize>(
+    u: &[A; N],
+) -> [u32; W] {
+    let mut p = [0u32; W];
     for (pair, q) in p
         .as_chunks_mut::<2>()
         .0
@@ -86,6 +91,20 @@ pub(super) fn pack_quads<A: super::Activation>(u: &[A; HEAD_INPUTS]) -> [u32; HE
         };
     }
     p
+}
+
+/// Sign-extends int8 weights to halfwords in the order of [`pack_quads`].
+#[inline(always)]
+fn extend_quads<const N: usize>(w: &[u8; N], out: &mut [i16; N]) {
+    for (h, q) in out
+        .as_chunks_mut::<4>()
+        .0
+        .iter_mut()
+        .zip(w.as_chunks::<4>().0)
+    {
+        let s = |b: u8| i16::from(b as i8);
+        *h = [s(q[0]), s(q[2]), s(q[1]), s(q[3])];
+    }
 }
 
 /// Inputs of the head's output rows that [`head_logits`] is written for (the robot shape's
@@ -104,6 +123,138 @@ pub(super) struct HeadRow {
     pub(super) w: [i16; HEAD_INPUTS],
     pub(super) mult: u32,
     pub(super) up: u32,
+}
+
+impl HeadRow {
+    /// The row laid out from the blob's weights, bias, multiplier and shift `n`.
+    pub(super) fn new(w: &[u8; HEAD_INPUTS], bias: [u8; 4], mult: [u8; 4], n: u8) -> Self {
+        let mut row = Self {
+            bias: i32::from_le_bytes(bias),
+            mult: u32::from_le_bytes(mult),
+            up: 32u32.wrapping_sub(u32::from(n)) & 31,
+            ..Self::default()
+        };
+        extend_quads(w, &mut row.w);
+        row
+    }
+}
+
+/// Inputs of the rows [`rows8`] runs (the robot shape's D = 8).
+pub(super) const ROW8_INPUTS: usize = 8;
+
+/// A row of 8 inputs laid out as [`HeadRow`] (28 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(super) struct Row8 {
+    bias: i32,
+    w: [i16; ROW8_INPUTS],
+    mult: u32,
+    up: u32,
+}
+
+impl Row8 {
+    /// The row laid out from the blob's weights, bias, multiplier and shift `n`.
+    pub(super) fn new(w: &[u8; ROW8_INPUTS], bias: [u8; 4], mult: [u8; 4], n: u8) -> Self {
+        let mut row = Self {
+            bias: i32::from_le_bytes(bias),
+            mult: u32::from_le_bytes(mult),
+            up: 32u32.wrapping_sub(u32::from(n)) & 31,
+            ..Self::default()
+        };
+        extend_quads(w, &mut row.w);
+        row
+    }
+}
+
+/// Rows of the set-level score linear (the robot shape's M · H = 16).
+pub(super) const SCORE_ROWS: usize = 16;
+
+/// Rows of the per-task 8-input linears [`Tables`] holds (the robot shape's: the head's
+/// first layer, and per block the set-level scores and values, the task's query and its
+/// first feed-forward layer: 16 + 2 · (16 + 8 + 8 + 16)).
+pub(super) const ROWS8: usize = 112;
+
+/// The rows the DSP loops read, laid out by `prepare` in the core's state (`QState`): the
+/// head's output rows, and the 8-input rows of the per-task linears, flat, with each
+/// linear's place (start, length) by its id; length 0: not laid out (the linear takes the
+/// generic loop). 5 964 bytes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Tables {
+    pub(super) head: [HeadRow; super::BINS],
+    rows8: [Row8; ROWS8],
+    at: [(u8, u8); super::layout::LINEARS],
+}
+
+impl Default for Tables {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Tables {
+    /// Empty tables (nothing laid out), all zeros.
+    pub const fn new() -> Self {
+        const ROW: Row8 = Row8 {
+            bias: 0,
+            w: [0; ROW8_INPUTS],
+            mult: 0,
+            up: 0,
+        };
+        const HEAD: HeadRow = HeadRow {
+            bias: 0,
+            w: [0; HEAD_INPUTS],
+            mult: 0,
+            up: 0,
+        };
+        Self {
+            head: [HEAD; super::BINS],
+            rows8: [ROW; ROWS8],
+            at: [(0, 0); super::layout::LINEARS],
+        }
+    }
+
+    /// The laid-out rows of linear `id` (empty if it is not laid out).
+    #[inline(always)]
+    pub(super) fn rows(&self, id: usize) -> &[Row8] {
+        let (start, len) = self.at.get(id).copied().unwrap_or((0, 0));
+        let start = usize::from(start);
+        self.rows8
+            .get(start..start + usize::from(len))
+            .unwrap_or_default()
+    }
+
+    /// Lays out the 8-input linears `ids` in order, each from its weight rows and its
+    /// biases, multipliers and shifts; a linear that does not fit the rest of [`ROWS8`] (or
+    /// has an odd number of rows) is left out. Not inlined, not generic: one copy.
+    #[inline(never)]
+    pub(super) fn lay_out(&mut self, ids: &[(usize, &[[u8; ROW8_INPUTS]], LinearParts<'_>)]) {
+        self.at = [(0, 0); super::layout::LINEARS];
+        let mut next = 0usize;
+        for (id, weight, parts) in ids {
+            let n = weight.len();
+            let (bias, mult) = (parts.bias.as_chunks::<4>().0, parts.mult.as_chunks::<4>().0);
+            let fits = n > 0
+                && n.is_multiple_of(2)
+                && bias.len() >= n
+                && mult.len() >= n
+                && parts.shift.len() >= n
+                && next + n <= ROWS8;
+            let (Some(slot), Some(dst), true) = (
+                self.at.get_mut(*id),
+                self.rows8.get_mut(next..next + n),
+                fits,
+            ) else {
+                continue;
+            };
+            let src = weight.iter().zip(bias).zip(mult).zip(parts.shift);
+            for (row, (((w, &b), &m), &sh)) in dst.iter_mut().zip(src) {
+                *row = Row8::new(w, b, m, sh);
+            }
+            // next + n ≤ ROWS8 = 112 and n ≤ 112: both fit u8
+            *slot = (next as u8, n as u8);
+            next += n;
+        }
+    }
 }
 
 // two rows an iteration
@@ -189,5 +340,73 @@ pub(super) fn head_logits(
             options(nostack),
         );
         out.assume_init()
+    }
+}
+
+/// `round(((W_o x + b_o) << up_o) · M_o · 2^−32)` for every row o of `rows` (8 inputs,
+/// [`pack_quads`]): the inputs stay in four registers for all rows; per row one load of the
+/// bias, two `LDRD`s of weight pairs, four `SMLAD`s, the requantisation as in
+/// [`head_logits`], one store; two rows an iteration: 11.5 instructions a row. The same
+/// values as `Rows::each` with `RowRequant::apply`. `None` (and nothing computed) for an odd
+/// or zero `O`.
+#[inline(never)]
+pub(super) fn rows8<const O: usize>(
+    rows: &[Row8; O],
+    x: &[u32; ROW8_INPUTS / 2],
+) -> Option<[i32; O]> {
+    if O == 0 || !O.is_multiple_of(2) {
+        return None;
+    }
+    let mut out = core::mem::MaybeUninit::<[i32; O]>::uninit();
+    let range = rows.as_ptr_range();
+    // SAFETY: `O` is even and positive, so the loop (two rows an iteration, stopping at the
+    // end of `rows`) runs `O / 2` times, reading each `Row8` (28 bytes, word-aligned,
+    // `repr(C)` in the order read) once and writing one i32 per row to `out`: every element
+    // is written before `assume_init`. It reads the 4 words of `x` once. It clobbers only
+    // the registers it declares, and no stack.
+    unsafe {
+        asm!(
+            "ldm   {xp}, {{r2, r3, r4, r5}}",
+            "2:",
+            "ldr   {acc}, [{wp}], #4",
+            "ldrd  {w0}, {w1}, [{wp}], #8",
+            "smlad {acc}, {w0}, r2, {acc}",
+            "smlad {acc}, {w1}, r3, {acc}",
+            "ldrd  {w0}, {w1}, [{wp}], #8",
+            "smlad {acc}, {w0}, r4, {acc}",
+            "smlad {acc}, {w1}, r5, {acc}",
+            "ldrd  {w0}, {w1}, [{wp}], #8",
+            "lsl   {acc}, {acc}, {w1}",
+            "smull {w1}, {xp}, {acc}, {w0}",
+            "add   {acc}, {xp}, {w1}, lsr #31",
+            "str   {acc}, [{op}], #4",
+            "ldr   {acc}, [{wp}], #4",
+            "ldrd  {w0}, {w1}, [{wp}], #8",
+            "smlad {acc}, {w0}, r2, {acc}",
+            "smlad {acc}, {w1}, r3, {acc}",
+            "ldrd  {w0}, {w1}, [{wp}], #8",
+            "smlad {acc}, {w0}, r4, {acc}",
+            "smlad {acc}, {w1}, r5, {acc}",
+            "ldrd  {w0}, {w1}, [{wp}], #8",
+            "lsl   {acc}, {acc}, {w1}",
+            "smull {w1}, {xp}, {acc}, {w0}",
+            "add   {acc}, {xp}, {w1}, lsr #31",
+            "str   {acc}, [{op}], #4",
+            "cmp   {wp}, {end}",
+            "bne   2b",
+            wp = inout(reg) range.start => _,
+            op = inout(reg) out.as_mut_ptr().cast::<i32>() => _,
+            end = in(reg) range.end,
+            xp = inout(reg) x.as_ptr() => _,
+            acc = out(reg) _,
+            w0 = out(reg) _,
+            w1 = out(reg) _,
+            out("r2") _,
+            out("r3") _,
+            out("r4") _,
+            out("r5") _,
+            options(nostack),
+        );
+        Some(out.assume_init())
     }
 }

@@ -361,6 +361,9 @@ struct Rows<'a, const I: usize, const O: usize> {
 struct Lin<'b, 'a> {
     linear: &'b QLinear<'a>,
     shift32: bool,
+    /// On the Cortex-M4/M7: its rows as laid out for [`dsp::rows8`] (empty: not laid out).
+    #[cfg(formica_dsp)]
+    rows8: &'b [dsp::Row8],
 }
 
 /// The first `O` items of `s` as an array (`None` if `s` is shorter).
@@ -424,6 +427,15 @@ fn linear<A: Activation, const I: usize, const O: usize>(
     x: &[A; I],
     relu: bool,
 ) -> [A; O] {
+    #[cfg(formica_dsp)]
+    if let (Ok(rows), Ok(x8)) = (
+        <&[dsp::Row8; O]>::try_from(l.rows8),
+        <&[A; dsp::ROW8_INPUTS]>::try_from(&x[..]),
+    ) {
+        if let Some(v) = dsp::rows8(rows, &dsp::pack_quads(x8)) {
+            return v.map(|v| A::sat32(if relu { v.max(0) } else { v }));
+        }
+    }
     let mut y = [A::default(); O];
     if let Some(rows) = Rows::<I, O>::of(&l.linear.parts(I, O, false), l.shift32) {
         rows.each(x, |o, acc, r| {
@@ -466,6 +478,34 @@ fn linear_res<A: Activation, const I: usize, const O: usize>(
     y
 }
 
+/// The set-level scores of a task by the DSP loop ([`dsp::rows8`]) where the score rows are
+/// laid out (D = 8, M · H = 16, on the Cortex-M4/M7): `true` if it wrote `scores`.
+#[inline(always)]
+fn score_rows8<A: Activation, const D: usize, const M: usize, const H: usize>(
+    l: Lin<'_, '_>,
+    x: &[A; D],
+    scores: &mut [[i32; H]; M],
+) -> bool {
+    #[cfg(formica_dsp)]
+    if let (Ok(rows), Ok(x8)) = (
+        <&[dsp::Row8; dsp::SCORE_ROWS]>::try_from(l.rows8),
+        <&[A; dsp::ROW8_INPUTS]>::try_from(&x[..]),
+    ) {
+        if let (Some(v), true) = (
+            dsp::rows8(rows, &dsp::pack_quads(x8)),
+            M * H == dsp::SCORE_ROWS,
+        ) {
+            for (s, v) in scores.as_flattened_mut().iter_mut().zip(v) {
+                // within ±2^30: the row's bound (blob check)
+                *s = v;
+            }
+            return true;
+        }
+    }
+    let _ = (l, x, scores);
+    false
+}
+
 /// The logits in Q.12 log2 units (inlined as [`QuantWeights::logits`] is).
 #[cfg_attr(formica_dsp, inline(always))]
 #[cfg_attr(not(formica_dsp), inline)]
@@ -482,6 +522,13 @@ fn logit_layer<A: Activation, const I: usize>(l: Lin<'_, '_>, x: &[A; I]) -> [i3
     y
 }
 
+/// The largest logit. One small loop, not inlined: the 64 logits' maximum fully unrolled
+/// took 488 bytes more of the Cortex-M4 image's flash (for 14 k fewer instructions per
+/// T = 64 decision: the flash margin was 108 bytes).
+#[inline(never)]
+fn max_of(v: &[i32; BINS]) -> i32 {
+    v.iter().copied().max().unwrap_or(0)
+}
 /// Softmax of Q.12 log2 logits into Q0.16 masses: `w_k = 2^(l_k − max)` in Q0.15
 /// ([`exp2_neg`](crate::fixed::exp2_neg)), `S = Σ w_k`, `p_k = round(w_k · floor(2^46 / S) · 2^−30)` (one reciprocal,
 /// then one rounding per mass). The masses sum to 2^16 within ±B.
@@ -501,10 +548,26 @@ pub struct QState<A, const D: usize, const M: usize, const C: usize = 0> {
     keys: [[[A; D]; M]; LAYERS],
     values: [[[A; D]; M]; LAYERS],
     cache: [[[A; D]; LAYERS]; C],
-    /// On the Cortex-M4/M7: the head's output rows laid out for the DSP row loop
-    /// ([`dsp::HeadRow`], 2 816 bytes), built by [`QuantWeights::prepare`] for G = 16.
-    #[cfg(formica_dsp)]
-    head: [dsp::HeadRow; BINS],
+}
+
+/// The model's rows laid out for the Cortex-M4/M7 DSP loops (5 964 bytes there, nothing on
+/// other targets): memory the caller gives [`QuantWeights::with_dsp_tables`] once, next to
+/// the blob, so that the model itself stays small to move.
+#[cfg(formica_dsp)]
+pub type DspTables = dsp::Tables;
+
+/// The model's rows laid out for the Cortex-M4/M7 DSP loops: nothing on this target (it has
+/// no DSP loops).
+#[cfg(not(formica_dsp))]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct DspTables;
+
+#[cfg(not(formica_dsp))]
+impl DspTables {
+    /// Empty tables (nothing to lay out on this target).
+    pub const fn new() -> Self {
+        Self
+    }
 }
 
 impl<A: Activation, const D: usize, const M: usize, const C: usize> QState<A, D, M, C> {
@@ -514,8 +577,6 @@ impl<A: Activation, const D: usize, const M: usize, const C: usize> QState<A, D,
             keys: [[[A::default(); D]; M]; LAYERS],
             values: [[[A::default(); D]; M]; LAYERS],
             cache: [[[A::default(); D]; LAYERS]; C],
-            #[cfg(formica_dsp)]
-            head: [dsp::HeadRow::default(); BINS],
         }
     }
     /// Summary keys of block `layer` (scale `isab{l}.b.k`).
@@ -562,6 +623,10 @@ pub struct QuantWeights<
     blob: Blob<'a>,
     /// Bit `id` set: every row of linear `id` has the shift 32 ([`Lin`]).
     shift32: u32,
+    /// On the Cortex-M4/M7: the rows laid out for the DSP loops, if given
+    /// ([`Self::with_dsp_tables`]).
+    #[cfg(formica_dsp)]
+    tables: Option<&'a dsp::Tables>,
     _act: PhantomData<fn() -> A>,
 }
 
@@ -635,8 +700,33 @@ impl<
         Ok(Self {
             blob,
             shift32,
+            #[cfg(formica_dsp)]
+            tables: None,
             _act: PhantomData,
         })
+    }
+
+    /// These weights with their rows laid out in `tables` for the Cortex-M4/M7 DSP loops
+    /// (`quant/dsp.rs`: the head's output rows and the per-task 8-input linears of the
+    /// robot shape, pre-extended to halfwords with their requantisation, 5 964 bytes).
+    /// The same values bit for bit, in about 15 % fewer instructions per decision there; on
+    /// other targets, and for other shapes, the weights unchanged. Laid out once, here;
+    /// `tables` stays borrowed for as long as the weights.
+    #[must_use]
+    pub fn with_dsp_tables(self, tables: &'a mut DspTables) -> Self {
+        #[cfg(formica_dsp)]
+        {
+            self.lay_out(tables);
+            Self {
+                tables: Some(tables),
+                ..self
+            }
+        }
+        #[cfg(not(formica_dsp))]
+        {
+            let DspTables = *tables;
+            self
+        }
     }
 
     /// [`Blob::parse`] then [`Self::new`].
@@ -664,6 +754,8 @@ impl<
         Lin {
             linear: self.blob.payload().linears.get(id).unwrap_or(&EMPTY),
             shift32: id < 32 && (self.shift32 >> id) & 1 == 1,
+            #[cfg(formica_dsp)]
+            rows8: self.tables.map_or(&[], |t| t.rows(id)),
         }
     }
 
@@ -819,8 +911,6 @@ impl<
     /// when it returns, instead of widening the caller's.
     #[inline(never)]
     pub fn prepare<const C: usize>(&self, scn: &Scenario<'_>, state: &mut QState<A, D, M, C>) {
-        #[cfg(formica_dsp)]
-        self.head_rows(&mut state.head);
         let dh = D / H;
         for layer in 0..LAYERS {
             let blk = self.block(layer);
@@ -850,22 +940,24 @@ impl<
                 let v: [A; D] = linear(value_l, &x, false);
                 // the M·H scores of this task, Q.12 log2 units (row o = m·H + h)
                 let mut scores = [[0i32; H]; M];
-                row_dots(score_rows, &x, |o, dot| {
-                    let (Some(b), Some(mult), Some(&shift), Some(s)) = (
-                        score_parts.bias.as_chunks::<4>().0.get(o),
-                        score_parts.mult.as_chunks::<4>().0.get(o),
-                        score_parts.shift.get(o),
-                        scores.get_mut(o / H).and_then(|r| r.get_mut(o % H)),
-                    ) else {
-                        return;
-                    };
-                    let r = RowRequant {
-                        mult: u32::from_le_bytes(*mult),
-                        shift,
-                    };
-                    // within ±2^30: the row's bound (blob check)
-                    *s = r.apply(dot.wrapping_add(i32::from_le_bytes(*b)));
-                });
+                if !score_rows8(score_l, &x, &mut scores) {
+                    row_dots(score_rows, &x, |o, dot| {
+                        let (Some(b), Some(mult), Some(&shift), Some(s)) = (
+                            score_parts.bias.as_chunks::<4>().0.get(o),
+                            score_parts.mult.as_chunks::<4>().0.get(o),
+                            score_parts.shift.get(o),
+                            scores.get_mut(o / H).and_then(|r| r.get_mut(o % H)),
+                        ) else {
+                            return;
+                        };
+                        let r = RowRequant {
+                            mult: u32::from_le_bytes(*mult),
+                            shift,
+                        };
+                        // within ±2^30: the row's bound (blob check)
+                        *s = r.apply(dot.wrapping_add(i32::from_le_bytes(*b)));
+                    });
+                }
                 let per_point = mx.iter_mut().zip(&mut den).zip(&mut acc).zip(&scores);
                 for (((mxm, denm), accm), sm) in per_point {
                     let heads = accm
@@ -973,8 +1065,8 @@ impl<
     /// rules call there: measured 1.101 M / 1.350 M instructions per T = 64 decision
     /// (quantile / marginal rule), against 1.117 M / 1.362 M with `logits` called and
     /// 1.089 M / 1.350 M with the weights inlined into both rules (1.5 KB more flash, 12 B
-    /// under 64 KiB). On x86-64 the call measured faster (0.92 M against 1.02 M for the
-    /// quantile rule, w8a16 with the cache).
+    /// under 64 KiB), before the DSP loops. On x86-64 the call measured faster (0.92 M
+    /// against 1.02 M for the quantile rule, w8a16 with the cache).
     #[cfg_attr(formica_dsp, inline(always))]
     pub fn logits<const C: usize>(
         &self,
@@ -997,39 +1089,51 @@ impl<
         let z = self.mab_task(last, &x, keys, values);
         let u: [A; G] = linear(self.lin(HEAD1), &z, true);
         #[cfg(formica_dsp)]
-        if let Ok(u) = <&[A; dsp::HEAD_INPUTS]>::try_from(&u[..]) {
-            return dsp::head_logits(&state.head, &dsp::pack_quads(u));
+        if let (Some(t), Ok(u)) = (self.tables, <&[A; dsp::HEAD_INPUTS]>::try_from(&u[..])) {
+            return dsp::head_logits(&t.head, &dsp::pack_quads(u));
         }
         logit_layer(self.lin(HEAD2), &u)
     }
 
-    /// The head's output rows for [`dsp::head_logits`] (G = 16; left as they are otherwise).
+    /// The rows of the DSP loops ([`dsp::Tables`]): the head's output rows (G = 16; left as
+    /// they are otherwise) and the per-task 8-input linears (D = 8).
     #[cfg(formica_dsp)]
-    fn head_rows(&self, rows: &mut [dsp::HeadRow; BINS]) {
-        if G != dsp::HEAD_INPUTS {
-            return;
-        }
-        let Some(src) = Rows::<G, BINS>::of(&self.lin(HEAD2).linear.parts(G, BINS, false), false)
-        else {
-            return;
-        };
-        let parts = src.weight.iter().zip(src.bias).zip(src.mult).zip(src.shift);
-        for (row, (((w, b), m), &n)) in rows.iter_mut().zip(parts) {
-            row.bias = i32::from_le_bytes(*b);
-            // the order of `dsp::pack_quads`: per four inputs 0, 2, then 1, 3
-            for (h, q) in row
-                .w
-                .as_chunks_mut::<4>()
-                .0
-                .iter_mut()
-                .zip(w.as_chunks::<4>().0)
-            {
-                let s = |k: usize| q.get(k).map_or(0, |&b| i16::from(b as i8));
-                *h = [s(0), s(2), s(1), s(3)];
+    fn lay_out(&self, t: &mut dsp::Tables) {
+        if G == dsp::HEAD_INPUTS {
+            let parts = self.lin(HEAD2).linear.parts(G, BINS, false);
+            if let Some(src) = Rows::<{ dsp::HEAD_INPUTS }, BINS>::of(&parts, false) {
+                let rows = src.weight.iter().zip(src.bias).zip(src.mult).zip(src.shift);
+                for (row, (((w, &b), &m), &n)) in t.head.iter_mut().zip(rows) {
+                    *row = dsp::HeadRow::new(w, b, m, n);
+                }
             }
-            row.mult = u32::from_le_bytes(*m);
-            row.up = 32u32.wrapping_sub(u32::from(n)) & 31;
         }
+        if D != dsp::ROW8_INPUTS {
+            return;
+        }
+        // the head's first layer, then per block the set-level scores and values, the
+        // task's query and its first feed-forward layer
+        let mut ids = [(HEAD1, G); 1 + 4 * LAYERS];
+        let mut k = 1;
+        for l in 0..LAYERS {
+            for (op, n) in [
+                (op::A_SCORE, M * H),
+                (op::A_VALUE, D),
+                (op::B_QUERY, D),
+                (op::B_FF1, F),
+            ] {
+                if let Some(e) = ids.get_mut(k) {
+                    *e = (block_linear(l, op), n);
+                }
+                k += 1;
+            }
+        }
+        let parts = ids.map(|(id, n)| {
+            let parts = self.lin(id).linear.parts(dsp::ROW8_INPUTS, n, false);
+            let weight = parts.weight.as_chunks::<{ dsp::ROW8_INPUTS }>().0;
+            (id, weight.get(..n).unwrap_or_default(), parts)
+        });
+        t.lay_out(&parts);
     }
 
     /// The Q0.16 density masses of task `j` (zeros for `j` out of range).
@@ -1094,7 +1198,7 @@ impl<
             return [0; BINS];
         }
         let logits = self.logits(state, scn, j);
-        let mx = logits.iter().copied().max().unwrap_or(0);
+        let mx = max_of(&logits);
         // logits lie within ±2^30: 0 ≤ mx − l ≤ 2^31, exact as u32; each weight ≤ 2^15
         logits.map(|l| exp2_neg_u32(mx.wrapping_sub(l) as u32) as u16)
     }
