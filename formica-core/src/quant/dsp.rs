@@ -16,13 +16,13 @@
 //! DSP functions are unstable), so they are three one-instruction `asm!` blocks: pure
 //! register arithmetic, no memory access, no stack.
 //!
-//! The head's 64 output rows (a quarter of the model's multiply-adds) are one `asm!` loop
-//! instead ([`head_logits`]): the compiler reloads the 16 unpacked inputs from the stack for
-//! every row (they do not fit its registers next to the row pointers), so the loop keeps
-//! four of them in registers at a time and reads each row's pre-extended weights, bias and
-//! requantisation from one record in RAM ([`HeadRow`], laid out by `prepare`): 21
-//! instructions a row instead of about 45. These and the three blocks above are the crate's
-//! only `unsafe`. The firmware CI runs them on the emulated Cortex-M4 and compares every
+//! The head's 64 output rows (a quarter of the model's multiply-adds) and the per-task
+//! 8-input linears are two `asm!` loops instead ([`head_logits`], [`rows8`]): the compiler
+//! reloads the unpacked inputs from the stack for every row (they do not fit its registers
+//! next to the row pointers), so the loops keep four of them in registers at a time and read
+//! each row's pre-extended weights, bias and requantisation from one record in RAM ([`Row`],
+//! laid out once by `with_dsp_tables`): 21 instructions a head row instead of about 45, 11.5
+//! an 8-input row. These and the three blocks above are the crate's only `unsafe`. The firmware CI runs them on the emulated Cortex-M4 and compares every
 //! report byte for byte with firmware-sim's portable run (firmware/ci.sh).
 #![allow(unsafe_code)]
 
@@ -111,60 +111,50 @@ fn extend_quads<const N: usize>(w: &[u8; N], out: &mut [i16; N]) {
 /// G = 16).
 pub(super) const HEAD_INPUTS: usize = 16;
 
-/// One output row of the head laid out for [`head_logits`] (built by `prepare` from the
-/// blob's section, `QState`): the bias, the 16 int8 weights sign-extended to halfwords in the
-/// order of [`pack_quads`] (per four weights 0, 2, 1, 3), the row's multiplier, and
-/// its left shift `(32 − n) & 31` (`fixed::RowRequant::apply`). 44 bytes, word-aligned, read
-/// in order by one pointer.
+/// One row of `N` int8 weights laid out for the DSP loops ([`head_logits`], [`rows8`]):
+/// the bias, the weights sign-extended to halfwords in the order of [`pack_quads`] (per four
+/// weights 0, 2, 1, 3), the row's multiplier, and its left shift `(32 − n) & 31`
+/// (`fixed::RowRequant::apply`); word-aligned, read in order by one pointer (`12 + 2N`
+/// bytes: 44 for the head's rows, 28 for 8-input rows).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub(super) struct HeadRow {
-    pub(super) bias: i32,
-    pub(super) w: [i16; HEAD_INPUTS],
-    pub(super) mult: u32,
-    pub(super) up: u32,
-}
-
-impl HeadRow {
-    /// The row laid out from the blob's weights, bias, multiplier and shift `n`.
-    pub(super) fn new(w: &[u8; HEAD_INPUTS], bias: [u8; 4], mult: [u8; 4], n: u8) -> Self {
-        let mut row = Self {
-            bias: i32::from_le_bytes(bias),
-            mult: u32::from_le_bytes(mult),
-            up: 32u32.wrapping_sub(u32::from(n)) & 31,
-            ..Self::default()
-        };
-        extend_quads(w, &mut row.w);
-        row
-    }
-}
-
-/// Inputs of the rows [`rows8`] runs (the robot shape's D = 8).
-pub(super) const ROW8_INPUTS: usize = 8;
-
-/// A row of 8 inputs laid out as [`HeadRow`] (28 bytes).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub(super) struct Row8 {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Row<const N: usize> {
     bias: i32,
-    w: [i16; ROW8_INPUTS],
+    w: [i16; N],
     mult: u32,
     up: u32,
 }
 
-impl Row8 {
+impl<const N: usize> Row<N> {
+    /// All zeros.
+    const ZERO: Self = Self {
+        bias: 0,
+        w: [0; N],
+        mult: 0,
+        up: 0,
+    };
+
     /// The row laid out from the blob's weights, bias, multiplier and shift `n`.
-    pub(super) fn new(w: &[u8; ROW8_INPUTS], bias: [u8; 4], mult: [u8; 4], n: u8) -> Self {
+    pub(super) fn new(w: &[u8; N], bias: [u8; 4], mult: [u8; 4], n: u8) -> Self {
         let mut row = Self {
             bias: i32::from_le_bytes(bias),
             mult: u32::from_le_bytes(mult),
             up: 32u32.wrapping_sub(u32::from(n)) & 31,
-            ..Self::default()
+            ..Self::ZERO
         };
         extend_quads(w, &mut row.w);
         row
     }
 }
+
+/// An output row of the head (16 inputs).
+pub(super) type HeadRow = Row<HEAD_INPUTS>;
+
+/// Inputs of the rows [`rows8`] runs (the robot shape's D = 8).
+pub(super) const ROW8_INPUTS: usize = 8;
+
+/// A row of 8 inputs.
+pub(super) type Row8 = Row<ROW8_INPUTS>;
 
 /// Rows of the set-level score linear (the robot shape's M · H = 16).
 pub(super) const SCORE_ROWS: usize = 16;
@@ -174,10 +164,10 @@ pub(super) const SCORE_ROWS: usize = 16;
 /// first feed-forward layer: 16 + 2 · (16 + 8 + 8 + 16)).
 pub(super) const ROWS8: usize = 112;
 
-/// The rows the DSP loops read, laid out by `prepare` in the core's state (`QState`): the
-/// head's output rows, and the 8-input rows of the per-task linears, flat, with each
-/// linear's place (start, length) by its id; length 0: not laid out (the linear takes the
-/// generic loop). 5 964 bytes.
+/// The rows the DSP loops read, laid out once by `QuantWeights::with_dsp_tables` in memory
+/// the caller gives: the head's output rows, and the 8-input rows of the per-task linears,
+/// flat, with each linear's place (start, length) by its id; length 0: not laid out (the
+/// linear takes the generic loop). 5 964 bytes.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Tables {
     pub(super) head: [HeadRow; super::BINS],
@@ -194,21 +184,9 @@ impl Default for Tables {
 impl Tables {
     /// Empty tables (nothing laid out), all zeros.
     pub const fn new() -> Self {
-        const ROW: Row8 = Row8 {
-            bias: 0,
-            w: [0; ROW8_INPUTS],
-            mult: 0,
-            up: 0,
-        };
-        const HEAD: HeadRow = HeadRow {
-            bias: 0,
-            w: [0; HEAD_INPUTS],
-            mult: 0,
-            up: 0,
-        };
         Self {
-            head: [HEAD; super::BINS],
-            rows8: [ROW; ROWS8],
+            head: [HeadRow::ZERO; super::BINS],
+            rows8: [Row8::ZERO; ROWS8],
             at: [(0, 0); super::layout::LINEARS],
         }
     }
