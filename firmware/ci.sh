@@ -37,12 +37,11 @@ budgets() {
   case "$1" in
     small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     large-r0) echo "ram_total 65536" ;;
-    # int8 at T = 64: the golden blob's quantile rule meets the 1 M instructions
-    # (0.90 M measured), the best blob's marginal-value rule misses it (1.13 M measured,
-    # docs/firmware.md): a regression bound about 10 % above that, and the miss is printed,
-    # not hidden.
+    # int8 at T = 64: both blobs meet the 1 M instructions (0.90 M measured for the
+    # golden blob's quantile rule, 0.996 M for the best blob's marginal-value rule,
+    # docs/firmware.md)
     int8-small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
-    best-small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1250000" ;;
+    best-small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     int8-large-r0) echo "ram_total 65536" ;;
   esac
 }

@@ -624,15 +624,48 @@ fn recip_digits(k: u32, d: u32) -> i64 {
 /// `⌊n / d⌋` for `d > 0` (0 for `d ≤ 0`): `n.div_euclid(d)`. On 32-bit targets, for
 /// `d < 2^23` and `|n| < 2^62` (every attention average of `prepare` at T = 64: numerators
 /// below 2^46, denominators at most 2^22), a long division of `|n|` in 9-bit digits with the
-/// 32-bit hardware divide instead of a software 64-bit division, the same value.
+/// 32-bit hardware divide instead of a software 64-bit division, the same value; for the
+/// rest (larger T) a binary long division (`div_floor_binary`), so that no software
+/// 64-bit division (about 1 KB of a Cortex-M image) is linked.
 #[inline]
 pub fn div_floor(n: i64, d: i64) -> i64 {
     if d <= 0 {
         0
-    } else if cfg!(target_pointer_width = "32") && d < (1 << 23) && n.unsigned_abs() < (1 << 62) {
-        div_floor_digits(n, d as u32)
+    } else if cfg!(target_pointer_width = "32") {
+        if d < (1 << 23) && n.unsigned_abs() < (1 << 62) {
+            div_floor_digits(n, d as u32)
+        } else {
+            div_floor_binary(n, d)
+        }
     } else {
         n.div_euclid(d)
+    }
+}
+
+/// [`div_floor`] for any `n` and `d > 0` by binary long division (shift and subtract over
+/// the bits of `|n|`, rounded toward −∞ as [`div_floor_digits`]): no 64-bit divide.
+#[inline(never)]
+fn div_floor_binary(n: i64, d: i64) -> i64 {
+    let d = d.unsigned_abs();
+    // |n| ≤ 2^63 and d − 1 < 2^63: no overflow
+    let m = if n >= 0 {
+        n.unsigned_abs()
+    } else {
+        n.unsigned_abs() + (d - 1)
+    };
+    let (mut q, mut rem) = (0u64, 0u64);
+    for i in (0..u64::BITS - m.leading_zeros()).rev() {
+        // rem < d < 2^63: the shift cannot overflow
+        rem = (rem << 1) | ((m >> i) & 1);
+        if rem >= d {
+            rem -= d;
+            q |= 1 << i;
+        }
+    }
+    if n >= 0 {
+        q as i64
+    } else {
+        (q as i64).wrapping_neg()
     }
 }
 
@@ -714,6 +747,24 @@ pub(crate) mod tests {
                     }
                 }
             }
+        }
+        // the binary long division (32-bit targets beyond the digits' range), against
+        // div_euclid, over the whole range
+        for i in 0..400_000u64 {
+            let (r, t) = (next(), next());
+            let d = match i % 4 {
+                0 => (r >> (t % 63)).max(1) as i64 & i64::MAX,
+                1 => (1 + (r >> 41)) as i64,
+                2 => ((1i64 << 23) + (r >> 40) as i64).max(1),
+                _ => i64::MAX - (r % 3) as i64,
+            }
+            .max(1);
+            let n = match i % 3 {
+                0 => t as i64,
+                1 => (t >> (r % 64)) as i64,
+                _ => [i64::MIN, i64::MAX, 0, -1, 1][(r % 5) as usize],
+            };
+            assert_eq!(div_floor_binary(n, d), n.div_euclid(d), "{n} / {d}");
         }
         assert_eq!(div_floor(5, 0), 0);
         assert_eq!(div_floor(-5, -2), 0);

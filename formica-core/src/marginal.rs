@@ -37,28 +37,41 @@
 //! [`competing_accepted`]).
 //!
 //! # Evaluating the integral
-//! On a segment where F runs linearly from `a` to `b` (length `len`), with n = N − 1 and
-//! `m = n + 1 = N`, `∫ F^n = len · D_m / m` with `D_m = (b^m − a^m)/(b − a) = Σ_{i<m} a^i
-//! b^{m−1−i}` (and `= m a^n` for a = b), so the segment adds `len · D̄_m / m` with `D̄_m =
-//! m − D_m`. Because N is an integer, `D̄_m` comes out of square-and-multiply over the bits
-//! of m on the complements `1 − a^j`, `1 − b^j` (that is, on the tail masses themselves),
-//! with only sums of non-negative terms (`mean_competing`): no `libm` call, nothing that
-//! cancels where F is near 1 (where N − 1 amplifies any error of F), no special case for
-//! `b ≈ a`, a = 0 or empty bins.
+//! On a segment where F runs linearly (length `len`), with n = N − 1, the segment adds
+//! `len` times the mean of `φ(g) = 1 − (1 − g)^n` over the tail fractions `g` it spans
+//! (F = 1 − g). Each edge's powers are computed once and shared by the two bins that meet
+//! there (`Competitors::at`):
+//! - `a = 1 − (1 − g)^N` by square-and-multiply over the bits of N on the complement (`a →
+//!   a(2 − a)`, `a → a + g(1 − a)`: sums of non-negative terms, a few ulp per bit of N also
+//!   where it is tiny), for `g ≤ 1/2`; then `φ = (a − g)/(1 − g)` and `φ' = n(1 − g)^(n−1)`,
+//!   `φ‴ = n(n−1)(n−2)(1 − g)^(n−3)` from `(1 − g)^N = 1 − a`. For `g > 1/2`, where
+//!   `w = 1 − g` is exact, from powers of `w` (squarings for N = 16, 256).
+//!   Forming `1 − g` first and raising it to the n-th power would multiply its rounding by n
+//!   (an error of 10⁻⁴ at N = 4096): the reason for the complement.
+//! - A bin is *thick* if `n · Δg ≥ 0.6` (Δg its mass as a fraction, decided on the whole bin
+//!   so that ĥ' is continuous in x): the divided difference `1 − (a_lo − a_hi)/(N Δg)`,
+//!   whose rounding is at most a few ulp over `N Δg`.
+//! - A thinner bin, where that difference would cancel, Euler–Maclaurin on the edge values:
+//!   `(φ_lo + φ_hi)/2 + Δg/12 (φ'_hi − φ'_lo) − Δg³/720 (φ‴_hi − φ‴_lo)`, exact for φ up
+//!   to degree 5 in g, its truncation below `(n Δg)^6 / 30240`.
+//!
+//! No `libm` call; the mean is exactly 0 where both edges have `g = 0` (nobody competes),
+//! and `φ(g)` on an empty bin. Against an f64 evaluation, over N from 2 to 4096 and bins
+//! from empty to the whole mass, the mean is within 1.0·10⁻⁶ (absolute; tested). The
+//! previous evaluation, a joint square-and-multiply recurrence per bin on both edges'
+//! complements (exact to a few ulp, and the tests' oracle), cost twice as much per bin.
 //!
 //! # Cost and accuracy
-//! O(B · log₂ N) per task and call: one pass over the bins below the bid, each
-//! `⌊log₂ N⌋` doublings (and as many increments as N has further one bits) of about ten
-//! f32 operations; no allocation, no panic. ĥ' is in `[0, b']` and exact for the reading
-//! above up to f32 rounding (a few ulp per bit of N in each segment); `v = b' − ĥ'` is
-//! within a few ulp of b' of that (it cancels where v ≪ b'). The f64 twin
-//! `formica_host::swarm_loss::marginal_value_f64` agrees within 10⁻⁵ b' (tested). Measured on
-//! the Cortex-M4 (docs/firmware.md): a T = 64 decision's rule took 0.63 M instructions
-//! with the `log1pf`/`expm1f`/`expf` evaluation this replaces.
-//! [`competing_accepted_weights`] is the same integral on integer bin weights (the
-//! quantised model's softmax weights): its tail masses are exact integers, so it starts at
-//! the bid's own bin and skips the bins above (0.26 M instructions for that decision's rule,
-//! against 0.33 M on the f32 masses).
+//! O(B · log₂ N) per task and call: one pass over the bins below the bid, each with one new
+//! edge (`⌊log₂ N⌋` doublings, one reciprocal, a few products) and a few operations; no
+//! allocation, no panic. ĥ' is in `[0, b']`, within 10⁻⁶ b' of the exact integral of the
+//! reading above; `v = b' − ĥ'` is within that of b' (it cancels where v ≪ b'). The f64
+//! twin `formica_host::swarm_loss::marginal_value_f64` agrees within 10⁻⁵ b' (tested).
+//! Measured on the Cortex-M4 (docs/firmware.md): a T = 64 decision's rule took 0.63 M
+//! instructions with the `log1pf`/`expm1f`/`expf` evaluation first used, 0.26 M with the
+//! recurrence, 0.12 M now. [`competing_accepted_weights`] is the same integral on integer
+//! bin weights (the quantised model's softmax weights): its tail masses are exact integers,
+//! so its pass runs up from e_1 to the bid's bin and never sums the bins above.
 //!
 //! # Own randomness ([`Noise`])
 //! A deterministic best response to the equilibrium makes neighbouring robots pick the same
@@ -78,7 +91,7 @@
 use crate::decide::{CompetitionModel, DensitySource};
 use crate::error::{Error, Result};
 use crate::float::{max as fmax, min as fmin};
-use crate::grid::{bin_of, mass, Density, BINS, EDGES, EDGE_MAX};
+use crate::grid::{bin_of, mass, Density, EDGES, EDGE_MAX};
 use crate::problem::{Robot, Scenario};
 use crate::quantile::BinWeights;
 
@@ -90,38 +103,233 @@ fn edge(k: usize) -> f32 {
     EDGES.get(k).copied().unwrap_or(EDGE_MAX)
 }
 
-/// The mean of `1 − F^n` over a segment on which `F` runs linearly from `1 − g0` to
-/// `1 − g1` (`g0, g1 ∈ [0, 1]`, the tail masses above its ends), for `m = n + 1 ≥ 1`:
-/// `D̄_m / m` with `D_j = Σ_{i<j} a^i b^{j−1−i} = (b^j − a^j)/(b − a)` (a = 1 − g0,
-/// b = 1 − g1) and `D̄_j = j − D_j` (module header, "Evaluating the integral").
-///
-/// Square-and-multiply over the bits of `m` on the complements `Ā_j = 1 − a^j`,
-/// `B̄_j = 1 − b^j`, `D_j` and `D̄_j`; every update adds non-negative terms only:
-/// - `j → 2j`: `D̄ ← 2D̄ + D(Ā + B̄)`, `D ← D(2 − Ā − B̄)`, `Ā ← Ā(2 − Ā)`, `B̄ ← B̄(2 − B̄)`;
-/// - `j → j + 1`: `D̄ ← D̄ + B̄ + g0·D`, `D ← (1 − g0)D + (1 − B̄)`, `Ā ← Ā + g0(1 − Ā)`,
-///   `B̄ ← B̄ + g1(1 − B̄)`.
-///
-/// So nothing cancels and the result has a relative error of a few ulp per bit of `m`, also
-/// where `1 − F^n` is tiny; it is exactly 0 for `g0 = g1 = 0` (nobody competes) and exactly
-/// `1 − (1 − g)^n` evaluated the same way for `g0 = g1 = g` (an empty bin).
-#[inline]
-fn mean_competing(g0: f32, g1: f32, m: u32) -> f32 {
-    let (mut a, mut b, mut d, mut dbar) = (g0, g1, 1.0f32, 0.0f32);
-    let top = u32::BITS - 1 - m.leading_zeros();
-    for bit in (0..top).rev() {
-        let s = a + b;
-        dbar = 2.0 * dbar + d * s;
-        d *= 2.0 - s;
-        a *= 2.0 - a;
-        b *= 2.0 - b;
-        if (m >> bit) & 1 == 1 {
-            dbar = dbar + b + g0 * d;
-            d = (1.0 - g0) * d + (1.0 - b);
-            a += g0 * (1.0 - a);
-            b += g1 * (1.0 - b);
+/// `x^e` by square-and-multiply over the bits of `e` (1 for `e = 0`).
+#[inline(always)]
+fn powi(x: f32, mut e: u32) -> f32 {
+    let (mut r, mut b) = (1.0f32, x);
+    while e > 0 {
+        if e & 1 == 1 {
+            r *= b;
+        }
+        e >>= 1;
+        if e > 0 {
+            b *= b;
         }
     }
-    fmin(fmax(dbar / m as f32, 0.0), 1.0)
+    r
+}
+
+/// A bin with `n · Δg` at least this (Δg its mass as a fraction) takes the divided
+/// difference of [`Competitors::mean`]; a thinner one Euler–Maclaurin (module header,
+/// "Evaluating the integral"): near where the two error bounds meet.
+const THICK: f32 = 0.6;
+
+/// The powers of `w = 1 − g` at one bin edge, `g` the tail mass above it as a fraction
+/// (F = w): `a = 1 − w^N` (the complement, accurate where g is small), `φ = 1 − w^n` (the
+/// mean of `1 − F^n` on an empty bin), and the derivatives `φ' = n w^(n−1)`,
+/// `φ‴ = n(n−1)(n−2) w^(n−3)` (in g).
+#[derive(Clone, Copy)]
+struct EdgePowers {
+    g: f32,
+    a: f32,
+    phi: f32,
+    d1: f32,
+    d3: f32,
+}
+
+/// The `n = N − 1 ≥ 1` competitors of one call: the constants of [`Self::at`] and
+/// [`Self::mean`].
+#[derive(Clone, Copy)]
+struct Competitors {
+    /// N.
+    m: u32,
+    n: u32,
+    n_f: f32,
+    m_f: f32,
+    c3: f32,
+}
+
+/// Below this `w` the powers of `w` come from square-and-multiply, not from `w^N` and `1/w`.
+const W_DIVIDE: f32 = 1.0 / 1024.0;
+
+impl Competitors {
+    fn new(robots: u32) -> Self {
+        let n = robots.saturating_sub(1).max(1);
+        let n_f = n as f32;
+        Self {
+            m: n + 1,
+            n,
+            n_f,
+            m_f: n_f + 1.0,
+            c3: n_f * (n_f - 1.0) * (n_f - 2.0),
+        }
+    }
+
+    /// `1 − (1 − g)^N` by square-and-multiply over the bits of N on the complement
+    /// (`a → a(2 − a)` squares `1 − a`, `a → a + g(1 − a)` multiplies it by `1 − g`): sums of
+    /// non-negative terms only, so its relative error is a few ulp per bit of N also where
+    /// it is tiny. Unrolled for the presets' N = 16 and 256.
+    #[inline(always)]
+    fn complement(&self, g: f32) -> f32 {
+        let dbl = |a: f32| a * (2.0 - a);
+        match self.m {
+            16 => dbl(dbl(dbl(dbl(g)))),
+            256 => dbl(dbl(dbl(dbl(dbl(dbl(dbl(dbl(g)))))))),
+            m => {
+                let mut a = g;
+                for bit in (0..u32::BITS - 1 - m.leading_zeros()).rev() {
+                    a = dbl(a);
+                    if (m >> bit) & 1 == 1 {
+                        a += g * (1.0 - a);
+                    }
+                }
+                a
+            }
+        }
+    }
+
+    /// The powers at an edge with tail fraction `g ∈ [0, 1]`. For `g ≤ 1/2` from the
+    /// complement: `φ = (a − g)/w` (`w^n = w^N / w`; `a ≥ g`, at most a factor 3 cancels)
+    /// and the derivatives from `w^N = 1 − a` and `1/w`. For `g > 1/2`, where `w = 1 − g` is
+    /// exact (Sterbenz), from powers of `w`, which are then small ([`Self::powers_of`]).
+    /// Exactly `φ = 0` for `g = 0`.
+    #[inline(always)]
+    fn at(&self, g: f32) -> EdgePowers {
+        let w = 1.0 - g;
+        let (a, phi, w1, w3) = if g <= 0.5 {
+            let a = self.complement(g);
+            let iw = 1.0 / w;
+            let iw2 = iw * iw;
+            let w1 = (1.0 - a) * iw2;
+            (a, (a - g) * iw, w1, w1 * iw2)
+        } else {
+            self.powers_of(w)
+        };
+        EdgePowers {
+            g,
+            a,
+            phi,
+            d1: self.n_f * w1,
+            d3: self.c3 * w3,
+        }
+    }
+
+    /// `(1 − w^N, 1 − w^n, w^(n−1), w^(n−3))` for an exact `w < 1/2`: for the presets'
+    /// N = 16 and 256 (and `w` not tiny) 4 or 8 squarings and one reciprocal, otherwise
+    /// square-and-multiply.
+    #[inline(always)]
+    fn powers_of(&self, w: f32) -> (f32, f32, f32, f32) {
+        let sq = |v: f32| v * v;
+        let w_m = match self.m {
+            16 if w >= W_DIVIDE => sq(sq(sq(sq(w)))),
+            256 if w >= W_DIVIDE => sq(sq(sq(sq(sq(sq(sq(sq(w)))))))),
+            _ => return self.powers_any(w),
+        };
+        let iw = 1.0 / w;
+        let iw2 = iw * iw;
+        let w1 = w_m * iw2;
+        (1.0 - w_m, 1.0 - w_m * iw, w1, w1 * iw2)
+    }
+
+    /// [`Self::powers_of`] by square-and-multiply, for any N and `w`. Out of line.
+    #[inline(never)]
+    fn powers_any(&self, w: f32) -> (f32, f32, f32, f32) {
+        let w1 = powi(w, self.n - 1);
+        let w3 = if self.n >= 3 {
+            powi(w, self.n - 3)
+        } else {
+            0.0
+        };
+        let wn = w1 * w;
+        (1.0 - wn * w, 1.0 - wn, w1, w3)
+    }
+
+    /// What the bid's own bin `kx ≥ 1` adds for `x ≥ e_kx`: its part below x, `low` its
+    /// lower edge, `g_hi` the tail fraction at its upper edge. Whether it is thick is
+    /// decided on the whole bin, so that ĥ' is continuous in x.
+    #[inline(always)]
+    fn part_below(&self, x: f32, kx: usize, low: &EdgePowers, g_hi: f32) -> f32 {
+        let (lo, hi) = (edge(kx), edge(kx + 1));
+        let p = low.g - g_hi;
+        let (len, g1) = if x < hi {
+            // F rises linearly inside the bin: the tail at x
+            (x - lo, fmax(low.g - p * ((x - lo) / (hi - lo)), g_hi))
+        } else {
+            (hi - lo, g_hi)
+        };
+        len * self.mean(low, &self.at(g1), self.n_f * p >= THICK)
+    }
+
+    /// The mean of `1 − F^n` over a segment on which F runs linearly from `1 − lo.g` to
+    /// `1 − hi.g` (`lo.g ≥ hi.g`): for a `thick` bin the divided difference
+    /// `1 − (w_hi^N − w_lo^N) / (N Δg) = 1 − (a_lo − a_hi) / (N Δg)`; otherwise Euler–Maclaurin on the edges,
+    /// `(φ_lo + φ_hi)/2 + Δg/12 (φ'_hi − φ'_lo) − Δg³/720 (φ‴_hi − φ‴_lo)` (exact up to
+    /// degree 5 in g). Exactly 0 where both edges have `g = 0`.
+    #[inline(always)]
+    fn mean(&self, lo: &EdgePowers, hi: &EdgePowers, thick: bool) -> f32 {
+        let dg = lo.g - hi.g;
+        // thick: n · Δg ≥ THICK, so Δg > 0
+        if thick {
+            1.0 - (lo.a - hi.a) / (self.m_f * dg)
+        } else {
+            let dg2 = dg * dg;
+            0.5 * (lo.phi + hi.phi)
+                + dg * ((hi.d1 - lo.d1) * (1.0 / 12.0) - dg2 * (hi.d3 - lo.d3) * (1.0 / 720.0))
+        }
+    }
+}
+
+/// The pass over the bins below the bid, from the bid's own bin down to bin 1, shared by
+/// both readings of the density: each bin's lower edge is computed once and is the next
+/// bin's upper edge.
+struct Pass {
+    c: Competitors,
+    x: f32,
+    h: f32,
+    /// The lower edge of the last bin added: the upper edge of the next.
+    below: EdgePowers,
+}
+
+impl Pass {
+    /// Starts with the bid's bin `kx` (`x ≥ e_kx`, or x below e_1 for `kx = 0`), with tail
+    /// fractions `g0` at its lower and `g_hi` at its upper edge: the part of it below x.
+    #[inline(always)]
+    fn new(x: f32, robots: u32, kx: usize, g0: f32, g_hi: f32) -> Self {
+        let c = Competitors::new(robots);
+        let low = c.at(g0);
+        let h = if kx >= 1 {
+            c.part_below(x, kx, &low, g_hi)
+        } else {
+            0.0
+        };
+        Self {
+            c,
+            x,
+            h,
+            below: low,
+        }
+    }
+
+    /// Adds the whole bin `[lo, hi)` below the last one, `g0` the tail fraction at `lo`
+    /// (the means are not clamped one by one: each is within rounding of `[0, 1]`, and ĥ' is
+    /// clamped to `[0, x]` at the end).
+    #[inline(always)]
+    fn bin(&mut self, lo: f32, hi: f32, g0: f32) {
+        let low = self.c.at(g0);
+        let p = g0 - self.below.g;
+        self.h += (hi - lo) * self.c.mean(&low, &self.below, self.c.n_f * p >= THICK);
+        self.below = low;
+    }
+
+    /// ĥ'(x) in `[0, x]`: adds `(0, e_1]`, where F = 1 − g (g the tail fraction at e_1,
+    /// that of the last bin's lower edge).
+    #[inline(always)]
+    fn finish(self) -> f32 {
+        fmax(
+            fmin(self.h + fmin(self.x, edge(1)) * self.below.phi, self.x),
+            0.0,
+        )
+    }
 }
 
 /// The competing estimate `ĥ'(x) = ∫_0^x (1 − F(y)^(robots−1)) dy = E[min(x, M)]`, M the
@@ -163,53 +371,28 @@ pub fn competing_accepted(d: &Density, x: f32, robots: u32) -> f32 {
     // are the tail masses at bin k's edges (F(e_k) = 1 − tail/total), summed from the top so
     // they stay accurate where F is near 1. Bins above the bid only add to the tail; above
     // the highest non-empty bin the tail is exactly 0 and so is what the bins add.
-    let mut h = 0.0f32;
+    // tail fractions: t ≤ total, so within rounding of 1 (and monotone in t)
+    let frac = |t: f32| t * inv;
+    // the tails from the top down to the bid's bin kx (x ≥ e_kx; bins above only add to
+    // the tail), then kx's part below x, then the whole bins below it; a bin with lo = x
+    // adds 0
+    let kx = bin_of(x);
     let mut above = 0.0f32;
-    for (&m, e) in d.iter().zip(EDGES.windows(2)).skip(1).rev() {
-        let tail = above + mass(m);
-        let (lo, hi) = match e {
-            [lo, hi] => (*lo, *hi),
-            _ => continue,
-        };
-        if x > lo && tail > 0.0 {
-            h += bin_term(
-                x,
-                lo,
-                hi,
-                fmin(tail * inv, 1.0),
-                fmin(above * inv, 1.0),
-                robots,
-            );
+    for &m in d.iter().skip(kx + 1).rev() {
+        above += mass(m);
+    }
+    let mass_at = |k: usize| d.get(k).map_or(0.0, |&m| mass(m));
+    let mut tail = above + if kx >= 1 { mass_at(kx) } else { 0.0 };
+    let mut pass = Pass::new(x, robots, kx, frac(tail), frac(above));
+    let below = d.get(..kx).unwrap_or_default();
+    for (&m, e) in below.iter().zip(EDGES.windows(2)).skip(1).rev() {
+        tail += mass(m);
+        if let [lo, hi] = e {
+            pass.bin(*lo, *hi, frac(tail));
         }
-        above = tail;
     }
     // (0, e_1]: F = p_0 = 1 − tail[1]; above e_64 F = 1: nothing more
-    fmin(h + bin0_term(x, fmin(above * inv, 1.0), robots), x)
-}
-
-/// What bin k = `[lo, hi)` adds to ĥ'(x) for `x > lo`, given the tail masses `g0` at `lo`
-/// and `g_hi` at `hi` as fractions (`g0 ≥ g_hi`): its length below x times the mean of
-/// `1 − F^(N−1)` over it, F linear inside the bin.
-#[inline(always)]
-fn bin_term(x: f32, lo: f32, hi: f32, g0: f32, g_hi: f32, robots: u32) -> f32 {
-    let (len, g1) = if x < hi {
-        // F rises linearly inside bin k: the tail at x
-        let p = fmax(g0 - g_hi, 0.0);
-        (x - lo, fmax(g0 - p * ((x - lo) / (hi - lo)), g_hi))
-    } else {
-        (hi - lo, g_hi)
-    };
-    len * mean_competing(g0, g1, robots)
-}
-
-/// What `(0, e_1]` adds to ĥ'(x), `g` the tail mass above bin 0 (F = 1 − g there).
-#[inline(always)]
-fn bin0_term(x: f32, g: f32, robots: u32) -> f32 {
-    if g > 0.0 {
-        fmin(x, edge(1)) * mean_competing(g, g, robots)
-    } else {
-        0.0
-    }
+    pass.finish()
 }
 
 /// [`competing_accepted`] of the density `w_k / Σ w` given by integer bin weights, with the
@@ -235,27 +418,39 @@ pub fn competing_accepted_weights(w: &BinWeights, x: f32, robots: u32) -> f32 {
     if x.is_nan() || x <= 0.0 || robots <= 1 {
         return 0.0;
     }
-    let x = fmin(x, f32::MAX);
-    let total = w.iter().fold(0u32, |s, &wk| s + u32::from(wk));
+    // summed four at a time (fewer loop steps on the Cortex-M4)
+    let total = w.as_chunks::<4>().0.iter().fold(0u32, |t, q| {
+        t + (u32::from(q[0]) + u32::from(q[1])) + (u32::from(q[2]) + u32::from(q[3]))
+    });
     if total == 0 {
         return 0.0;
     }
+    let x = fmin(x, f32::MAX);
     let inv = 1.0 / total as f32;
-    let frac = |t: u32| fmin(t as f32 * inv, 1.0);
-    // bins above the bid's only add to the tail: start at k_x (e_k ≤ x, clamped to 63; a
-    // bin with lo = x adds 0, as in competing_accepted where it is skipped)
+    // tail fractions: t ≤ total, so within rounding of 1 (and monotone in t)
+    let frac = |t: u32| t as f32 * inv;
+    let c = Competitors::new(robots);
+    // the bid's bin k_x (e_k ≤ x, clamped to 63); the bins below it whole
     let kx = bin_of(x);
-    let (low, _) = w.split_at(kx.saturating_add(1).min(BINS));
-    let mut above = total - low.iter().fold(0u32, |s, &wk| s + u32::from(wk));
-    let mut h = 0.0f32;
-    for (k, &wk) in low.iter().enumerate().skip(1).rev() {
-        let tail = above + u32::from(wk);
-        if tail > 0 {
-            h += bin_term(x, edge(k), edge(k + 1), frac(tail), frac(above), robots);
+    let (w0, upper) = w.split_first().map_or((0, &[][..]), |(&w0, u)| (w0, u));
+    let mut tail = total - u32::from(w0);
+    let mut low = c.at(frac(tail));
+    // (0, e_1]: F = 1 − g there
+    let mut h = fmin(x, edge(1)) * low.phi;
+    let (whole, bid) = upper.split_at(kx.saturating_sub(1).min(upper.len()));
+    for (&wk, e) in whole.iter().zip(EDGES.windows(2).skip(1)) {
+        tail -= u32::from(wk);
+        let high = c.at(frac(tail));
+        if let [lo, hi] = e {
+            let thick = c.n_f * (low.g - high.g) >= THICK;
+            h += (hi - lo) * c.mean(&low, &high, thick);
         }
-        above = tail;
+        low = high;
     }
-    fmin(h + bin0_term(x, frac(above), robots), x)
+    if let (Some(&wk), true) = (bid.first(), kx >= 1) {
+        h += c.part_below(x, kx, &low, frac(tail - u32::from(wk)));
+    }
+    fmax(fmin(h, x), 0.0)
 }
 
 /// The marginal value `v(x) = ∫_0^x F(y)^(robots−1) dy = x − ĥ'(x)` of normalised bid `x`
@@ -464,7 +659,115 @@ impl<M: CompetitionModel> CompetitionModel for Jitter<M> {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
+
+    /// The exact mean by the previous method (square-and-multiply on the complements, with
+    /// only sums of non-negative terms): the oracle of [`Competitors::mean`].
+    ///
+    /// The mean of `1 − F^n` over a segment on which `F` runs linearly from `1 − g0` to
+    /// `1 − g1` (`g0, g1 ∈ [0, 1]`, the tail masses above its ends), for `m = n + 1 ≥ 1`:
+    /// `D̄_m / m` with `D_j = Σ_{i<j} a^i b^{j−1−i} = (b^j − a^j)/(b − a)` (a = 1 − g0,
+    /// b = 1 − g1) and `D̄_j = j − D_j` (the mean of `1 − F^n` is `1 − D_m / m`).
+    ///
+    /// Square-and-multiply over the bits of `m` on the complements `Ā_j = 1 − a^j`,
+    /// `B̄_j = 1 − b^j`, `D_j` and `D̄_j`; every update adds non-negative terms only:
+    /// - `j → 2j`: `D̄ ← 2D̄ + D(Ā + B̄)`, `D ← D(2 − Ā − B̄)`, `Ā ← Ā(2 − Ā)`, `B̄ ← B̄(2 − B̄)`;
+    /// - `j → j + 1`: `D̄ ← D̄ + B̄ + g0·D`, `D ← (1 − g0)D + (1 − B̄)`, `Ā ← Ā + g0(1 − Ā)`,
+    ///   `B̄ ← B̄ + g1(1 − B̄)`.
+    ///
+    /// So nothing cancels and the result has a relative error of a few ulp per bit of `m`, also
+    /// where `1 − F^n` is tiny; it is exactly 0 for `g0 = g1 = 0` (nobody competes) and exactly
+    /// `1 − (1 − g)^n` evaluated the same way for `g0 = g1 = g` (an empty bin).
+    fn mean_competing(g0: f32, g1: f32, m: u32) -> f32 {
+        let (mut a, mut b, mut d, mut dbar) = (g0, g1, 1.0f32, 0.0f32);
+        let top = u32::BITS - 1 - m.leading_zeros();
+        for bit in (0..top).rev() {
+            let s = a + b;
+            dbar = 2.0 * dbar + d * s;
+            d *= 2.0 - s;
+            a *= 2.0 - a;
+            b *= 2.0 - b;
+            if (m >> bit) & 1 == 1 {
+                dbar = dbar + b + g0 * d;
+                d = (1.0 - g0) * d + (1.0 - b);
+                a += g0 * (1.0 - a);
+                b += g1 * (1.0 - b);
+            }
+        }
+        fmin(fmax(dbar / m as f32, 0.0), 1.0)
+    }
+
+    /// The same mean in f64: the divided difference, or for a segment too short for it the
+    /// average of `1 − F^n` by Simpson's rule on 64 panels.
+    fn mean_f64(g0: f64, g1: f64, robots: u32) -> f64 {
+        let n = robots - 1;
+        let phi = |g: f64| 1.0 - (1.0 - g).powi(n as i32);
+        let dg = g0 - g1;
+        if dg * f64::from(robots) > 1e-3 {
+            let m = i32::try_from(robots).unwrap();
+            1.0 - ((1.0 - g1).powi(m) - (1.0 - g0).powi(m)) / (f64::from(robots) * dg)
+        } else {
+            let k = 64;
+            let h = dg / f64::from(k);
+            let s: f64 = (0..=k)
+                .map(|i| {
+                    let w = if i == 0 || i == k {
+                        1.0
+                    } else if i % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
+                    w * phi(g1 + h * f64::from(i))
+                })
+                .sum();
+            if dg == 0.0 {
+                phi(g0)
+            } else {
+                s * h / 3.0 / dg
+            }
+        }
+    }
+
+    #[test]
+    fn segment_means_match_the_exact_ones() {
+        let mut next = crate::fixed::tests::splitmix(77);
+        let mut unit = move || (next() >> 40) as f32 / (1u64 << 24) as f32;
+        let (mut worst_f64, mut worst_oracle) = (0.0f64, 0.0f32);
+        for robots in [2u32, 3, 4, 5, 16, 17, 100, 256, 257, 4096] {
+            let c = Competitors::new(robots);
+            for case in 0..20_000 {
+                // tails anywhere, bins of every width from empty to the whole mass
+                let g0 = match case % 4 {
+                    0 => unit(),
+                    1 => unit() * 1e-3,
+                    2 => 1.0 - unit() * 1e-3,
+                    _ => unit().powi(8),
+                };
+                let width = match case % 5 {
+                    0 => 0.0,
+                    1 => unit() * 1e-6,
+                    2 => unit() * 1e-3,
+                    3 => unit() * 0.05,
+                    _ => unit(),
+                };
+                let g1 = fmax(g0 - width * g0, 0.0);
+                let (lo, hi) = (c.at(g0), c.at(g1));
+                let thick = c.n_f * (g0 - g1) >= THICK;
+                let fast = fmin(fmax(c.mean(&lo, &hi, thick), 0.0), 1.0);
+                let exact = mean_f64(f64::from(g0), f64::from(g1), robots);
+                let err = (f64::from(fast) - exact).abs();
+                worst_f64 = worst_f64.max(err);
+                worst_oracle = fmax(worst_oracle, (fast - mean_competing(g0, g1, robots)).abs());
+                assert!(err <= 2e-6, "N {robots} g0 {g0} g1 {g1}: {fast} vs {exact}");
+                if g0 == 0.0 {
+                    assert_eq!(fast, 0.0);
+                }
+            }
+        }
+        std::println!("worst |fast − f64| {worst_f64:e}, |fast − recurrence| {worst_oracle:e}");
+    }
 
     #[test]
     fn integer_weights_match_the_f32_masses() {

@@ -201,6 +201,22 @@ impl Tables {
             .unwrap_or_default()
     }
 
+    /// Lays out the head's output rows from their weights, biases, multipliers and shifts
+    /// (left as they are if a section is short). Not inlined, not generic: one copy, built
+    /// for size (it runs once, when the weights are made).
+    #[inline(never)]
+    pub(super) fn lay_out_head(&mut self, parts: LinearParts<'_>) {
+        let (weight, bias, mult) = (
+            parts.weight.as_chunks::<HEAD_INPUTS>().0,
+            parts.bias.as_chunks::<4>().0,
+            parts.mult.as_chunks::<4>().0,
+        );
+        let src = weight.iter().zip(bias).zip(mult).zip(parts.shift);
+        for (row, (((w, &b), &m), &n)) in self.head.iter_mut().zip(src) {
+            *row = HeadRow::new(w, b, m, n);
+        }
+    }
+
     /// Lays out the 8-input linears `ids` in order, each from its weight rows and its
     /// biases, multipliers and shifts; a linear that does not fit the rest of [`ROWS8`] (or
     /// has an odd number of rows) is left out. Not inlined, not generic: one copy.

@@ -1100,13 +1100,7 @@ impl<
     #[cfg(formica_dsp)]
     fn lay_out(&self, t: &mut dsp::Tables) {
         if G == dsp::HEAD_INPUTS {
-            let parts = self.lin(HEAD2).linear.parts(G, BINS, false);
-            if let Some(src) = Rows::<{ dsp::HEAD_INPUTS }, BINS>::of(&parts, false) {
-                let rows = src.weight.iter().zip(src.bias).zip(src.mult).zip(src.shift);
-                for (row, (((w, &b), &m), &n)) in t.head.iter_mut().zip(rows) {
-                    *row = dsp::HeadRow::new(w, b, m, n);
-                }
-            }
+            t.lay_out_head(self.lin(HEAD2).linear.parts(G, BINS, false));
         }
         if D != dsp::ROW8_INPUTS {
             return;
