@@ -213,9 +213,22 @@ const fn pre_shift_value(x: i32, n: u32) -> Option<i32> {
     }
 }
 
-/// `round(p · 2^−32)`, half up, for `|p| < 2^62`: the high word plus the top bit of the low.
+/// `round(p · 2^−32)`, half up, for `|p| < 2^62`: the high word plus the top bit of the low
+/// (one `add … lsr #31` after a Cortex-M `smull`). 64-bit targets add 2^31 and shift
+/// instead (two instructions on x86-64 where the split took five): the same value for every
+/// i64 `p`, wrapping included, since the result is taken mod 2^32 (tested).
 #[inline(always)]
 const fn round_high(p: i64) -> i32 {
+    if cfg!(target_pointer_width = "64") {
+        (p.wrapping_add(1 << 31) >> 32) as i32
+    } else {
+        round_high_split(p)
+    }
+}
+
+/// [`round_high`] as the high word plus the top bit of the low (32-bit targets).
+#[inline(always)]
+const fn round_high_split(p: i64) -> i32 {
     ((p >> 32) as i32).wrapping_add(((p as u32) >> 31) as i32)
 }
 
@@ -772,6 +785,39 @@ pub(crate) mod tests {
             div_floor(-(1 << 62) - 5, 3),
             (-(1i64 << 62) - 5).div_euclid(3)
         );
+    }
+
+    #[test]
+    fn both_roundings_of_the_high_word_agree() {
+        // every target's round_high against the 32-bit targets' split, over the whole i64
+        // range, the wrapping ends and the ties
+        let mut next = splitmix(11);
+        let edges = [
+            i64::MIN,
+            i64::MAX,
+            0,
+            -1,
+            1,
+            (1 << 31) - 1,
+            1 << 31,
+            -(1 << 31),
+        ];
+        for &p in &edges {
+            assert_eq!(round_high(p), round_high_split(p), "{p}");
+        }
+        for i in 0..2_000_000u64 {
+            let r = next() as i64;
+            let p = match i % 4 {
+                0 => r,
+                1 => r >> (i % 63),
+                // ties and their neighbours: low word 2^31 − 1, 2^31, 2^31 + 1
+                2 => (r & !0xffff_ffff) | ((1 << 31) + (i % 3) as i64 - 1),
+                _ => i64::MAX - (r & 0xffff_ffff),
+            };
+            let want = (i128::from(p) + (1 << 31)).div_euclid(1 << 32) as i32;
+            assert_eq!(round_high(p), round_high_split(p), "{p}");
+            assert_eq!(round_high(p), want, "{p}");
+        }
     }
 
     #[test]
