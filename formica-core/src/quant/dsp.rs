@@ -254,6 +254,54 @@ impl Tables {
 // two rows an iteration
 const _: () = assert!(super::BINS > 0 && super::BINS.is_multiple_of(2));
 
+/// One row of [`head_logits`]' loop (two an iteration): bias, 16 multiply-adds with the inputs reloaded once per half row, requantisation, store.
+macro_rules! head_row {
+    () => {
+        concat!(
+            "ldr   {acc}, [{wp}], #4\n",
+            "ldm   {xp}, {{r2, r3, r4, r5}}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r2, {acc}\n",
+            "smlad {acc}, {w1}, r3, {acc}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r4, {acc}\n",
+            "smlad {acc}, {w1}, r5, {acc}\n",
+            "ldm   {xq}, {{r2, r3, r4, r5}}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r2, {acc}\n",
+            "smlad {acc}, {w1}, r3, {acc}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r4, {acc}\n",
+            "smlad {acc}, {w1}, r5, {acc}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "lsl   {acc}, {acc}, {w1}\n",
+            "smull r2, r3, {acc}, {w0}\n",
+            "add   {acc}, r3, r2, lsr #31\n",
+            "str   {acc}, [{op}], #4\n",
+        )
+    };
+}
+
+/// One row of [`rows8`]' loop (two an iteration): bias, 8 multiply-adds against the inputs in r2–r5, requantisation, store.
+macro_rules! row8 {
+    () => {
+        concat!(
+            "ldr   {acc}, [{wp}], #4\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r2, {acc}\n",
+            "smlad {acc}, {w1}, r3, {acc}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r4, {acc}\n",
+            "smlad {acc}, {w1}, r5, {acc}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "lsl   {acc}, {acc}, {w1}\n",
+            "smull {w1}, {xp}, {acc}, {w0}\n",
+            "add   {acc}, {xp}, {w1}, lsr #31\n",
+            "str   {acc}, [{op}], #4\n",
+        )
+    };
+}
+
 /// The head's `BINS` logits `round(((W_o u + b_o) << up_o) · M_o · 2^−32)` of the packed
 /// inputs `x` ([`pack_quads`]), one row of `rows` after the other: per row one load of the
 /// bias, four `LDRD`s of weight pairs and eight `SMLAD`s against the inputs held in four
@@ -270,53 +318,16 @@ pub(super) fn head_logits(
     let mut out = core::mem::MaybeUninit::<[i32; super::BINS]>::uninit();
     let range = rows.as_ptr_range();
     // SAFETY: the loop reads `rows` from its first to its last row, one `HeadRow` (44
-    // bytes, word-aligned, `repr(C)` in the order read) per iteration, and stops at its end
-    // (`BINS > 0`, so it runs exactly `BINS` times); it reads the 8 words of `x`; it writes
-    // one i32 per iteration to `out`, `BINS` in all, so every element is written before
-    // `assume_init`. It clobbers only the registers it declares, and no stack.
+    // bytes, word-aligned, `repr(C)` in the order read) per row, two rows an iteration, and
+    // stops at its end (`BINS` is even and positive, so it runs exactly `BINS / 2` times);
+    // it reads the 8 words of `x`; it writes one i32 per row to `out`, `BINS` in all, so
+    // every element is written before `assume_init`. It clobbers only the registers it
+    // declares (and the condition flags), and no stack.
     unsafe {
         asm!(
             "2:",
-            "ldr   {acc}, [{wp}], #4",
-            "ldm   {xp}, {{r2, r3, r4, r5}}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r2, {acc}",
-            "smlad {acc}, {w1}, r3, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r4, {acc}",
-            "smlad {acc}, {w1}, r5, {acc}",
-            "ldm   {xq}, {{r2, r3, r4, r5}}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r2, {acc}",
-            "smlad {acc}, {w1}, r3, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r4, {acc}",
-            "smlad {acc}, {w1}, r5, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "lsl   {acc}, {acc}, {w1}",
-            "smull r2, r3, {acc}, {w0}",
-            "add   {acc}, r3, r2, lsr #31",
-            "str   {acc}, [{op}], #4",
-            "ldr   {acc}, [{wp}], #4",
-            "ldm   {xp}, {{r2, r3, r4, r5}}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r2, {acc}",
-            "smlad {acc}, {w1}, r3, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r4, {acc}",
-            "smlad {acc}, {w1}, r5, {acc}",
-            "ldm   {xq}, {{r2, r3, r4, r5}}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r2, {acc}",
-            "smlad {acc}, {w1}, r3, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r4, {acc}",
-            "smlad {acc}, {w1}, r5, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "lsl   {acc}, {acc}, {w1}",
-            "smull r2, r3, {acc}, {w0}",
-            "add   {acc}, r3, r2, lsr #31",
-            "str   {acc}, [{op}], #4",
+            head_row!(),
+            head_row!(),
             "cmp   {wp}, {end}",
             "bne   2b",
             wp = inout(reg) range.start => _,
@@ -362,30 +373,8 @@ pub(super) fn rows8<const O: usize>(
         asm!(
             "ldm   {xp}, {{r2, r3, r4, r5}}",
             "2:",
-            "ldr   {acc}, [{wp}], #4",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r2, {acc}",
-            "smlad {acc}, {w1}, r3, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r4, {acc}",
-            "smlad {acc}, {w1}, r5, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "lsl   {acc}, {acc}, {w1}",
-            "smull {w1}, {xp}, {acc}, {w0}",
-            "add   {acc}, {xp}, {w1}, lsr #31",
-            "str   {acc}, [{op}], #4",
-            "ldr   {acc}, [{wp}], #4",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r2, {acc}",
-            "smlad {acc}, {w1}, r3, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "smlad {acc}, {w0}, r4, {acc}",
-            "smlad {acc}, {w1}, r5, {acc}",
-            "ldrd  {w0}, {w1}, [{wp}], #8",
-            "lsl   {acc}, {acc}, {w1}",
-            "smull {w1}, {xp}, {acc}, {w0}",
-            "add   {acc}, {xp}, {w1}, lsr #31",
-            "str   {acc}, [{op}], #4",
+            row8!(),
+            row8!(),
             "cmp   {wp}, {end}",
             "bne   2b",
             wp = inout(reg) range.start => _,
