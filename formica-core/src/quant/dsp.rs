@@ -254,25 +254,31 @@ impl Tables {
 // two rows an iteration
 const _: () = assert!(super::BINS > 0 && super::BINS.is_multiple_of(2));
 
-/// One row of [`head_logits`]' loop (two an iteration): bias, 16 multiply-adds with the inputs reloaded once per half row, requantisation, store.
+/// Eight multiply-adds of one row into `acc`: four weight pairs (two `LDRD`s) against the
+/// four input words in r2–r5 (the body shared by [`head_logits`] and [`rows8`]).
+macro_rules! macs8 {
+    () => {
+        concat!(
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r2, {acc}\n",
+            "smlad {acc}, {w1}, r3, {acc}\n",
+            "ldrd  {w0}, {w1}, [{wp}], #8\n",
+            "smlad {acc}, {w0}, r4, {acc}\n",
+            "smlad {acc}, {w1}, r5, {acc}\n",
+        )
+    };
+}
+
+/// One row of [`head_logits`]' loop (two an iteration): bias, 16 multiply-adds with the
+/// inputs reloaded once per half row, requantisation, store.
 macro_rules! head_row {
     () => {
         concat!(
             "ldr   {acc}, [{wp}], #4\n",
             "ldm   {xp}, {{r2, r3, r4, r5}}\n",
-            "ldrd  {w0}, {w1}, [{wp}], #8\n",
-            "smlad {acc}, {w0}, r2, {acc}\n",
-            "smlad {acc}, {w1}, r3, {acc}\n",
-            "ldrd  {w0}, {w1}, [{wp}], #8\n",
-            "smlad {acc}, {w0}, r4, {acc}\n",
-            "smlad {acc}, {w1}, r5, {acc}\n",
+            macs8!(),
             "ldm   {xq}, {{r2, r3, r4, r5}}\n",
-            "ldrd  {w0}, {w1}, [{wp}], #8\n",
-            "smlad {acc}, {w0}, r2, {acc}\n",
-            "smlad {acc}, {w1}, r3, {acc}\n",
-            "ldrd  {w0}, {w1}, [{wp}], #8\n",
-            "smlad {acc}, {w0}, r4, {acc}\n",
-            "smlad {acc}, {w1}, r5, {acc}\n",
+            macs8!(),
             "ldrd  {w0}, {w1}, [{wp}], #8\n",
             "lsl   {acc}, {acc}, {w1}\n",
             "smull r2, r3, {acc}, {w0}\n",
@@ -282,17 +288,13 @@ macro_rules! head_row {
     };
 }
 
-/// One row of [`rows8`]' loop (two an iteration): bias, 8 multiply-adds against the inputs in r2–r5, requantisation, store.
+/// One row of [`rows8`]' loop (two an iteration): bias, 8 multiply-adds against the inputs
+/// in r2–r5, requantisation, store.
 macro_rules! row8 {
     () => {
         concat!(
             "ldr   {acc}, [{wp}], #4\n",
-            "ldrd  {w0}, {w1}, [{wp}], #8\n",
-            "smlad {acc}, {w0}, r2, {acc}\n",
-            "smlad {acc}, {w1}, r3, {acc}\n",
-            "ldrd  {w0}, {w1}, [{wp}], #8\n",
-            "smlad {acc}, {w0}, r4, {acc}\n",
-            "smlad {acc}, {w1}, r5, {acc}\n",
+            macs8!(),
             "ldrd  {w0}, {w1}, [{wp}], #8\n",
             "lsl   {acc}, {acc}, {w1}\n",
             "smull {w1}, {xp}, {acc}, {w0}\n",
