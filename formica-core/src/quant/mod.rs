@@ -54,6 +54,8 @@
 mod dsp;
 pub mod layout;
 pub mod rule;
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+mod sse2;
 
 use core::fmt;
 use core::marker::PhantomData;
@@ -162,6 +164,14 @@ fn dot<A: Activation, const I: usize>(w: &[u8; I], x: &[A; I]) -> i32 {
     #[cfg(formica_dsp)]
     if A::BITS == 8 {
         return dsp_dot2(w, None, x).0;
+    }
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    if let (8, Ok(w8), Ok(x8)) = (
+        A::BITS,
+        <&[u8; 8]>::try_from(&w[..]),
+        <&[A; 8]>::try_from(&x[..]),
+    ) {
+        return sse2::dot8(w8, x8.map(A::low_byte));
     }
     let term = |w: u8, x: A| i32::from(w as i8).wrapping_mul(x.get());
     // four terms per step even where the compiler does not unroll (opt-level "s")
@@ -277,7 +287,7 @@ fn row_dots<A: Activation, const I: usize>(
     x: &[A; I],
     mut f: impl FnMut(usize, i32),
 ) {
-    if A::BITS == 8 && I < PAIR_INPUTS {
+    if A::BITS == 8 && I < PAIR_INPUTS && cfg!(not(target_pointer_width = "64")) {
         let (pairs, odd) = weight.as_chunks::<2>();
         for (k, [w, v]) in pairs.iter().enumerate() {
             let (a, b) = dot2(w, v, x);
