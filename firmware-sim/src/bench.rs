@@ -29,12 +29,12 @@ pub fn decision_marker_int8<A: Activation, const T: usize, const C: usize>(
     decide(black_box(scn), black_box(me), model, scratch, out)
 }
 
-/// One f32 decision with the core's float model.
+/// One f32 decision with the core's float model (with an activation cache of `C` tasks).
 #[inline(never)]
-pub fn decision_marker_f32<S: AsRef<[f32]>, const T: usize>(
+pub fn decision_marker_f32<S: AsRef<[f32]>, const T: usize, const C: usize>(
     scn: &Scenario<'_>,
     me: &Robot,
-    model: &mut Deployed<RobotModel<S>>,
+    model: &mut Deployed<RobotModel<S, C>>,
     scratch: &mut Scratch<T>,
     out: &mut Choice<T>,
 ) -> formica_core::Result<()> {

@@ -19,14 +19,15 @@ use firmware_sim::report::{report_text, Image};
 use firmware_sim::sim::{simulate, SimConfig, SimReport};
 use firmware_sim::swarm::{BlobCopies, Swarm};
 use formica_core::blob::Blob;
-use formica_core::model::ROBOT_SHAPE;
-use formica_core::quant::rule::Deployed;
+use formica_core::model::{RobotModel, RobotWeights, ROBOT_SHAPE};
+use formica_core::quant::rule::{BlobRule, Deployed};
 use formica_core::quant::{Activation, QState, RobotQuantModel};
 use formica_core::{Choice, Robot, Scenario, Scratch};
 use formica_host::checkpoint::Checkpoint;
 use formica_host::formica::model_from_checkpoint;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Debug, Parser)]
@@ -131,9 +132,9 @@ struct BenchArgs {
     /// Time one whole swarm round (all N cores) instead of one marker decision.
     #[arg(long)]
     round: bool,
-    /// The int8 marker decision with the core's activation cache for every task (as the
-    /// T = 64 firmware image); without it every task is streamed (as the T = 4096 image).
-    /// The decision is the same either way.
+    /// The marker decision with the model's activation cache for every task (as the T = 64
+    /// firmware image; int8 or f32); without it every task is streamed (as the T = 4096
+    /// image). The decision is the same either way.
     #[arg(long)]
     cache: bool,
 }
@@ -339,22 +340,37 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
             let rule = Blob::parse(&blob)
                 .map_err(|e| anyhow::anyhow!("weights: {e}"))?
                 .rule();
-            let mut model = Deployed::new(model_from_checkpoint(&ckpt)?, rule);
+            let weights = model_from_checkpoint(&ckpt)?.weights().clone();
             let data = generate(&ScenarioParams::preset(args.scale), Domain::Eval, 1, 0);
             let scn = data.core()?;
-            let mut scratch = Box::new(Scratch::<4096>::new());
-            let mut out = Box::new(Choice::<4096>::new());
-            let start = Instant::now();
-            decision_marker_f32(&scn, &data.robots[0], &mut model, &mut scratch, &mut out)?;
-            println!(
-                "f32 decision of robot 0 ({} tasks): {:?}, chose {:?}",
-                scn.len(),
-                start.elapsed(),
-                out.as_slice()
-            );
-            Ok(())
+            match (args.cache, scn.len() <= 64) {
+                (false, _) => marker_f32::<0>(weights, rule, &scn, &data.robots[0]),
+                (true, true) => marker_f32::<64>(weights, rule, &scn, &data.robots[0]),
+                (true, false) => marker_f32::<4096>(weights, rule, &scn, &data.robots[0]),
+            }
         }
     }
+}
+
+/// One f32 decision of `me` in the marker, with an activation cache of `C` tasks.
+fn marker_f32<const C: usize>(
+    weights: RobotWeights<Arc<[f32]>>,
+    rule: BlobRule,
+    scn: &Scenario<'_>,
+    me: &Robot,
+) -> anyhow::Result<()> {
+    let mut model = Box::new(Deployed::new(RobotModel::<_, C>::with_cache(weights), rule));
+    let mut scratch = Box::new(Scratch::<4096>::new());
+    let mut out = Box::new(Choice::<4096>::new());
+    let start = Instant::now();
+    decision_marker_f32(scn, me, &mut model, &mut scratch, &mut out)?;
+    println!(
+        "f32 decision of robot 0 ({} tasks, cache {C}): {:?}, chose {:?}",
+        scn.len(),
+        start.elapsed(),
+        out.as_slice()
+    );
+    Ok(())
 }
 
 fn memory_of<A: Activation>(blob: &[u8]) {

@@ -20,7 +20,10 @@
 //! tasks, accumulated with an online (running-max) softmax; block 2's H_2 = MAB_a(I_2, Z_1)
 //! recomputes each task's Z_1 = MAB_b(X, H_1) on the fly. Only the keys and values of H_1
 //! and H_2 are kept ([`State`]: 2 · 2 · M · D floats). [`Weights::density`] then recomputes
-//! task j through both blocks and the head: O(M·D + D·F + D·G + G·B) per task.
+//! task j through both blocks and the head: O(M·D + D·F + D·G + G·B) per task. A model
+//! built with an activation cache (`State`'s and [`FloatModel`]'s last const parameter `C`,
+//! default 0) keeps each block's input of the first `C` tasks instead (`LAYERS · D` floats a
+//! task, 64 bytes at the robot shape): one `MAB_b` fewer per task, the same floats.
 //!
 //! Cost at the robot shape [`ROBOT_SHAPE`] (D = 8, M = 8, H = 2, F = 16, G = 16): 3 392
 //! parameters; `prepare` ≈ 0.9k multiply-adds per task, `density` ≈ 2.1k per task (T = 64:
@@ -273,26 +276,40 @@ pub struct Weights<
 }
 
 /// Per-core state left by [`Weights::prepare`]: the keys and values of each block's
-/// inducing-point summary, `2 · LAYERS · M · D` floats, independent of T.
+/// inducing-point summary, `2 · LAYERS · M · D` floats, independent of T; and, for the first
+/// `C` tasks, each block's input (the activation cache, `LAYERS · D` floats a task; 0: none).
+/// With the cache, block l's pass starts from the cached input of block l − 1 and the density
+/// from the cached input of the last block instead of recomputing the task from its
+/// features: the same floats, computed once (tested), for one `MAB_b` fewer per task.
 #[derive(Debug, Clone, PartialEq)]
-pub struct State<const D: usize, const M: usize> {
+pub struct State<const D: usize, const M: usize, const C: usize = 0> {
     keys: [[[f32; D]; M]; LAYERS],
     values: [[[f32; D]; M]; LAYERS],
+    cache: [[[f32; D]; LAYERS]; C],
 }
 
 impl<const D: usize, const M: usize> State<D, M> {
-    /// Zeroed state (a model used before `prepare` gives finite but meaningless densities).
+    /// Zeroed state without a cache (a model used before `prepare` gives finite but
+    /// meaningless densities).
     pub const fn new() -> Self {
+        Self::with_cache()
+    }
+}
+
+impl<const D: usize, const M: usize, const C: usize> State<D, M, C> {
+    /// Zeroed state with an activation cache for the first `C` tasks.
+    pub const fn with_cache() -> Self {
         Self {
             keys: [[[0.0; D]; M]; LAYERS],
             values: [[[0.0; D]; M]; LAYERS],
+            cache: [[[0.0; D]; LAYERS]; C],
         }
     }
 }
 
-impl<const D: usize, const M: usize> Default for State<D, M> {
+impl<const D: usize, const M: usize, const C: usize> Default for State<D, M, C> {
     fn default() -> Self {
-        Self::new()
+        Self::with_cache()
     }
 }
 
@@ -459,10 +476,36 @@ impl<
         self.feed_forward(mab, &h)
     }
 
-    /// Task `task` through the first `layers` blocks (0: the embedding only).
-    fn through(
+    /// The input of block `layer` for task `j` (`task`) during [`Self::prepare`]: block
+    /// `layer − 1` of the input cached by the previous pass, or recomputed from the task
+    /// ([`Self::through`]). The same floats either way.
+    #[inline(always)]
+    fn pass_input<const C: usize>(
         &self,
-        state: &State<D, M>,
+        state: &State<D, M, C>,
+        layer: usize,
+        scn: &Scenario<'_>,
+        j: usize,
+        task: &Task,
+    ) -> [f32; D] {
+        if let Some(prev) = layer.checked_sub(1) {
+            let cached = state.cache.get(j).and_then(|c| c.get(prev));
+            if let (Some(x), Some(isab), Some(k), Some(v)) = (
+                cached,
+                Self::LAYOUT.isab.get(prev),
+                state.keys.get(prev),
+                state.values.get(prev),
+            ) {
+                return self.mab_task(&isab.b, x, k, v);
+            }
+        }
+        self.through(state, layer, scn, task)
+    }
+
+    /// Task `task` through the first `layers` blocks (0: the embedding only).
+    fn through<const C: usize>(
+        &self,
+        state: &State<D, M, C>,
         layers: usize,
         scn: &Scenario<'_>,
         task: &Task,
@@ -483,7 +526,7 @@ impl<
     /// The set-level pass: streams the tasks through each block's inducing-point attention
     /// (online softmax over tasks) and stores the summaries' keys and values in `state`.
     /// O(T · (D² + M·D + D·F)) time, O(M·D) memory whatever T is.
-    pub fn prepare(&self, scn: &Scenario<'_>, state: &mut State<D, M>) {
+    pub fn prepare<const C: usize>(&self, scn: &Scenario<'_>, state: &mut State<D, M, C>) {
         let dh = D / H;
         let scale = 1.0 / libm::sqrtf(dh as f32);
         for (layer, isab) in Self::LAYOUT.isab.iter().enumerate() {
@@ -503,8 +546,11 @@ impl<
             let mut mx = [[f32::NEG_INFINITY; H]; M];
             let mut den = [[0.0f32; H]; M];
             let mut acc = [[0.0f32; D]; M];
-            for task in scn.tasks() {
-                let x = self.through(state, layer, scn, task);
+            for (j, task) in scn.tasks().iter().enumerate() {
+                let x = self.pass_input(state, layer, scn, j, task);
+                if let Some(c) = state.cache.get_mut(j).and_then(|c| c.get_mut(layer)) {
+                    *c = x;
+                }
                 let (mut k, mut v) = ([0.0; D], [0.0; D]);
                 self.lin(isab.a.key).apply(&x, &mut k);
                 self.lin(isab.a.value).apply(&x, &mut v);
@@ -573,12 +619,29 @@ impl<
 
     /// The B logits of task `j` (all zeros for `j` out of range). Needs [`Self::prepare`]
     /// on the same scenario first.
-    pub fn logits(&self, state: &State<D, M>, scn: &Scenario<'_>, j: usize, out: &mut [f32; BINS]) {
+    pub fn logits<const C: usize>(
+        &self,
+        state: &State<D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+        out: &mut [f32; BINS],
+    ) {
         let Some(task) = scn.tasks().get(j) else {
             *out = [0.0; BINS];
             return;
         };
-        let z = self.through(state, LAYERS, scn, task);
+        // the last block's input: cached by prepare's last pass, or recomputed
+        let last = LAYERS - 1;
+        let cached = state.cache.get(j).and_then(|c| c.get(last));
+        let z = match (
+            cached,
+            Self::LAYOUT.isab.get(last),
+            state.keys.get(last),
+            state.values.get(last),
+        ) {
+            (Some(x), Some(isab), Some(k), Some(v)) => self.mab_task(&isab.b, x, k, v),
+            _ => self.through(state, LAYERS, scn, task),
+        };
         let mut a = [0.0f32; G];
         self.lin(Self::LAYOUT.head1).apply(&z, &mut a);
         relu(&mut a);
@@ -586,7 +649,13 @@ impl<
     }
 
     /// The predicted density ρ̂_j = softmax(logits_j) (all zeros for `j` out of range).
-    pub fn density(&self, state: &State<D, M>, scn: &Scenario<'_>, j: usize, out: &mut Density) {
+    pub fn density<const C: usize>(
+        &self,
+        state: &State<D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+        out: &mut Density,
+    ) {
         self.logits(state, scn, j, out);
         if j < scn.len() {
             softmax(out);
@@ -594,9 +663,9 @@ impl<
     }
 }
 
-/// A per-core model: shared immutable [`Weights`] plus this core's own [`State`]. It is a
-/// [`DensitySource`], so `DensityCompetition { source: model, rule }` is a
-/// `CompetitionModel`.
+/// A per-core model: shared immutable [`Weights`] plus this core's own [`State`] (with an
+/// activation cache for the first `C` tasks; 0: none). It is a [`DensitySource`], so
+/// `DensityCompetition { source: model, rule }` is a `CompetitionModel`.
 #[derive(Debug, Clone)]
 pub struct FloatModel<
     S,
@@ -605,19 +674,22 @@ pub struct FloatModel<
     const H: usize,
     const F: usize,
     const G: usize,
+    const C: usize = 0,
 > {
     weights: Weights<S, D, M, H, F, G>,
-    state: State<D, M>,
+    state: State<D, M, C>,
 }
 
-/// The model robots run (see [`ROBOT_SHAPE`]).
-pub type RobotModel<S> = FloatModel<
+/// The model robots run (see [`ROBOT_SHAPE`]), with an activation cache for the first `C`
+/// tasks ([`State`]; 0: none).
+pub type RobotModel<S, const C: usize = 0> = FloatModel<
     S,
     { ROBOT_SHAPE.dim as usize },
     { ROBOT_SHAPE.inducing as usize },
     { ROBOT_SHAPE.heads as usize },
     { ROBOT_SHAPE.ff as usize },
     { ROBOT_SHAPE.head_hidden as usize },
+    C,
 >;
 /// Weights of the model robots run.
 pub type RobotWeights<S> = Weights<
@@ -638,11 +710,28 @@ impl<
         const G: usize,
     > FloatModel<S, D, M, H, F, G>
 {
-    /// A model with fresh (zeroed) state.
+    /// A model with fresh (zeroed) state and no activation cache.
     pub const fn new(weights: Weights<S, D, M, H, F, G>) -> Self {
+        Self::with_cache(weights)
+    }
+}
+
+impl<
+        S: AsRef<[f32]>,
+        const D: usize,
+        const M: usize,
+        const H: usize,
+        const F: usize,
+        const G: usize,
+        const C: usize,
+    > FloatModel<S, D, M, H, F, G, C>
+{
+    /// A model with fresh (zeroed) state and an activation cache for the first `C` tasks
+    /// ([`State`]).
+    pub const fn with_cache(weights: Weights<S, D, M, H, F, G>) -> Self {
         Self {
             weights,
-            state: State::new(),
+            state: State::with_cache(),
         }
     }
 
@@ -652,7 +741,7 @@ impl<
     }
 
     /// The state of the last [`DensitySource::prepare`].
-    pub fn state(&self) -> &State<D, M> {
+    pub fn state(&self) -> &State<D, M, C> {
         &self.state
     }
 
@@ -669,7 +758,8 @@ impl<
         const H: usize,
         const F: usize,
         const G: usize,
-    > DensitySource for FloatModel<S, D, M, H, F, G>
+        const C: usize,
+    > DensitySource for FloatModel<S, D, M, H, F, G, C>
 {
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
         self.weights.prepare(scn, &mut self.state);
@@ -743,6 +833,44 @@ mod tests {
             RobotWeights::new(&w[..]).err(),
             Some(Error::InvalidParameter)
         );
+    }
+
+    /// The activation cache changes nothing: every density and the state are the same bits
+    /// with no cache, a cache for some of the tasks and one for all of them, and a cached
+    /// model re-prepared on a smaller set does not read the larger set's entries.
+    #[test]
+    fn activation_cache_gives_the_same_bits() {
+        fn densities<const C: usize>(w: &[f32], t: &[Task]) -> (Vec<u32>, State<8, 8>) {
+            let mut model = RobotModel::<_, C>::with_cache(RobotWeights::new(w).unwrap());
+            let mut out = Vec::new();
+            // a larger set first, so that stale cache entries exist when the real one runs
+            let big = tasks(t.len() + 13);
+            let scn_big = Scenario::new(&big, WORLD).unwrap();
+            model.prepare(&scn_big).unwrap();
+            let scn = Scenario::new(t, WORLD).unwrap();
+            model.prepare(&scn).unwrap();
+            for j in 0..=t.len() {
+                let mut d = [0.0; BINS];
+                model.density(&scn, j, &mut d);
+                out.extend(d.iter().map(|v| v.to_bits()));
+            }
+            let st = model.state();
+            (
+                out,
+                State {
+                    keys: st.keys,
+                    values: st.values,
+                    cache: [],
+                },
+            )
+        }
+        let w = pseudo_weights(RobotWeights::<&[f32]>::PARAMS, 5);
+        let t: Vec<Task> = tasks(47).into_iter().rev().collect();
+        let none = densities::<0>(&w, &t);
+        assert_eq!(none, densities::<1>(&w, &t));
+        assert_eq!(none, densities::<20>(&w, &t));
+        assert_eq!(none, densities::<47>(&w, &t));
+        assert_eq!(none, densities::<64>(&w, &t));
     }
 
     #[test]

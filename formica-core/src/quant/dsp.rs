@@ -22,7 +22,7 @@
 //! next to the row pointers), so the loops keep four of them in registers at a time and read
 //! each row's pre-extended weights, bias and requantisation from one record in RAM ([`Row`],
 //! laid out once by `with_dsp_tables`): 21 instructions a head row instead of about 45, 11.5
-//! an 8-input row. These and the three blocks above are the crate's only `unsafe`. The firmware CI runs them on the emulated Cortex-M4 and compares every
+//! an 8-input row. These and the three blocks above are, with x86-64's SSE2 dot product (`quant/sse2.rs`), the crate's only `unsafe`. The firmware CI runs them on the emulated Cortex-M4 and compares every
 //! report byte for byte with firmware-sim's portable run (firmware/ci.sh).
 #![allow(unsafe_code)]
 
