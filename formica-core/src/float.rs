@@ -11,6 +11,13 @@
 //! `x² + y²` in f64 and rounds it to f32, which a Cortex-M4F (single-precision FPU) does in
 //! software (≈ 0.35 k instructions a bid); here the same two roundings are done on the exact
 //! integer sum of the squared significands.
+//!
+//! [`expf`] is `libm::expf` bit for bit, inlined: the same FreeBSD argument reduction and
+//! rational approximation, operation for operation, with the final `scalbnf(y, k)` as one
+//! multiplication by 2^k (what `scalbnf` does for every k the inlined range reaches); the
+//! rare arguments (|x| ≥ 87.34, NaN) go to `libm` itself. The model's softmaxes call it
+//! 8 192 times per T = 64 decision; x86-64 callgrind measured 45 instructions a call for
+//! `libm::expf` (call, special cases and `scalbnf`'s general path).
 
 /// The smaller of `x` and `y`; the other one if either is NaN (module header).
 ///
@@ -153,8 +160,63 @@ pub fn hypot(x: f32, y: f32) -> f32 {
     z * libm::sqrtf(sum_of_squares(big, small))
 }
 
+/// `e^x`, the same bits as `libm::expf` for every `x` (module header; tested on every f32).
+///
+/// ```
+/// use formica_core::float::expf;
+/// for x in [-100.0f32, -3.7, -0.2, 0.0, 1e-9, 0.3, 2.5, 88.0, f32::NAN, f32::NEG_INFINITY] {
+///     assert_eq!(expf(x).to_bits(), libm::expf(x).to_bits());
+/// }
+/// ```
+#[inline(always)]
+pub fn expf(x: f32) -> f32 {
+    // the constants of libm's (FreeBSD's) e_expf.c, by their bits
+    const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+    const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+    const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
+    const P1: f32 = f32::from_bits(0x3e2a_aa8f);
+    const P2: f32 = f32::from_bits(0xbb35_5215);
+    let hx = x.to_bits() & 0x7fff_ffff;
+    let negative = x.to_bits() >> 31 != 0;
+    if hx >= 0x42ae_ac50 {
+        // |x| ≥ 87.34 or NaN: overflow, underflow and the scalbnf cases below 2^−126
+        return libm::expf(x);
+    }
+    let (k, hi, lo, r) = if hx > 0x3eb1_7218 {
+        // |x| > ln2 / 2
+        let k = if hx > 0x3f85_1592 {
+            // |x| > 1.5 ln2: round x / ln2 to nearest (libm's HALF[sign])
+            (INV_LN2 * x + if negative { -0.5 } else { 0.5 }) as i32
+        } else if negative {
+            -1
+        } else {
+            1
+        };
+        let kf = k as f32;
+        let hi = x - kf * LN2_HI;
+        let lo = kf * LN2_LO;
+        (k, hi, lo, hi - lo)
+    } else if hx > 0x3900_0000 {
+        // 2^−14 < |x| ≤ ln2 / 2
+        (0, x, 0.0, x)
+    } else {
+        return 1.0 + x;
+    };
+    let rr = r * r;
+    let c = r - rr * (P1 + rr * P2);
+    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+    if k == 0 {
+        y
+    } else {
+        // |x| < 87.34 keeps k within [−126, 126]: 2^k is a normal f32, and scalbnf(y, k) is
+        // this one (correctly rounded) product
+        y * f32::from_bits(((k + 127) as u32) << 23)
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
 
     /// libm's sum of squares, in f64.
@@ -243,6 +305,45 @@ mod tests {
             n += 1;
         }
         assert_eq!(n, 3_000_000);
+    }
+
+    /// `expf` against `libm::expf` on every f32 it computes itself (|x| < 87.34, both signs:
+    /// 2.2·10⁹ values, split over the machine's threads; about 15 s on two cores in
+    /// release) and on a stride through the rest, which goes to `libm` (NaNs, infinities,
+    /// overflow, underflow). A stride alone is not enough: a constant one ulp off (a
+    /// decimal literal instead of libm's bits) changed about one result in 10⁵ and passed a
+    /// stride of 211.
+    #[test]
+    fn expf_is_libm_expf_bit_for_bit() {
+        fn differs(b: u32) -> bool {
+            let x = f32::from_bits(b);
+            let (got, want) = (expf(x), libm::expf(x));
+            got.to_bits() != want.to_bits() && !(got.is_nan() && want.is_nan())
+        }
+        const INLINED: u32 = 0x42ae_ac50;
+        let threads = std::thread::available_parallelism().map_or(2, |n| n.get()) as u32;
+        let chunk = INLINED.div_ceil(threads);
+        let bad: std::vec::Vec<u32> = std::thread::scope(|s| {
+            let jobs: std::vec::Vec<_> = (0..threads)
+                .map(|t| {
+                    s.spawn(move || {
+                        let lo = t * chunk;
+                        let hi = (lo + chunk).min(INLINED);
+                        (lo..hi)
+                            .flat_map(|b| [b, b | 0x8000_0000])
+                            .filter(|&b| differs(b))
+                            .take(4)
+                            .collect::<std::vec::Vec<u32>>()
+                    })
+                })
+                .collect();
+            jobs.into_iter()
+                .flat_map(|j| j.join().unwrap_or_default())
+                .collect()
+        });
+        assert!(bad.is_empty(), "expf differs from libm at bits {bad:x?}");
+        let rest = (INLINED..=u32::MAX).step_by(97).filter(|&b| differs(b));
+        assert_eq!(rest.take(4).count(), 0);
     }
 
     #[test]

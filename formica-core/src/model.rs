@@ -37,6 +37,7 @@
 
 use crate::decide::DensitySource;
 use crate::error::{Error, Result};
+use crate::float::expf;
 use crate::grid::{Density, BINS};
 use crate::problem::{Scenario, Task};
 
@@ -347,7 +348,7 @@ fn softmax(x: &mut [f32]) {
     let max = x.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
     let mut sum = 0.0f32;
     for v in x.iter_mut() {
-        *v = libm::expf(*v - max);
+        *v = expf(*v - max);
         sum += *v;
     }
     if sum > 0.0 {
@@ -569,14 +570,14 @@ impl<
                     for ((((qh, kh), vh), ah), (m, dn)) in heads {
                         let s = dot(qh, kh) * scale;
                         if s > *m {
-                            let c = libm::expf(*m - s);
+                            let c = expf(*m - s);
                             *dn = *dn * c + 1.0;
                             for (a, vv) in ah.iter_mut().zip(vh) {
                                 *a = *a * c + vv;
                             }
                             *m = s;
                         } else {
-                            let w = libm::expf(s - *m);
+                            let w = expf(s - *m);
                             *dn += w;
                             for (a, vv) in ah.iter_mut().zip(vh) {
                                 *a += w * vv;
