@@ -160,6 +160,15 @@ pub fn hypot(x: f32, y: f32) -> f32 {
     z * libm::sqrtf(sum_of_squares(big, small))
 }
 
+// The constants of libm's (FreeBSD's) e_expf.c, by their bits.
+const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
+const P1: f32 = f32::from_bits(0x3e2a_aa8f);
+const P2: f32 = f32::from_bits(0xbb35_5215);
+/// `|x|`'s bits from which libm's expf takes its special cases (|x| ≥ 87.34, NaN).
+const EXP_SPECIAL: u32 = 0x42ae_ac50;
+
 /// `e^x`, the same bits as `libm::expf` for every `x` (module header; tested on every f32).
 ///
 /// ```
@@ -170,15 +179,9 @@ pub fn hypot(x: f32, y: f32) -> f32 {
 /// ```
 #[inline(always)]
 pub fn expf(x: f32) -> f32 {
-    // the constants of libm's (FreeBSD's) e_expf.c, by their bits
-    const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
-    const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
-    const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
-    const P1: f32 = f32::from_bits(0x3e2a_aa8f);
-    const P2: f32 = f32::from_bits(0xbb35_5215);
     let hx = x.to_bits() & 0x7fff_ffff;
     let negative = x.to_bits() >> 31 != 0;
-    if hx >= 0x42ae_ac50 {
+    if hx >= EXP_SPECIAL {
         // |x| ≥ 87.34 or NaN: overflow, underflow and the scalbnf cases below 2^−126
         return libm::expf(x);
     }
@@ -211,6 +214,74 @@ pub fn expf(x: f32) -> f32 {
         // |x| < 87.34 keeps k within [−126, 126]: 2^k is a normal f32, and scalbnf(y, k) is
         // this one (correctly rounded) product
         y * f32::from_bits(((k + 127) as u32) << 23)
+    }
+}
+
+/// [`expf`] of every element in place, the same bits. Where every |x| is below 87.34 (a
+/// softmax's `x − max` nearly always is) each element takes [`expf_in_range`], whose
+/// branches are selects: a loop the compiler vectorises, four elements an instruction on
+/// x86-64; otherwise each takes [`expf`].
+#[inline]
+pub fn expf_each(x: &mut [f32]) {
+    // the largest |x| by its bits (a max, not an early exit: it vectorises too)
+    let widest = x
+        .iter()
+        .fold(0, |m: u32, v| m.max(v.to_bits() & 0x7fff_ffff));
+    if widest < EXP_SPECIAL {
+        x.iter_mut().for_each(|v| *v = expf_in_range(*v));
+    } else {
+        x.iter_mut().for_each(|v| *v = expf(*v));
+    }
+}
+
+/// [`expf`] for |x| < 87.34 without branches (anything else gives garbage, never a panic).
+/// Each of libm's cases is the same arithmetic with k = 0 where libm skips the reduction:
+/// `x − 0·ln2_hi = x`, `0·ln2_lo = +0`, `x − 0 = x` and the final `y · 2^0 = y` are exact,
+/// so one formula serves them all; only |x| ≤ 2^−14 (`1 + x`) is selected apart. The
+/// truncation `t as i32` of libm's `t = x / ln2 ± ½` (|t| < 127) is done without a
+/// float-to-integer conversion, which compilers scalarise for its saturation: `t + 1.5·2^23`
+/// rounds t to the nearest integer n and holds n in its low bits; one step toward zero where
+/// n lies beyond t makes it the truncation.
+#[inline(always)]
+fn expf_in_range(x: f32) -> f32 {
+    const ROUND: f32 = 12_582_912.0; // 1.5 · 2^23: ulp 1, and |n| < 2^22 stays in the mantissa
+    let hx = x.to_bits() & 0x7fff_ffff;
+    let negative = x.to_bits() >> 31 != 0;
+    let t = INV_LN2 * x + if negative { -0.5 } else { 0.5 };
+    let shifted = t + ROUND;
+    let nearest = shifted.to_bits() as i32 - ROUND.to_bits() as i32;
+    // exact: the nearest integer as a float
+    let n = shifted - ROUND;
+    // t has x's sign (|t| > ½): beyond t is n > t for x > 0 and n < t for x < 0
+    let truncated = if negative {
+        nearest + i32::from(n < t)
+    } else {
+        nearest - i32::from(n > t)
+    };
+    let k = if hx > 0x3f85_1592 {
+        truncated
+    } else if hx > 0x3eb1_7218 {
+        // ±1 with x's sign
+        if negative {
+            -1
+        } else {
+            1
+        }
+    } else {
+        0
+    };
+    let kf = k as f32;
+    let hi = x - kf * LN2_HI;
+    let lo = kf * LN2_LO;
+    let r = hi - lo;
+    let rr = r * r;
+    let c = r - rr * (P1 + rr * P2);
+    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+    let scaled = y * f32::from_bits((k.wrapping_add(127) as u32) << 23);
+    if hx > 0x3900_0000 {
+        scaled
+    } else {
+        1.0 + x
     }
 }
 
@@ -318,7 +389,10 @@ mod tests {
         fn differs(b: u32) -> bool {
             let x = f32::from_bits(b);
             let (got, want) = (expf(x), libm::expf(x));
-            got.to_bits() != want.to_bits() && !(got.is_nan() && want.is_nan())
+            let mut each = [x];
+            expf_each(&mut each);
+            let same = |g: f32| g.to_bits() == want.to_bits() || (g.is_nan() && want.is_nan());
+            !same(got) || !same(each[0]) || !same(expf_in_range(x)) && b & 0x7fff_ffff < EXP_SPECIAL
         }
         const INLINED: u32 = 0x42ae_ac50;
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get()) as u32;

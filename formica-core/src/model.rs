@@ -37,7 +37,7 @@
 
 use crate::decide::DensitySource;
 use crate::error::{Error, Result};
-use crate::float::expf;
+use crate::float::{expf, expf_each};
 use crate::grid::{Density, BINS};
 use crate::problem::{Scenario, Task};
 
@@ -346,11 +346,9 @@ fn relu(x: &mut [f32]) {
 #[inline]
 fn softmax(x: &mut [f32]) {
     let max = x.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-    let mut sum = 0.0f32;
-    for v in x.iter_mut() {
-        *v = expf(*v - max);
-        sum += *v;
-    }
+    x.iter_mut().for_each(|v| *v -= max);
+    expf_each(x);
+    let sum = x.iter().fold(0.0f32, |s, &v| s + v);
     if sum > 0.0 {
         let inv = 1.0 / sum;
         x.iter_mut().for_each(|v| *v *= inv);
@@ -627,10 +625,22 @@ impl<
         j: usize,
         out: &mut [f32; BINS],
     ) {
-        let Some(task) = scn.tasks().get(j) else {
-            *out = [0.0; BINS];
-            return;
-        };
+        match self.head_hidden(state, scn, j) {
+            Some(a) => self.lin(Self::LAYOUT.head2).apply(&a, out),
+            None => *out = [0.0; BINS],
+        }
+    }
+
+    /// The density head's hidden layer `relu(W_o1 z_j + b_o1)` of task `j` (`None` out of
+    /// range).
+    #[inline]
+    fn head_hidden<const C: usize>(
+        &self,
+        state: &State<D, M, C>,
+        scn: &Scenario<'_>,
+        j: usize,
+    ) -> Option<[f32; G]> {
+        let task = scn.tasks().get(j)?;
         // the last block's input: cached by prepare's last pass, or recomputed
         let last = LAYERS - 1;
         let cached = state.cache.get(j).and_then(|c| c.get(last));
@@ -646,7 +656,21 @@ impl<
         let mut a = [0.0f32; G];
         self.lin(Self::LAYOUT.head1).apply(&z, &mut a);
         relu(&mut a);
-        self.lin(Self::LAYOUT.head2).apply(&a, out);
+        Some(a)
+    }
+
+    /// The head's output layer transposed, `[g][bin]` (see [`FloatModel`]).
+    fn head_columns(&self) -> [[f32; BINS]; G] {
+        let l = self.lin(Self::LAYOUT.head2);
+        let mut t = [[0.0f32; BINS]; G];
+        for (bin, row) in l.w.chunks_exact(G).enumerate() {
+            for (col, &w) in t.iter_mut().zip(row) {
+                if let Some(c) = col.get_mut(bin) {
+                    *c = w;
+                }
+            }
+        }
+        t
     }
 
     /// The predicted density ρ̂_j = softmax(logits_j) (all zeros for `j` out of range).
@@ -667,6 +691,12 @@ impl<
 /// A per-core model: shared immutable [`Weights`] plus this core's own [`State`] (with an
 /// activation cache for the first `C` tasks; 0: none). It is a [`DensitySource`], so
 /// `DensityCompetition { source: model, rule }` is a `CompetitionModel`.
+///
+/// It also keeps the head's output layer transposed (`G · B` floats, 4 KiB at the robot
+/// shape), made once with the model: bin by bin each logit is the same sum in the same order
+/// as [`Weights::logits`] (`b + w_0 a_0 + w_1 a_1 + …`, the same bits, tested), but the
+/// inner loop runs over adjacent bins, which a host vectorises four or eight at a time
+/// (x86-64 callgrind: ≈ 0.1 M fewer instructions per T = 64 decision).
 #[derive(Debug, Clone)]
 pub struct FloatModel<
     S,
@@ -679,6 +709,7 @@ pub struct FloatModel<
 > {
     weights: Weights<S, D, M, H, F, G>,
     state: State<D, M, C>,
+    head_columns: [[f32; BINS]; G],
 }
 
 /// The model robots run (see [`ROBOT_SHAPE`]), with an activation cache for the first `C`
@@ -712,7 +743,7 @@ impl<
     > FloatModel<S, D, M, H, F, G>
 {
     /// A model with fresh (zeroed) state and no activation cache.
-    pub const fn new(weights: Weights<S, D, M, H, F, G>) -> Self {
+    pub fn new(weights: Weights<S, D, M, H, F, G>) -> Self {
         Self::with_cache(weights)
     }
 }
@@ -729,8 +760,9 @@ impl<
 {
     /// A model with fresh (zeroed) state and an activation cache for the first `C` tasks
     /// ([`State`]).
-    pub const fn with_cache(weights: Weights<S, D, M, H, F, G>) -> Self {
+    pub fn with_cache(weights: Weights<S, D, M, H, F, G>) -> Self {
         Self {
+            head_columns: weights.head_columns(),
             weights,
             state: State::with_cache(),
         }
@@ -746,9 +778,25 @@ impl<
         &self.state
     }
 
-    /// The logits of task `j` (see [`Weights::logits`]).
+    /// The logits of task `j`: [`Weights::logits`] bit for bit, by the transposed output
+    /// layer.
     pub fn logits(&self, scn: &Scenario<'_>, j: usize, out: &mut [f32; BINS]) {
-        self.weights.logits(&self.state, scn, j, out);
+        let Some(a) = self.weights.head_hidden(&self.state, scn, j) else {
+            *out = [0.0; BINS];
+            return;
+        };
+        let bias = self
+            .weights
+            .lin(Weights::<S, D, M, H, F, G>::LAYOUT.head2)
+            .b;
+        for (o, &b) in out.iter_mut().zip(bias) {
+            *o = b;
+        }
+        for (&x, col) in a.iter().zip(&self.head_columns) {
+            for (o, &w) in out.iter_mut().zip(col) {
+                *o += x * w;
+            }
+        }
     }
 }
 
@@ -767,7 +815,10 @@ impl<
         Ok(())
     }
     fn density(&self, scn: &Scenario<'_>, j: usize, out: &mut Density) {
-        self.weights.density(&self.state, scn, j, out);
+        self.logits(scn, j, out);
+        if j < scn.len() {
+            softmax(out);
+        }
     }
 }
 
@@ -838,7 +889,8 @@ mod tests {
 
     /// The activation cache changes nothing: every density and the state are the same bits
     /// with no cache, a cache for some of the tasks and one for all of them, and a cached
-    /// model re-prepared on a smaller set does not read the larger set's entries.
+    /// model re-prepared on a smaller set does not read the larger set's entries. The
+    /// model's transposed output layer gives the weights' row-major densities bit for bit.
     #[test]
     fn activation_cache_gives_the_same_bits() {
         fn densities<const C: usize>(w: &[f32], t: &[Task]) -> (Vec<u32>, State<8, 8>) {
@@ -854,6 +906,10 @@ mod tests {
                 let mut d = [0.0; BINS];
                 model.density(&scn, j, &mut d);
                 out.extend(d.iter().map(|v| v.to_bits()));
+                // the model's transposed head against the weights' row-major one
+                let mut rows = [0.0; BINS];
+                model.weights().density(model.state(), &scn, j, &mut rows);
+                assert_eq!(d.map(f32::to_bits), rows.map(f32::to_bits), "task {j}");
             }
             let st = model.state();
             (
