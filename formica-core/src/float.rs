@@ -218,9 +218,9 @@ pub fn expf(x: f32) -> f32 {
 }
 
 /// [`expf`] of every element in place, the same bits. Where every |x| is below 87.34 (a
-/// softmax's `x − max` nearly always is) each element takes [`expf_in_range`], whose
-/// branches are selects: a loop the compiler vectorises, four elements an instruction on
-/// x86-64; otherwise each takes [`expf`].
+/// softmax's `x − max` nearly always is) each element takes a branch-free form of it, libm's
+/// cases as selects: a loop the compiler vectorises, four elements an instruction on x86-64;
+/// otherwise each takes [`expf`].
 #[inline]
 pub fn expf_each(x: &mut [f32]) {
     // the largest |x| by its bits (a max, not an early exit: it vectorises too)

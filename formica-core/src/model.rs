@@ -33,7 +33,8 @@
 //! documents: tensors in the order embed, ISAB 1 (inducing, MAB_a q/k/v/ff1/ff2, MAB_b
 //! q/k/v/ff1/ff2), ISAB 2 (same), head1, head2; every linear map is its weight, row-major
 //! `[out][in]`, immediately followed by its bias `[out]`. The length is checked once in
-//! [`Weights::new`]; after that nothing fails. Arithmetic is f32 through `libm`.
+//! [`Weights::new`]; after that nothing fails. Arithmetic is f32 through `libm` (`expf` as
+//! [`crate::float::expf`], the same bits inlined).
 
 use crate::decide::DensitySource;
 use crate::error::{Error, Result};
