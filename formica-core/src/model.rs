@@ -476,11 +476,12 @@ impl<
         self.feed_forward(mab, &h)
     }
 
-    /// The input of block `layer` for task `j` (`task`) during [`Self::prepare`]: block
-    /// `layer − 1` of the input cached by the previous pass, or recomputed from the task
-    /// ([`Self::through`]). The same floats either way.
+    /// Task `j` (`task`) through the first `layer` blocks: block `layer − 1` of its input in
+    /// the cache (written by `prepare`'s pass of that block), or recomputed from the task
+    /// ([`Self::through`]). The same floats either way. `prepare` takes it for each block's
+    /// input, the head for the last block's output.
     #[inline(always)]
-    fn pass_input<const C: usize>(
+    fn through_cached<const C: usize>(
         &self,
         state: &State<D, M, C>,
         layer: usize,
@@ -547,7 +548,7 @@ impl<
             let mut den = [[0.0f32; H]; M];
             let mut acc = [[0.0f32; D]; M];
             for (j, task) in scn.tasks().iter().enumerate() {
-                let x = self.pass_input(state, layer, scn, j, task);
+                let x = self.through_cached(state, layer, scn, j, task);
                 if let Some(c) = state.cache.get_mut(j).and_then(|c| c.get_mut(layer)) {
                     *c = x;
                 }
@@ -642,18 +643,7 @@ impl<
         j: usize,
     ) -> Option<[f32; G]> {
         let task = scn.tasks().get(j)?;
-        // the last block's input: cached by prepare's last pass, or recomputed
-        let last = LAYERS - 1;
-        let cached = state.cache.get(j).and_then(|c| c.get(last));
-        let z = match (
-            cached,
-            Self::LAYOUT.isab.get(last),
-            state.keys.get(last),
-            state.values.get(last),
-        ) {
-            (Some(x), Some(isab), Some(k), Some(v)) => self.mab_task(&isab.b, x, k, v),
-            _ => self.through(state, LAYERS, scn, task),
-        };
+        let z = self.through_cached(state, LAYERS, scn, j, task);
         let mut a = [0.0f32; G];
         self.lin(Self::LAYOUT.head1).apply(&z, &mut a);
         relu(&mut a);
