@@ -314,12 +314,25 @@ fn marker_int8<A: Activation, const C: usize>(
     me: &Robot,
 ) -> anyhow::Result<()> {
     let mut model = Box::new(RobotQuantModel::<A, C>::from_bytes(blob)?.deployed());
+    timed_decision("int8", C, scn, |scratch, out| {
+        decision_marker_int8(scn, me, &mut model, scratch, out)
+    })
+}
+
+/// Runs `decide` (one of the markers) once on fresh scratch memory and prints its wall time
+/// and choice.
+fn timed_decision(
+    label: &str,
+    cache: usize,
+    scn: &Scenario<'_>,
+    decide: impl FnOnce(&mut Scratch<4096>, &mut Choice<4096>) -> formica_core::Result<()>,
+) -> anyhow::Result<()> {
     let mut scratch = Box::new(Scratch::<4096>::new());
     let mut out = Box::new(Choice::<4096>::new());
     let start = Instant::now();
-    decision_marker_int8(scn, me, &mut model, &mut scratch, &mut out)?;
+    decide(&mut scratch, &mut out)?;
     println!(
-        "int8 decision of robot 0 ({} tasks, cache {C}): {:?}, chose {:?}",
+        "{label} decision of robot 0 ({} tasks, cache {cache}): {:?}, chose {:?}",
         scn.len(),
         start.elapsed(),
         out.as_slice()
@@ -360,17 +373,9 @@ fn marker_f32<const C: usize>(
     me: &Robot,
 ) -> anyhow::Result<()> {
     let mut model = Box::new(Deployed::new(RobotModel::<_, C>::with_cache(weights), rule));
-    let mut scratch = Box::new(Scratch::<4096>::new());
-    let mut out = Box::new(Choice::<4096>::new());
-    let start = Instant::now();
-    decision_marker_f32(scn, me, &mut model, &mut scratch, &mut out)?;
-    println!(
-        "f32 decision of robot 0 ({} tasks, cache {C}): {:?}, chose {:?}",
-        scn.len(),
-        start.elapsed(),
-        out.as_slice()
-    );
-    Ok(())
+    timed_decision("f32", C, scn, |scratch, out| {
+        decision_marker_f32(scn, me, &mut model, scratch, out)
+    })
 }
 
 fn memory_of<A: Activation>(blob: &[u8]) {
