@@ -170,6 +170,9 @@ const P2: f32 = f32::from_bits(0xbb35_5215);
 const EXP_SPECIAL: u32 = 0x42ae_ac50;
 
 /// `e^x`, the same bits as `libm::expf` for every `x` (module header; tested on every f32).
+/// libm's branches, kept for single calls: its branch-free form (used by [`expf_each`])
+/// measured 65 k more instructions per T = 64 decision in the float model's set-level pass,
+/// which exponentiates one score at a time.
 ///
 /// ```
 /// use formica_core::float::expf;
@@ -394,15 +397,14 @@ mod tests {
             let same = |g: f32| g.to_bits() == want.to_bits() || (g.is_nan() && want.is_nan());
             !same(got) || !same(each[0]) || !same(expf_in_range(x)) && b & 0x7fff_ffff < EXP_SPECIAL
         }
-        const INLINED: u32 = 0x42ae_ac50;
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get()) as u32;
-        let chunk = INLINED.div_ceil(threads);
+        let chunk = EXP_SPECIAL.div_ceil(threads);
         let bad: std::vec::Vec<u32> = std::thread::scope(|s| {
             let jobs: std::vec::Vec<_> = (0..threads)
                 .map(|t| {
                     s.spawn(move || {
                         let lo = t * chunk;
-                        let hi = (lo + chunk).min(INLINED);
+                        let hi = (lo + chunk).min(EXP_SPECIAL);
                         (lo..hi)
                             .flat_map(|b| [b, b | 0x8000_0000])
                             .filter(|&b| differs(b))
@@ -416,7 +418,7 @@ mod tests {
                 .collect()
         });
         assert!(bad.is_empty(), "expf differs from libm at bits {bad:x?}");
-        let rest = (INLINED..=u32::MAX).step_by(97).filter(|&b| differs(b));
+        let rest = (EXP_SPECIAL..=u32::MAX).step_by(97).filter(|&b| differs(b));
         assert_eq!(rest.take(4).count(), 0);
     }
 
