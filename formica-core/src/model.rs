@@ -687,7 +687,7 @@ impl<
 /// shape), made once with the model: bin by bin each logit is the same sum in the same order
 /// as [`Weights::logits`] (`b + w_0 a_0 + w_1 a_1 + …`, the same bits, tested), but the
 /// inner loop runs over adjacent bins, which a host vectorises four or eight at a time
-/// (x86-64 callgrind: ≈ 0.1 M fewer instructions per T = 64 decision).
+/// (x86-64 callgrind: 0.07 M fewer instructions per T = 64 decision).
 #[derive(Debug, Clone)]
 pub struct FloatModel<
     S,
