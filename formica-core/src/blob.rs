@@ -555,6 +555,12 @@ fn read_payload<'a>(r: &mut Reader<'a>, p: &mut Payload<'a>) -> Result<(), ReadE
             beta: r.f32()?,
             seed: r.u64()?,
         },
+        3 => BlobRule::ScaledRandomisedMarginal {
+            beta: r.f32()?,
+            robots: r.u32()?,
+            exponent: r.f32()?,
+            seed: r.u64()?,
+        },
         tag => return Err(ReadError::Rule(tag)),
     };
     for v in &mut p.input_inv_scale {

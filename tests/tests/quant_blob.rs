@@ -120,8 +120,26 @@ fn each_content_check_has_its_own_error() {
             beta: 100.0,
             seed: u64::MAX,
         },
+        BlobRule::ScaledRandomisedMarginal {
+            beta: 300.0,
+            robots: 16,
+            exponent: 0.83,
+            seed: 3,
+        },
     ] {
         assert_eq!(with_payload(|p| p.rule = rule), Ok(()));
+    }
+    for (robots, exponent) in [(0, 0.5), (16, f32::NAN), (16, 4.5), (16, f32::INFINITY)] {
+        assert_eq!(
+            with_payload(|p| p.rule = BlobRule::ScaledRandomisedMarginal {
+                beta: 300.0,
+                robots,
+                exponent,
+                seed: 0
+            }),
+            Err(BlobError::InvalidRule),
+            "N0 {robots}, exponent {exponent}"
+        );
     }
     // an unknown rule tag (the varint after the 8 shape varints and the width byte; the
     // tiny shape's fields are all below 128, one byte each)

@@ -16,6 +16,11 @@
 //!   formica-host's `best` preset: the host deploys this very type
 //!   (`formica_host::formica::RandomisedMarginal` re-exports it), so float and int8 robots
 //!   follow one implementation.
+//! - [`BlobRule::ScaledRandomisedMarginal`]: the same with a steepness that follows the swarm
+//!   size, `β(N) = β · (N / N₀)^κ` ([`BetaScale`]), computed once per decision in `prepare`
+//!   (`expf(κ · logf(N / N₀))`, f32 through `libm`): the noise a robot adds shrinks as the
+//!   swarm grows, fitted on validation scenarios at two swarm sizes by formica-host's
+//!   trainer (docs/training.md, "The deployed β").
 //!
 //! Cost per task: one density (the source's) plus O(B) for the rule.
 
@@ -50,6 +55,60 @@ pub enum BlobRule {
         /// Seed of the robot's own stream.
         seed: u64,
     },
+    /// The same with a steepness that follows the swarm size: `β(N) = beta · (N/robots)^exponent`.
+    ScaledRandomisedMarginal {
+        /// Steepness β > 0 at the reference swarm size.
+        beta: f32,
+        /// Reference swarm size N₀ ≥ 1.
+        robots: u32,
+        /// Exponent κ, finite, |κ| ≤ [`BetaScale::MAX_EXPONENT`].
+        exponent: f32,
+        /// Seed of the robot's own stream.
+        seed: u64,
+    },
+}
+
+/// How the steepness of [`RandomisedMarginal`] follows the swarm size N:
+/// `β(N) = β · (N / robots)^exponent`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BetaScale {
+    /// Reference swarm size N₀ ≥ 1.
+    pub robots: u32,
+    /// Exponent κ (0: β does not depend on N).
+    pub exponent: f32,
+}
+
+impl BetaScale {
+    /// β independent of N.
+    pub const NONE: Self = Self {
+        robots: 1,
+        exponent: 0.0,
+    };
+
+    /// Largest |κ| accepted.
+    pub const MAX_EXPONENT: f32 = 4.0;
+
+    /// Whether N₀ ≥ 1 and κ is finite with |κ| ≤ [`Self::MAX_EXPONENT`].
+    pub fn is_valid(&self) -> bool {
+        self.robots >= 1 && self.exponent.is_finite() && self.exponent.abs() <= Self::MAX_EXPONENT
+    }
+
+    /// `β · (n / N₀)^κ` (exactly β for κ = 0 or n = N₀).
+    ///
+    /// ```
+    /// use formica_core::quant::rule::BetaScale;
+    /// let s = BetaScale { robots: 16, exponent: 1.0 };
+    /// assert_eq!(s.at(300.0, 16), 300.0);
+    /// assert!((s.at(300.0, 64) - 1200.0).abs() < 0.01);
+    /// assert_eq!(BetaScale::NONE.at(300.0, 256), 300.0);
+    /// ```
+    pub fn at(&self, beta: f32, n: u32) -> f32 {
+        if self.exponent == 0.0 || n == self.robots {
+            return beta;
+        }
+        let ratio = n as f32 / self.robots.max(1) as f32;
+        beta * libm::expf(self.exponent * libm::logf(ratio))
+    }
 }
 
 impl BlobRule {
@@ -66,6 +125,12 @@ impl BlobRule {
             BlobRule::Quantile { level, shift } => QuantileRule { level, shift }.check().is_ok(),
             BlobRule::Marginal { sigma, .. } => sigma.is_finite() && sigma >= 0.0,
             BlobRule::RandomisedMarginal { beta, .. } => beta.is_finite() && beta > 0.0,
+            BlobRule::ScaledRandomisedMarginal {
+                beta,
+                robots,
+                exponent,
+                ..
+            } => beta.is_finite() && beta > 0.0 && BetaScale { robots, exponent }.is_valid(),
         }
     }
 
@@ -75,6 +140,7 @@ impl BlobRule {
             BlobRule::Quantile { .. } => 0,
             BlobRule::Marginal { .. } => 1,
             BlobRule::RandomisedMarginal { .. } => 2,
+            BlobRule::ScaledRandomisedMarginal { .. } => 3,
         }
     }
 }
@@ -84,10 +150,37 @@ impl BlobRule {
 pub struct RandomisedMarginal<S> {
     /// The accepted-bid densities.
     pub source: S,
-    /// Steepness β > 0.
+    /// Steepness β > 0 (at the reference swarm size of `scale`).
     pub beta: f32,
     /// Seed.
     pub seed: u64,
+    /// How β follows the swarm size ([`BetaScale::NONE`]: it does not).
+    pub scale: BetaScale,
+    /// β at the prepared scenario's swarm size.
+    beta_now: f32,
+}
+
+impl<S> RandomisedMarginal<S> {
+    /// The rule with a constant β.
+    pub const fn new(source: S, beta: f32, seed: u64) -> Self {
+        Self::scaled(source, beta, BetaScale::NONE, seed)
+    }
+
+    /// The rule with `β(N) = scale.at(beta, N)`.
+    pub const fn scaled(source: S, beta: f32, scale: BetaScale, seed: u64) -> Self {
+        Self {
+            source,
+            beta,
+            seed,
+            scale,
+            beta_now: beta,
+        }
+    }
+
+    /// β at the swarm size of the last prepared scenario (`beta` before any).
+    pub fn beta_now(&self) -> f32 {
+        self.beta_now
+    }
 }
 
 const fn mix64(mut z: u64) -> u64 {
@@ -115,11 +208,17 @@ pub fn logistic_draw(key: u64, j: u64) -> f32 {
 }
 
 impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
-    /// Checks β ([`Error::InvalidParameter`]), then prepares the source.
+    /// Checks β and its scale, sets β for the scenario's swarm size
+    /// ([`Error::InvalidParameter`] if any is out of range), then prepares the source.
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
-        if !(self.beta.is_finite() && self.beta > 0.0) {
+        if !(self.beta.is_finite() && self.beta > 0.0 && self.scale.is_valid()) {
             return Err(Error::InvalidParameter);
         }
+        let beta = self.scale.at(self.beta, scn.world().robots);
+        if !(beta.is_finite() && beta > 0.0) {
+            return Err(Error::InvalidParameter);
+        }
+        self.beta_now = beta;
         self.source.prepare(scn)
     }
 
@@ -136,7 +235,7 @@ impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
             0.0,
         );
         let key = robot_seed(self.seed, robot);
-        let r = v / x + logistic_draw(key, j as u64) / self.beta;
+        let r = v / x + logistic_draw(key, j as u64) / self.beta_now;
         if r.is_nan() || r <= 0.0 {
             return bid;
         }
@@ -168,8 +267,19 @@ impl<S> Deployed<S> {
                 noise: Noise { sigma, seed },
             }),
             BlobRule::RandomisedMarginal { beta, seed } => {
-                Deployed::RandomisedMarginal(RandomisedMarginal { source, beta, seed })
+                Deployed::RandomisedMarginal(RandomisedMarginal::new(source, beta, seed))
             }
+            BlobRule::ScaledRandomisedMarginal {
+                beta,
+                robots,
+                exponent,
+                seed,
+            } => Deployed::RandomisedMarginal(RandomisedMarginal::scaled(
+                source,
+                beta,
+                BetaScale { robots, exponent },
+                seed,
+            )),
         }
     }
 
@@ -226,6 +336,18 @@ mod tests {
         .is_valid());
         assert!(!BlobRule::RandomisedMarginal { beta: 0.0, seed: 1 }.is_valid());
         assert_eq!(BlobRule::RandomisedMarginal { beta: 1.0, seed: 1 }.tag(), 2);
+        let scaled = |beta, robots, exponent| BlobRule::ScaledRandomisedMarginal {
+            beta,
+            robots,
+            exponent,
+            seed: 1,
+        };
+        assert!(scaled(300.0, 16, 0.8).is_valid());
+        assert_eq!(scaled(300.0, 16, 0.8).tag(), 3);
+        assert!(!scaled(300.0, 0, 0.8).is_valid());
+        assert!(!scaled(300.0, 16, f32::NAN).is_valid());
+        assert!(!scaled(300.0, 16, 5.0).is_valid());
+        assert!(!scaled(-1.0, 16, 0.5).is_valid());
     }
 
     #[test]
