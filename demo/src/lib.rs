@@ -313,8 +313,18 @@ fn train_one(ctx: &mut Ctx<'_>, preset: TrainPreset, name: &str) -> Result<Train
     let cfg = ctx.cfg;
     let mut tc = TrainConfig::preset(preset, cfg.seed);
     if let Some((a, b)) = cfg.steps {
+        // a shortened run: the further families and the selection shrink with it
+        let full = tc.phase2.steps.max(1);
         tc.phase1.steps = a;
         tc.phase2.steps = b;
+        for sc in &mut tc.scales {
+            sc.phase2_steps = (u64::from(sc.phase2_steps) * u64::from(b) / u64::from(full)) as u32;
+            sc.pool = sc.pool.min(2);
+        }
+        let sel = &mut tc.selection;
+        sel.restarts = sel.restarts.min(2);
+        sel.base_scenarios = sel.base_scenarios.min(8);
+        sel.family_scenarios = sel.family_scenarios.min(1);
     }
     if let Some(v) = cfg.validation {
         tc.validation = v;

@@ -3,8 +3,8 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic  b"FORMICKP"
-//! 8       2     format version, u16 little-endian (currently 2; version 1 had no Phase 1
-//!               target and no marginal deployment rule, and is refused)
+//! 8       2     format version, u16 little-endian (currently 3; versions 1 and 2, whose
+//!               training config lacks fields of this one, are refused)
 //! 10      4     payload length L, u32 little-endian
 //! 14      L     payload: postcard encoding of [`Checkpoint`] (shape, training config with
 //!               every hyper-parameter and the deployment rule, training seed, the flat f32
@@ -25,8 +25,9 @@ use std::path::Path;
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"FORMICKP";
-/// Current format version (2: [`crate::train::Phase1Target`] and the marginal rule).
-pub const VERSION: u16 = 2;
+/// Current format version (3: the training families of [`crate::train::TrainScale`] in the
+/// config; 2 added the Phase 1 target and the marginal rules).
+pub const VERSION: u16 = 3;
 const HEADER: usize = 8 + 2 + 4;
 
 /// A trained float model with everything needed to reproduce and deploy it.

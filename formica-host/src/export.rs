@@ -599,6 +599,17 @@ pub fn checkpoint_rule(ckpt: &Checkpoint) -> Option<BlobRule> {
         DeployRule::RandomisedMarginal { beta, seed } => {
             Some(BlobRule::RandomisedMarginal { beta, seed })
         }
+        DeployRule::ScaledRandomisedMarginal {
+            beta,
+            robots,
+            exponent,
+            seed,
+        } => Some(BlobRule::ScaledRandomisedMarginal {
+            beta,
+            robots,
+            exponent,
+            seed,
+        }),
         _ => None,
     }
 }

@@ -48,6 +48,19 @@ pub enum DeployRule {
         /// Seed of the perturbation (mixed with the robot's own position).
         seed: u64,
     },
+    /// [`DeployRule::RandomisedMarginal`] with a steepness that follows the swarm size,
+    /// `β(N) = beta · (N / robots)^exponent` (`formica_core::quant::rule::BetaScale`), as
+    /// the trainer fits it on validation scenarios at two swarm sizes.
+    ScaledRandomisedMarginal {
+        /// Steepness at the reference swarm size, > 0.
+        beta: f32,
+        /// Reference swarm size N₀ ≥ 1.
+        robots: u32,
+        /// Exponent κ.
+        exponent: f32,
+        /// Seed of the perturbation (mixed with the robot's own position).
+        seed: u64,
+    },
 }
 
 impl DeployRule {
@@ -55,7 +68,9 @@ impl DeployRule {
     pub fn quantile(&self) -> Option<QuantileRule> {
         match self {
             DeployRule::Quantile(r) => Some(*r),
-            DeployRule::Marginal { .. } | DeployRule::RandomisedMarginal { .. } => None,
+            DeployRule::Marginal { .. }
+            | DeployRule::RandomisedMarginal { .. }
+            | DeployRule::ScaledRandomisedMarginal { .. } => None,
         }
     }
 }
@@ -64,7 +79,7 @@ impl DeployRule {
 /// preset's deployment when its β is set; docs/training.md). The host runs the core's own
 /// no_std implementation, the one the int8 blob deploys, so float and int8 robots decide by
 /// one rule.
-pub use formica_core::quant::rule::{logistic_draw, RandomisedMarginal};
+pub use formica_core::quant::rule::{logistic_draw, BetaScale, RandomisedMarginal};
 
 /// A density source evaluated once per task in `prepare`, then served from memory (for rules
 /// that query every (robot, task) pair; same densities, T instead of N·T passes).
@@ -195,11 +210,21 @@ pub fn policy_from_checkpoint(ckpt: &Checkpoint) -> Result<Box<dyn Policy>, Chec
         ))),
         DeployRule::RandomisedMarginal { beta, seed } => Ok(Box::new(CorePolicy::new(
             "formica",
-            RandomisedMarginal {
-                source: PerTaskDensity::new(model),
+            RandomisedMarginal::new(PerTaskDensity::new(model), beta, seed),
+        ))),
+        DeployRule::ScaledRandomisedMarginal {
+            beta,
+            robots,
+            exponent,
+            seed,
+        } => Ok(Box::new(CorePolicy::new(
+            "formica",
+            RandomisedMarginal::scaled(
+                PerTaskDensity::new(model),
                 beta,
+                BetaScale { robots, exponent },
                 seed,
-            },
+            ),
         ))),
     }
 }

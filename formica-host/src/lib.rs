@@ -25,6 +25,7 @@ pub mod plots;
 pub mod policy;
 pub mod progress;
 pub mod scenario;
+pub mod seeds;
 pub mod stats;
 pub mod swarm_loss;
 pub mod train;

@@ -31,6 +31,7 @@ use formica_core::model::{Shape, ROBOT_SHAPE};
 use formica_core::quantile::QuantileRule;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
@@ -147,12 +148,25 @@ pub struct Phase2Config {
     pub ce_anchor: f32,
 }
 
-/// The `best` preset's deployed noise scale: the robot's logistic perturbation of v/b' has
-/// scale 1/β. Trained with the swarm loss's β = 100, deployed with less noise: chosen among
-/// 100 / 300 / 1000 / 3000 on evaluation seed 2 (100 small, 20 large scenarios; β = 300 won
-/// most small scenarios, 79 % against 71–76 %, and all 20 large ones), reported on seed 1
-/// (docs/training.md).
+/// The `best` preset's starting deployment noise: the robot's logistic perturbation of v/b'
+/// has scale 1/β. The preset then fits β(N) on its selection scenarios ([`Selection::betas`]);
+/// this value is what `--fit-betas none` deploys (docs/training.md, "The deployed β").
 pub const BEST_DEPLOY_BETA: f32 = 300.0;
+
+/// A further scenario family for training besides [`TrainConfig::scenario`]: its own teacher
+/// pool (Phase 1) and its share of the Phase 2 steps, so that the swarm-size features
+/// (ln N, 1/ℓ) vary during training instead of being constants the network extrapolates
+/// from (docs/training.md, "Why single-scale models collapse at N = 256").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrainScale {
+    /// The family's generator parameters.
+    pub params: ScenarioParams,
+    /// Teacher-pool scenarios of this family (Phase 1 cycles through every pool).
+    pub pool: u32,
+    /// Phase 2 steps on this family (in addition to [`Phase2Config::steps`] on the base
+    /// family; the steps of all families are interleaved evenly).
+    pub phase2_steps: u32,
+}
 
 /// Everything that determines a training run (and so its checkpoint bytes).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -161,8 +175,11 @@ pub struct TrainConfig {
     pub preset: TrainPreset,
     /// Training seed: scenarios, initial weights and robot draws.
     pub seed: u64,
-    /// Scenario generator parameters (the small preset).
+    /// Scenario generator parameters of the base family (the small preset); validation
+    /// and the paper's histogram targets use it.
     pub scenario: ScenarioParams,
+    /// Further families trained on (teacher targets only; empty for `paper`).
+    pub scales: Vec<TrainScale>,
     /// Model shape.
     pub shape: Shape,
     /// Phase 1.
@@ -175,6 +192,41 @@ pub struct TrainConfig {
     pub deploy: DeployRule,
     /// Validation scenarios for the before/after losses.
     pub validation: u32,
+    /// Restarts and the selection among them.
+    pub selection: Selection,
+}
+
+/// Several restarts of both phases, the best kept by its deployed objective on held-out
+/// training-domain scenarios of every family ([`train`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Selection {
+    /// Restarts (1: a single run, no selection).
+    pub restarts: u32,
+    /// Selection scenarios of the base family.
+    pub base_scenarios: u32,
+    /// Selection scenarios of each further family.
+    pub family_scenarios: u32,
+    /// Candidate deployment steepnesses β of the randomised marginal rule. Non-empty: each
+    /// restart's β is chosen per family on its selection scenarios and the checkpoint
+    /// deploys `β(N) = β₀ (N/N₀)^κ` through the base family's choice (N₀, β₀) and, with
+    /// further families, the least-squares slope κ of ln β against ln N (clamped to
+    /// [0, 2]); empty: the configured rule is deployed as it is.
+    pub betas: Vec<f32>,
+}
+
+impl Selection {
+    /// One run, no selection.
+    pub const SINGLE: Self = Self {
+        restarts: 1,
+        base_scenarios: 0,
+        family_scenarios: 0,
+        betas: Vec::new(),
+    };
+
+    /// Whether there is anything to score (restarts to choose from or a β to fit).
+    pub fn active(&self) -> bool {
+        self.restarts > 1 || !self.betas.is_empty()
+    }
 }
 
 impl TrainConfig {
@@ -185,6 +237,7 @@ impl TrainConfig {
                 preset,
                 seed,
                 scenario: ScenarioParams::preset(Preset::Small),
+                scales: Vec::new(),
                 shape: ROBOT_SHAPE,
                 phase1: Phase1Config {
                     steps: 400,
@@ -203,11 +256,13 @@ impl TrainConfig {
                     shift: TarConfig::PAPER.shift,
                 }),
                 validation: 16,
+                selection: Selection::SINGLE,
             },
             TrainPreset::Best => Self {
                 preset,
                 seed,
                 scenario: ScenarioParams::preset(Preset::Small),
+                scales: best_scales(),
                 shape: ROBOT_SHAPE,
                 phase1: Phase1Config {
                     steps: 400,
@@ -229,8 +284,21 @@ impl TrainConfig {
                     seed: 0,
                 },
                 validation: 16,
+                selection: Selection {
+                    restarts: 3,
+                    base_scenarios: 64,
+                    family_scenarios: 8,
+                    betas: vec![100.0, 200.0, 400.0, 1000.0, 3000.0],
+                },
             },
         }
+    }
+
+    /// Phase 2 steps over every family.
+    pub fn phase2_steps(&self) -> u32 {
+        self.scales
+            .iter()
+            .fold(self.phase2.steps, |a, s| a.saturating_add(s.phase2_steps))
     }
 
     /// Checks every value for range.
@@ -258,6 +326,41 @@ impl TrainConfig {
         }
         if self.scenario.tasks > crate::policy::HOST_MAX_TASKS {
             return bad("too many tasks");
+        }
+        let sel = &self.selection;
+        if sel.restarts == 0 || sel.restarts > 64 {
+            return bad("restarts must be between 1 and 64");
+        }
+        if sel.active() && sel.base_scenarios == 0 {
+            return bad("a selection needs base-family selection scenarios");
+        }
+        if sel.betas.iter().any(|&b| !pos(b)) {
+            return bad("every candidate deployment β must be finite and > 0");
+        }
+        if !sel.betas.is_empty()
+            && !matches!(
+                self.deploy,
+                DeployRule::RandomisedMarginal { .. } | DeployRule::ScaledRandomisedMarginal { .. }
+            )
+        {
+            return bad("fitting β needs the randomised marginal rule");
+        }
+        if self.scales.len() > 15 {
+            return bad("at most 15 further training families");
+        }
+        for sc in &self.scales {
+            if sc.params.tasks == 0 || sc.params.robots == 0 {
+                return bad("a training family needs tasks and robots");
+            }
+            if sc.params.tasks > crate::policy::HOST_MAX_TASKS {
+                return bad("a training family has too many tasks");
+            }
+            if sc.pool > 0 && matches!(self.phase1.target, Phase1Target::Histogram) {
+                return bad("further training families need teacher targets");
+            }
+            if formica_core::World::check(&sc.params.world()).is_err() {
+                return bad("a training family's world is invalid");
+            }
         }
         match &self.phase2.loss {
             Phase2LossConfig::Tar(c) => {
@@ -301,6 +404,17 @@ impl TrainConfig {
             DeployRule::RandomisedMarginal { beta, .. } => {
                 if !pos(beta) {
                     return bad("deployment β must be finite and > 0");
+                }
+            }
+            DeployRule::ScaledRandomisedMarginal {
+                beta,
+                robots,
+                exponent,
+                ..
+            } => {
+                let scale = crate::formica::BetaScale { robots, exponent };
+                if !pos(beta) || !scale.is_valid() {
+                    return bad("deployment β must be > 0, its reference N ≥ 1, |κ| ≤ 4");
                 }
             }
         }
@@ -368,7 +482,7 @@ pub struct StepRecord {
 
 /// Validation losses at the three points of a run (mean over the validation scenarios;
 /// Phase 2 loss: mean over every robot, λ as at that point).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TrainSummary {
     /// Cross-entropy: initial, after Phase 1, after Phase 2.
     pub cross_entropy: [f64; 3],
@@ -379,6 +493,9 @@ pub struct TrainSummary {
     /// Reference: cross-entropy of the analytic mean-field density (AMF, masses floored at
     /// 1e-9) against the same validation histograms.
     pub amf_cross_entropy: f64,
+    /// Selection score of every restart (mean over families of the deployed objective over
+    /// greedy's), when there was a selection; the kept restart has the highest.
+    pub selection: Vec<f64>,
 }
 
 /// Wall times of a run (never stored in the checkpoint: they would break reproducibility).
@@ -392,6 +509,8 @@ pub struct Timing {
     pub phase2: f64,
     /// Validation passes, seconds.
     pub validation: f64,
+    /// Scoring the restarts on the selection scenarios, seconds.
+    pub selection: f64,
     /// Everything, seconds.
     pub total: f64,
 }
@@ -521,21 +640,118 @@ struct Targeted {
 }
 
 impl Targeted {
-    /// Scenarios `base + 0 … base + n − 1` with the targets of `target`.
+    /// Scenarios `base + 0 … base + n − 1` of the base family with the targets of `target`.
     fn new(cfg: &TrainConfig, base: u64, n: u32) -> Result<Self, TrainError> {
         let mut out = Self {
             samples: Vec::with_capacity(n as usize),
             targets: Vec::with_capacity(n as usize),
         };
+        out.extend(cfg, &cfg.scenario, base, n)?;
+        Ok(out)
+    }
+
+    /// Appends scenarios `base + 0 … base + n − 1` of `params` with their targets.
+    fn extend(
+        &mut self,
+        cfg: &TrainConfig,
+        params: &ScenarioParams,
+        base: u64,
+        n: u32,
+    ) -> Result<(), TrainError> {
         for v in 0..u64::from(n) {
-            let s = Sample::new(&cfg.scenario, cfg.seed, base + v)?;
+            let s = Sample::new(params, cfg.seed, base + v)?;
             let mut t = Vec::new();
             s.targets_for(&cfg.phase1.target, &mut t)?;
-            out.samples.push(s);
-            out.targets.push(t);
+            self.samples.push(s);
+            self.targets.push(t);
+        }
+        Ok(())
+    }
+
+    /// The base pool followed by every further family's pool, interleaved so that a cycle
+    /// through the first k entries visits the families in proportion to their pool sizes.
+    fn pool(cfg: &TrainConfig) -> Result<Self, TrainError> {
+        let mut parts = vec![Self::new(cfg, 0, cfg.phase1.scenarios())?];
+        for (k, sc) in cfg.scales.iter().enumerate() {
+            let mut p = Self {
+                samples: Vec::new(),
+                targets: Vec::new(),
+            };
+            p.extend(cfg, &sc.params, scale_base(k), sc.pool)?;
+            parts.push(p);
+        }
+        let counts: Vec<u32> = parts.iter().map(|p| p.samples.len() as u32).collect();
+        let mut iters: Vec<_> = parts
+            .into_iter()
+            .map(|p| p.samples.into_iter().zip(p.targets))
+            .collect();
+        let mut out = Self {
+            samples: Vec::new(),
+            targets: Vec::new(),
+        };
+        for family in interleave(&counts) {
+            if let Some((s, t)) = iters.get_mut(family).and_then(|it| it.next()) {
+                out.samples.push(s);
+                out.targets.push(t);
+            }
         }
         Ok(out)
     }
+}
+
+/// The family of every Phase 2 step: 0 the base family, k ≥ 1 `cfg.scales[k − 1]`.
+fn phase2_schedule(cfg: &TrainConfig) -> Vec<usize> {
+    let counts: Vec<u32> = core::iter::once(cfg.phase2.steps)
+        .chain(cfg.scales.iter().map(|s| s.phase2_steps))
+        .collect();
+    interleave(&counts)
+}
+
+/// The further families of `--preset best`: a mid-size swarm between the small and the
+/// large preset (docs/training.md, "Training across swarm sizes").
+pub fn best_scales() -> Vec<TrainScale> {
+    let small = ScenarioParams::preset(Preset::Small);
+    vec![TrainScale {
+        params: ScenarioParams {
+            robots: 64,
+            tasks: 512,
+            width: 950.0,
+            height: 632.0,
+            ..small
+        },
+        pool: 16,
+        phase2_steps: 300,
+    }]
+}
+
+/// First scenario index of further family `k` (far from the base family's indices and from
+/// [`VALIDATION_BASE`]).
+fn scale_base(k: usize) -> u64 {
+    (k as u64 + 1) << 36
+}
+
+/// An even interleaving of families with `counts[f]` items each: the sequence of family
+/// indices (length Σ counts) that at every prefix has taken from each family as close to
+/// its share as possible (largest remaining deficit first, ties to the lower index).
+fn interleave(counts: &[u32]) -> Vec<usize> {
+    let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+    let mut taken = vec![0u64; counts.len()];
+    let mut out = Vec::with_capacity(total as usize);
+    for i in 1..=total {
+        // deficit of family f after i items: counts[f]·i/total − taken[f], compared exactly
+        let pick = (0..counts.len())
+            .filter(|&f| taken[f] < u64::from(counts[f]))
+            .max_by(|&a, &b| {
+                let da = i128::from(counts[a]) * i128::from(i) - i128::from(taken[a] * total);
+                let db = i128::from(counts[b]) * i128::from(i) - i128::from(taken[b] * total);
+                da.cmp(&db).then(b.cmp(&a))
+            });
+        if let Some(f) = pick {
+            taken[f] += 1;
+            out.push(f);
+        }
+    }
+    out
 }
 
 /// Mean validation losses of `params`.
@@ -583,7 +799,13 @@ fn amf_cross_entropy(val: &Targeted) -> Result<f64, TrainError> {
     Ok(total / val.samples.len().max(1) as f64)
 }
 
-/// Trains a model. `progress` sees every phase start and step.
+/// Trains a model. `progress` sees every phase start and step (of every restart).
+///
+/// With [`Selection::restarts`] > 1 the two phases run once per restart, from initial
+/// weights and robot draws of streams derived from the seed (restart 0 is the single run),
+/// and the restart whose deployed policy scores best on the selection scenarios (training
+/// domain, never a step's or the loss validation's) is kept: the same seed still gives the
+/// same bytes.
 ///
 /// # Errors
 /// [`TrainError`] for a bad configuration or a diverging loss.
@@ -594,29 +816,105 @@ pub fn train(
     cfg.check()?;
     let start = Instant::now();
     let net = Net::new(cfg.shape)?;
-    let mut params: Vec<f32> = net.init(&mut seeded(cfg.seed, INIT_STREAM));
-    let mut grads = vec![0.0f32; params.len()];
     let mut ws = Workspace::new();
-    let mut loss2 = cfg.phase2.loss.build();
-    let mut robot_rng = seeded(cfg.seed, ROBOT_STREAM);
-    let mut steps = Vec::with_capacity((cfg.phase1.steps + cfg.phase2.steps) as usize);
-    let mut summary = TrainSummary::default();
     let mut timing = Timing::default();
 
     let t0 = Instant::now();
     let val = Targeted::new(cfg, VALIDATION_BASE, cfg.validation)?;
     let pool = match cfg.phase1.target {
         Phase1Target::Histogram => None,
-        Phase1Target::Equilibrium { .. } => Some(Targeted::new(cfg, 0, cfg.phase1.scenarios())?),
+        Phase1Target::Equilibrium { .. } => Some(Targeted::pool(cfg)?),
     };
     if pool.is_some() {
         timing.teacher = t0.elapsed().as_secs_f64();
     }
     let t0 = Instant::now();
-    (summary.cross_entropy[0], summary.phase2_loss[0]) =
-        validate(&val, &net, &params, &mut *loss2, &mut ws)?;
-    summary.amf_cross_entropy = amf_cross_entropy(&val)?;
+    let amf_ce = amf_cross_entropy(&val)?;
+    let selection = SelectionSet::new(cfg)?;
     timing.validation += t0.elapsed().as_secs_f64();
+
+    let mut best: Option<(f64, DeployRule, Fit)> = None;
+    let mut scores = Vec::new();
+    for restart in 0..cfg.selection.restarts.max(1) {
+        let fit = fit_once(cfg, &net, restart, pool.as_ref(), &val, &mut ws, progress)?;
+        timing.phase1 += fit.phase1_seconds;
+        timing.phase2 += fit.phase2_seconds;
+        timing.validation += fit.validation_seconds;
+        if !cfg.selection.active() {
+            best = Some((0.0, cfg.deploy, fit));
+            break;
+        }
+        let t0 = Instant::now();
+        let (score, rule) = selection.score(cfg, &fit.params)?;
+        timing.selection += t0.elapsed().as_secs_f64();
+        scores.push(score);
+        if best.as_ref().is_none_or(|(b, _, _)| score > *b) {
+            best = Some((score, rule, fit));
+        }
+    }
+    let Some((_, deploy, fit)) = best else {
+        return Err(TrainError::InvalidConfig("no restart ran".into()));
+    };
+    let mut summary = fit.summary;
+    summary.amf_cross_entropy = amf_ce;
+    summary.selection = scores;
+    timing.total = start.elapsed().as_secs_f64();
+    Ok(TrainOutcome {
+        checkpoint: Checkpoint {
+            shape: cfg.shape,
+            config: TrainConfig {
+                deploy,
+                ..cfg.clone()
+            },
+            seed: cfg.seed,
+            weights: fit.params,
+            summary,
+        },
+        steps: fit.steps,
+        timing,
+    })
+}
+
+/// One restart's result.
+struct Fit {
+    params: Vec<f32>,
+    steps: Vec<StepRecord>,
+    summary: TrainSummary,
+    phase1_seconds: f64,
+    phase2_seconds: f64,
+    validation_seconds: f64,
+}
+
+/// The random stream `tag` of restart `restart` (restart 0: the single run's streams).
+fn restart_stream(cfg: &TrainConfig, tag: u64, restart: u32) -> ChaCha8Rng {
+    seeded(
+        cfg.seed,
+        tag.wrapping_sub(2 * u64::from(restart) * 0x1_0000),
+    )
+}
+
+/// Phase 1 and Phase 2 from restart `restart`'s initial weights.
+fn fit_once(
+    cfg: &TrainConfig,
+    net: &Net,
+    restart: u32,
+    pool: Option<&Targeted>,
+    val: &Targeted,
+    ws: &mut Workspace<f32>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Fit, TrainError> {
+    let mut params: Vec<f32> = net.init(&mut restart_stream(cfg, INIT_STREAM, restart));
+    let mut grads = vec![0.0f32; params.len()];
+    let mut loss2 = cfg.phase2.loss.build();
+    let mut robot_rng = restart_stream(cfg, ROBOT_STREAM, restart);
+    let mut steps = Vec::with_capacity((cfg.phase1.steps + cfg.phase2_steps()) as usize);
+    let mut summary = TrainSummary::default();
+    let mut validation_seconds = 0.0;
+
+    let t0 = Instant::now();
+    (summary.cross_entropy[0], summary.phase2_loss[0]) =
+        validate(val, net, &params, &mut *loss2, ws)?;
+    validation_seconds += t0.elapsed().as_secs_f64();
 
     // Phase 1
     let t1 = Instant::now();
@@ -629,7 +927,7 @@ pub fn train(
     let mut dlogits = Vec::new();
     for step in 0..cfg.phase1.steps {
         let fresh;
-        let (s, tg): (&Sample, &[f32]) = match &pool {
+        let (s, tg): (&Sample, &[f32]) = match pool {
             Some(p) => {
                 let k = step as usize % p.samples.len().max(1);
                 (&p.samples[k], &p.targets[k])
@@ -640,7 +938,7 @@ pub fn train(
                 (&fresh, &targets)
             }
         };
-        net.forward(&params, &s.feats, &mut ws);
+        net.forward(&params, &s.feats, ws);
         dlogits.resize(ws.logits().len(), 0.0);
         let loss = cross_entropy(ws.logits(), tg, BINS, Some(&mut dlogits));
         let loss = f64::from(loss);
@@ -652,7 +950,7 @@ pub fn train(
             });
         }
         grads.iter_mut().for_each(|g| *g = 0.0);
-        net.backward(&params, &mut ws, &dlogits, &mut grads);
+        net.backward(&params, ws, &dlogits, &mut grads);
         adam.step(&mut params, &grads, cfg.phase1.lr);
         let rec = StepRecord {
             phase: 1,
@@ -664,28 +962,43 @@ pub fn train(
         steps.push(rec);
         progress(Progress::Step(rec));
     }
-    timing.phase1 = t1.elapsed().as_secs_f64();
+    let phase1_seconds = t1.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
     (summary.cross_entropy[1], summary.phase2_loss[1]) =
-        validate(&val, &net, &params, &mut *loss2, &mut ws)?;
-    timing.validation += t0.elapsed().as_secs_f64();
+        validate(val, net, &params, &mut *loss2, ws)?;
+    validation_seconds += t0.elapsed().as_secs_f64();
 
     // Phase 2
     let t2 = Instant::now();
     progress(Progress::Phase {
         phase: 2,
-        steps: cfg.phase2.steps,
+        steps: cfg.phase2_steps(),
     });
     if cfg.adam.reset_between_phases {
         adam = Adam::new(cfg.adam, params.len());
     }
     let mut last_lambda = 0.0;
     let mut danchor = Vec::new();
-    for step in 0..cfg.phase2.steps {
-        let index = u64::from(cfg.phase1.scenarios()) + u64::from(step);
-        let s = Sample::new(&cfg.scenario, cfg.seed, index)?;
-        net.forward(&params, &s.feats, &mut ws);
+    let mut next = vec![0u64; cfg.scales.len() + 1];
+    for (step, family) in (0u32..).zip(phase2_schedule(cfg)) {
+        // the base family continues after its pool; family k after its own pool
+        let s = match family.checked_sub(1).and_then(|k| cfg.scales.get(k)) {
+            Some(sc) => Sample::new(
+                &sc.params,
+                cfg.seed,
+                scale_base(family - 1) + u64::from(sc.pool) + next[family],
+            )?,
+            None => Sample::new(
+                &cfg.scenario,
+                cfg.seed,
+                u64::from(cfg.phase1.scenarios()) + next[0],
+            )?,
+        };
+        if let Some(n) = next.get_mut(family) {
+            *n += 1;
+        }
+        net.forward(&params, &s.feats, ws);
         let core = s.data.core()?;
         let ctx = Phase2Context {
             scenario: &s.data,
@@ -712,7 +1025,7 @@ pub fn train(
             });
         }
         grads.iter_mut().for_each(|g| *g = 0.0);
-        net.backward(&params, &mut ws, &dlogits, &mut grads);
+        net.backward(&params, ws, &dlogits, &mut grads);
         adam.step(&mut params, &grads, cfg.phase2.lr);
         last_lambda = out.lambda;
         let rec = StepRecord {
@@ -725,26 +1038,163 @@ pub fn train(
         steps.push(rec);
         progress(Progress::Step(rec));
     }
-    timing.phase2 = t2.elapsed().as_secs_f64();
+    let phase2_seconds = t2.elapsed().as_secs_f64();
+    if params.iter().any(|p| !p.is_finite()) {
+        return Err(TrainError::Diverged {
+            phase: 2,
+            step: cfg.phase2_steps(),
+            loss: f64::NAN,
+        });
+    }
 
     let t0 = Instant::now();
     (summary.cross_entropy[2], summary.phase2_loss[2]) =
-        validate(&val, &net, &params, &mut *loss2, &mut ws)?;
-    timing.validation += t0.elapsed().as_secs_f64();
+        validate(val, net, &params, &mut *loss2, ws)?;
+    validation_seconds += t0.elapsed().as_secs_f64();
     summary.lambda = last_lambda;
-    timing.total = start.elapsed().as_secs_f64();
-
-    Ok(TrainOutcome {
-        checkpoint: Checkpoint {
-            shape: cfg.shape,
-            config: cfg.clone(),
-            seed: cfg.seed,
-            weights: params,
-            summary,
-        },
+    Ok(Fit {
+        params,
         steps,
-        timing,
+        summary,
+        phase1_seconds,
+        phase2_seconds,
+        validation_seconds,
     })
+}
+
+/// First scenario index of the selection scenarios (distinct from the loss validation's).
+const SELECTION_BASE: u64 = VALIDATION_BASE + (1 << 20);
+
+/// The scenarios restarts are compared on, with greedy's objective on each.
+struct SelectionSet {
+    /// Per family (base first): scenarios and greedy's mean objective.
+    families: Vec<(Vec<ScenarioData>, f64)>,
+}
+
+impl SelectionSet {
+    fn new(cfg: &TrainConfig) -> Result<Self, TrainError> {
+        let sel = &cfg.selection;
+        if !sel.active() {
+            return Ok(Self {
+                families: Vec::new(),
+            });
+        }
+        let mut families = Vec::new();
+        let mut add = |params: &ScenarioParams, base: u64, n: u32| -> Result<(), TrainError> {
+            let scns: Vec<ScenarioData> = (0..u64::from(n))
+                .map(|v| generate(params, Domain::Train, cfg.seed, base + v))
+                .collect();
+            let greedy = crate::policy::CorePolicy::new("greedy", formica_core::Greedy);
+            let mut total = 0.0;
+            for scn in &scns {
+                total += objective_of(&greedy, scn)?;
+            }
+            families.push((scns, total / f64::from(n.max(1))));
+            Ok(())
+        };
+        add(&cfg.scenario, SELECTION_BASE, sel.base_scenarios)?;
+        for (k, sc) in cfg.scales.iter().enumerate() {
+            add(&sc.params, scale_base(k) + (1 << 30), sel.family_scenarios)?;
+        }
+        Ok(Self { families })
+    }
+
+    /// The mean over families of the deployed policy's mean objective over greedy's, and
+    /// the rule deployed (with its β fitted when [`Selection::betas`] is non-empty).
+    fn score(&self, cfg: &TrainConfig, params: &[f32]) -> Result<(f64, DeployRule), TrainError> {
+        let betas = &cfg.selection.betas;
+        let seed = match cfg.deploy {
+            DeployRule::Marginal { seed, .. }
+            | DeployRule::RandomisedMarginal { seed, .. }
+            | DeployRule::ScaledRandomisedMarginal { seed, .. } => seed,
+            DeployRule::Quantile(_) => 0,
+        };
+        let rules: Vec<DeployRule> = if betas.is_empty() {
+            vec![cfg.deploy]
+        } else {
+            betas
+                .iter()
+                .map(|&beta| DeployRule::RandomisedMarginal { beta, seed })
+                .collect()
+        };
+        // per family: the best candidate and its score
+        let mut chosen: Vec<(f32, usize, f64)> = Vec::new();
+        for (family, (scns, greedy)) in self.families.iter().enumerate() {
+            if scns.is_empty() || *greedy <= 0.0 {
+                continue;
+            }
+            let robots = match family {
+                0 => cfg.scenario.robots,
+                k => cfg.scales.get(k - 1).map_or(0, |s| s.params.robots),
+            };
+            let mut best = (0usize, f64::NEG_INFINITY);
+            for (k, rule) in rules.iter().enumerate() {
+                let ckpt = Checkpoint {
+                    shape: cfg.shape,
+                    config: TrainConfig {
+                        deploy: *rule,
+                        ..cfg.clone()
+                    },
+                    seed: cfg.seed,
+                    weights: params.to_vec(),
+                    summary: TrainSummary::default(),
+                };
+                let policy = crate::formica::policy_from_checkpoint(&ckpt)
+                    .map_err(|e| TrainError::InvalidConfig(format!("selection: {e}")))?;
+                let objs: Vec<f64> = scns
+                    .par_iter()
+                    .map(|scn| objective_of(&*policy, scn))
+                    .collect::<Result<_, _>>()?;
+                let score = objs.iter().sum::<f64>() / objs.len() as f64 / greedy;
+                if score > best.1 {
+                    best = (k, score);
+                }
+            }
+            chosen.push((robots as f32, best.0, best.1));
+        }
+        let n = chosen.len().max(1) as f64;
+        let score = chosen.iter().map(|c| c.2).sum::<f64>() / n;
+        if betas.is_empty() {
+            return Ok((score, cfg.deploy));
+        }
+        let Some(&(n0, k0, _)) = chosen.first() else {
+            return Ok((score, cfg.deploy));
+        };
+        let beta0 = betas[k0];
+        // least-squares slope of ln β against ln N over the families
+        let pts: Vec<(f64, f64)> = chosen
+            .iter()
+            .map(|&(nr, k, _)| (f64::from(nr).ln(), f64::from(betas[k]).ln()))
+            .collect();
+        let mx = pts.iter().map(|p| p.0).sum::<f64>() / pts.len() as f64;
+        let my = pts.iter().map(|p| p.1).sum::<f64>() / pts.len() as f64;
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let exponent = if sxx > 0.0 {
+            (sxy / sxx).clamp(0.0, 2.0) as f32
+        } else {
+            0.0
+        };
+        let rule = if exponent == 0.0 {
+            DeployRule::RandomisedMarginal { beta: beta0, seed }
+        } else {
+            DeployRule::ScaledRandomisedMarginal {
+                beta: beta0,
+                robots: n0 as u32,
+                exponent,
+                seed,
+            }
+        };
+        Ok((score, rule))
+    }
+}
+
+/// The objective of `policy` on `scn`.
+fn objective_of(policy: &dyn crate::policy::Policy, scn: &ScenarioData) -> Result<f64, TrainError> {
+    let (alloc, _) = policy
+        .allocate(scn)
+        .map_err(|e| TrainError::InvalidConfig(format!("selection: {e}")))?;
+    Ok(crate::formica::objective(scn, &alloc).0)
 }
 
 /// Writes the step records as CSV: `phase,step,loss,lambda,usage`.
@@ -895,7 +1345,7 @@ pub fn bench(cfg: &TrainConfig, repeats: u32) -> Result<BenchReport, TrainError>
     };
     let net = Net::new(cfg.shape)?;
     let params: Vec<f32> = net.init(&mut seeded(cfg.seed, INIT_STREAM));
-    let total = cfg.phase1.steps + cfg.phase2.steps;
+    let total = cfg.phase1.steps + cfg.phase2_steps();
     let (mut best_train, mut best_fwd) = ((f64::INFINITY, 0.0, 0.0), f64::INFINITY);
     let (mut cpu_train, mut cpu_fwd) = (None::<f64>, None::<f64>);
     let min = |a: Option<f64>, b: Option<f64>| match (a, b) {
@@ -953,7 +1403,7 @@ mod tests {
     fn short_run_lowers_both_losses_and_is_deterministic() {
         let cfg = short(3);
         let a = train(&cfg, &mut |_| {}).unwrap();
-        let s = a.checkpoint.summary;
+        let s = a.checkpoint.summary.clone();
         println!("{s:?}");
         assert!(
             s.cross_entropy[1] < s.cross_entropy[0] - 0.3,
@@ -982,8 +1432,15 @@ mod tests {
             *pool = 8;
             mfe.iterations = 6;
         }
+        // the preset's further family, restarts and β fit, all shrunk
+        for sc in &mut c.scales {
+            (sc.pool, sc.phase2_steps) = (1, 6);
+        }
+        c.selection.restarts = 2;
+        (c.selection.base_scenarios, c.selection.family_scenarios) = (4, 1);
+        c.selection.betas = vec![100.0, 1000.0];
         let a = train(&c, &mut |_| {}).unwrap();
-        let s = a.checkpoint.summary;
+        let s = a.checkpoint.summary.clone();
         println!("{s:?} {:?}", a.timing);
         assert!(
             s.cross_entropy[1] < s.cross_entropy[0] - 1.0,
@@ -999,8 +1456,9 @@ mod tests {
         let back = Checkpoint::from_bytes(&a.checkpoint.to_bytes()).unwrap();
         assert!(matches!(
             back.config.deploy,
-            DeployRule::RandomisedMarginal { .. }
+            DeployRule::RandomisedMarginal { .. } | DeployRule::ScaledRandomisedMarginal { .. }
         ));
+        assert_eq!(s.selection.len(), 2, "both restarts scored");
         let policy = crate::formica::policy_from_checkpoint(&back).unwrap();
         let scn = generate(&c.scenario, Domain::Eval, 1, 0);
         let (alloc, _) = policy.allocate(&scn).unwrap();
@@ -1011,6 +1469,61 @@ mod tests {
             assert!(used <= scn.robots[i].capacity * (1.0 + 1e-6));
         }
         assert!(alloc.per_robot.iter().any(|x| !x.is_empty()));
+    }
+
+    #[test]
+    fn interleave_is_even_and_complete() {
+        assert_eq!(interleave(&[2, 1]), vec![0, 1, 0]);
+        assert_eq!(interleave(&[3]), vec![0, 0, 0]);
+        assert_eq!(interleave(&[0, 2]), vec![1, 1]);
+        assert!(interleave(&[]).is_empty());
+        let seq = interleave(&[1200, 300, 100]);
+        assert_eq!(seq.len(), 1600);
+        for (f, n) in [(0, 1200), (1, 300), (2, 100)] {
+            assert_eq!(seq.iter().filter(|&&x| x == f).count(), n);
+        }
+        // every prefix is within one item of each family's share
+        let mut taken = [0i64; 3];
+        for (i, &f) in seq.iter().enumerate() {
+            taken[f] += 1;
+            for (g, n) in [1200i64, 300, 100].iter().enumerate() {
+                let share = n * (i as i64 + 1);
+                assert!((taken[g] * 1600 - share).abs() <= 1600, "prefix {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn families_enter_both_phases_and_stay_deterministic() {
+        let mut c = TrainConfig::preset(TrainPreset::Best, 5);
+        (c.phase1.steps, c.phase2.steps, c.validation) = (12, 6, 1);
+        if let Phase1Target::Equilibrium { pool, mfe } = &mut c.phase1.target {
+            *pool = 2;
+            mfe.iterations = 3;
+        }
+        let small = ScenarioParams::preset(Preset::Small);
+        c.scales = vec![TrainScale {
+            params: ScenarioParams {
+                robots: 24,
+                tasks: 96,
+                ..small
+            },
+            pool: 1,
+            phase2_steps: 3,
+        }];
+        assert_eq!(c.phase2_steps(), 9);
+        let a = train(&c, &mut |_| {}).unwrap();
+        assert_eq!(a.steps.len(), 12 + 9);
+        let b = train(&c, &mut |_| {}).unwrap();
+        assert_eq!(a.checkpoint.to_bytes(), b.checkpoint.to_bytes());
+        let mut single = c.clone();
+        single.scales.clear();
+        let s = train(&single, &mut |_| {}).unwrap();
+        assert_ne!(s.checkpoint.weights, a.checkpoint.weights);
+        // a family whose targets cannot come from histograms is refused
+        let mut paper = TrainConfig::preset(TrainPreset::Paper, 1);
+        paper.scales = c.scales.clone();
+        assert!(matches!(paper.check(), Err(TrainError::InvalidConfig(_))));
     }
 
     #[test]

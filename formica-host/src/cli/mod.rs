@@ -10,6 +10,7 @@ pub mod firmware_inputs;
 pub mod golden;
 pub mod method_args;
 pub mod scenario_args;
+pub mod seeds;
 pub mod train;
 
 /// FORMICA: communication-free task allocation for robot swarms.
@@ -36,6 +37,8 @@ pub enum Command {
     Golden(golden::GoldenArgs),
     /// Train the density model (paper Algorithm 1): Phase 1 supervised, Phase 2 decision-focused.
     Train(train::TrainArgs),
+    /// Train one model per seed and evaluate each at two scales: the distribution over seeds.
+    Seeds(seeds::SeedsArgs),
 }
 
 /// Runs a parsed command line.
@@ -50,5 +53,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::FirmwareInputs(args) => firmware_inputs::run_firmware_inputs(args),
         Command::Golden(args) => golden::run_golden(args),
         Command::Train(args) => train::run_train(args),
+        Command::Seeds(args) => seeds::run_seeds(args),
     }
 }

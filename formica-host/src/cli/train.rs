@@ -8,10 +8,11 @@ use crate::checkpoint::Checkpoint;
 use crate::formica::DeployRule;
 use crate::loss::TarConfig;
 use crate::loss::{BetaUnits, HClamp, LossWeight, Normalisation, TakeCap};
+use crate::scenario::{Preset, ScenarioParams};
 use crate::swarm_loss::{LambdaGrad, SampledConfig, SwarmConfig};
 use crate::train::{
     bench, train, write_csv, write_svg, Phase1Target, Phase2LossConfig, Progress, TrainConfig,
-    TrainPreset,
+    TrainPreset, TrainScale,
 };
 use anyhow::{bail, Context};
 use formica_core::quantile::QuantileRule;
@@ -43,8 +44,29 @@ pub struct TrainArgs {
     /// Loss-curve SVG (default: the checkpoint path with extension .svg).
     #[arg(long, value_name = "PATH")]
     pub svg: Option<PathBuf>,
+    /// The preset and every hyper-parameter.
+    #[command(flatten)]
+    pub options: TrainOptions,
+    /// Time training against a forward-only baseline instead of writing a checkpoint.
+    #[arg(long)]
+    pub bench: bool,
+    /// Repeats of the benchmark (the best is reported).
+    #[arg(long, default_value_t = 3)]
+    pub bench_repeats: u32,
+    /// After training, compare formica with greedy and amf on this many small evaluation
+    /// scenarios (Domain::Eval, seed 1; the full harness is `formica-host eval`).
+    #[arg(long, default_value_t = 0)]
+    pub quick_eval: u64,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The preset and hyper-parameters of a training run (shared by `train` and `seeds`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainOptions {
     /// Starting values of every hyper-parameter.
-    #[arg(long, value_enum, default_value = "paper")]
+    #[arg(long, value_enum, default_value = "best")]
     pub preset: TrainPreset,
     /// Phase 1 steps p₁ (paper: 400).
     #[arg(long)]
@@ -138,25 +160,32 @@ pub struct TrainArgs {
     /// Hidden width G of the density head (robot shape: 16).
     #[arg(long)]
     pub head_hidden: Option<u32>,
+    /// A further training family `N:T:W:H:POOL:STEPS2` (robots, tasks, width, height, teacher
+    /// pool, Phase 2 steps; the other generator parameters of the small preset); repeat for
+    /// several. Replaces the preset's families (best: `64:512:950:632:16:300`).
+    #[arg(long, value_name = "N:T:W:H:POOL:STEPS2")]
+    pub family: Vec<String>,
+    /// Restarts of both phases from derived seeds, the best kept on held-out selection
+    /// scenarios (best: 3; 1 = a single run).
+    #[arg(long)]
+    pub restarts: Option<u32>,
+    /// Selection scenarios of the base family and of each further family, `BASE:FAMILY`
+    /// (best: 64:8).
+    #[arg(long, value_name = "BASE:FAMILY")]
+    pub select_scenarios: Option<String>,
+    /// Candidate deployment β, comma-separated, fitted per family as β(N) (best:
+    /// 100,200,300,600,1000,2000,4000); `none` deploys the configured rule as it is.
+    #[arg(long, value_name = "B1,B2,..|none")]
+    pub fit_betas: Option<String>,
+    /// Train on the base family only (no further families).
+    #[arg(long, conflicts_with = "family")]
+    pub single_scale: bool,
     /// Keep Adam's moments from Phase 1 into Phase 2 (default: fresh moments).
     #[arg(long)]
     pub keep_adam: bool,
     /// Validation scenarios for the before/after losses (default 16).
     #[arg(long)]
     pub validation: Option<u32>,
-    /// Time training against a forward-only baseline instead of writing a checkpoint.
-    #[arg(long)]
-    pub bench: bool,
-    /// Repeats of the benchmark (the best is reported).
-    #[arg(long, default_value_t = 3)]
-    pub bench_repeats: u32,
-    /// After training, compare formica with greedy and amf on this many small evaluation
-    /// scenarios (Domain::Eval, seed 1; the full harness is `formica-host eval`).
-    #[arg(long, default_value_t = 0)]
-    pub quick_eval: u64,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
 }
 
 impl TrainArgs {
@@ -165,7 +194,17 @@ impl TrainArgs {
     /// # Errors
     /// An option that belongs to a loss, target or rule the preset does not use.
     pub fn config(&self) -> anyhow::Result<TrainConfig> {
-        let mut c = TrainConfig::preset(self.preset, self.seed);
+        self.options.config(self.seed)
+    }
+}
+
+impl TrainOptions {
+    /// The configuration for `seed`: the preset, then every option given.
+    ///
+    /// # Errors
+    /// An option that belongs to a loss, target or rule the preset does not use.
+    pub fn config(&self, seed: u64) -> anyhow::Result<TrainConfig> {
+        let mut c = TrainConfig::preset(self.preset, seed);
         let set = |dst: &mut f32, v: Option<f32>| {
             if let Some(v) = v {
                 *dst = v;
@@ -286,7 +325,9 @@ impl TrainArgs {
                     };
                 }
             }
-            DeployRule::Marginal { seed, .. } | DeployRule::RandomisedMarginal { seed, .. } => {
+            DeployRule::Marginal { seed, .. }
+            | DeployRule::RandomisedMarginal { seed, .. }
+            | DeployRule::ScaledRandomisedMarginal { seed, .. } => {
                 if let Some(v) = self.noise_seed {
                     *seed = v;
                 }
@@ -324,6 +365,50 @@ impl TrainArgs {
                 *dst = v;
             }
         }
+        if self.single_scale {
+            c.scales.clear();
+        }
+        if let Some(r) = self.restarts {
+            if r == 0 {
+                bail!("--restarts must be at least 1");
+            }
+            c.selection.restarts = r;
+        }
+        if let Some(text) = &self.select_scenarios {
+            let (a, b) = text
+                .split_once(':')
+                .with_context(|| format!("--select-scenarios {text}: expected BASE:FAMILY"))?;
+            let parse = |v: &str| {
+                v.trim().parse::<u32>().with_context(|| {
+                    format!("--select-scenarios {text}: `{v}` is not a whole number")
+                })
+            };
+            (c.selection.base_scenarios, c.selection.family_scenarios) = (parse(a)?, parse(b)?);
+        }
+        if let Some(text) = &self.fit_betas {
+            c.selection.betas = if text.trim() == "none" {
+                Vec::new()
+            } else {
+                text.split(',')
+                    .map(|v| {
+                        let b: f32 = v.trim().parse().with_context(|| {
+                            format!("--fit-betas {text}: `{v}` is not a number")
+                        })?;
+                        if !(b.is_finite() && b > 0.0) {
+                            bail!("--fit-betas {text}: every β must be finite and > 0");
+                        }
+                        Ok(b)
+                    })
+                    .collect::<anyhow::Result<_>>()?
+            };
+        }
+        if !self.family.is_empty() {
+            c.scales = self
+                .family
+                .iter()
+                .map(|f| parse_family(f))
+                .collect::<anyhow::Result<_>>()?;
+        }
         if self.keep_adam {
             c.adam.reset_between_phases = false;
         }
@@ -332,6 +417,45 @@ impl TrainArgs {
         }
         Ok(c)
     }
+}
+
+/// Parses `N:T:W:H:POOL:STEPS2` (see [`TrainArgs::family`]).
+///
+/// # Errors
+/// A field that is missing, does not parse, or is out of range.
+pub fn parse_family(text: &str) -> anyhow::Result<TrainScale> {
+    let f: Vec<&str> = text.split(':').collect();
+    let [n, t, w, h, pool, steps] = f[..] else {
+        bail!("--family {text}: expected N:T:W:H:POOL:STEPS2 (six fields)");
+    };
+    let int = |name: &str, v: &str| -> anyhow::Result<u32> {
+        v.parse::<u32>()
+            .with_context(|| format!("--family {text}: {name} `{v}` is not a whole number"))
+    };
+    let real = |name: &str, v: &str| -> anyhow::Result<f32> {
+        let x: f32 = v
+            .parse()
+            .with_context(|| format!("--family {text}: {name} `{v}` is not a number"))?;
+        if !(x.is_finite() && x > 0.0) {
+            bail!("--family {text}: {name} must be finite and > 0");
+        }
+        Ok(x)
+    };
+    let (robots, tasks) = (int("N", n)?, int("T", t)?);
+    if robots == 0 || tasks == 0 {
+        bail!("--family {text}: N and T must be at least 1");
+    }
+    Ok(TrainScale {
+        params: ScenarioParams {
+            robots,
+            tasks: tasks as usize,
+            width: real("W", w)?,
+            height: real("H", h)?,
+            ..ScenarioParams::preset(Preset::Small)
+        },
+        pool: int("POOL", pool)?,
+        phase2_steps: int("STEPS2", steps)?,
+    })
 }
 
 /// Runs `train`.
@@ -380,7 +504,10 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         .svg
         .clone()
         .unwrap_or_else(|| out.with_extension("svg"));
-    let bar = progress_bar(u64::from(cfg.phase1.steps + cfg.phase2.steps), !args.quiet);
+    let bar = progress_bar(
+        u64::from(cfg.phase1.steps + cfg.phase2_steps()),
+        !args.quiet,
+    );
     let outcome = train(&cfg, &mut |p| match p {
         Progress::Phase { phase, .. } => bar.set_message(format!("phase {phase}")),
         Progress::Step(_) => bar.inc(1),
@@ -420,6 +547,19 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         csv.display(),
         svg.display()
     );
+    println!("deploys {:?}", ckpt.config.deploy);
+    if !ckpt.summary.selection.is_empty() {
+        let list: Vec<String> = ckpt
+            .summary
+            .selection
+            .iter()
+            .map(|s| format!("{s:.4}"))
+            .collect();
+        println!(
+            "restarts scored (mean objective / greedy's on the selection scenarios): {}",
+            list.join(", ")
+        );
+    }
     if args.quick_eval > 0 {
         quick_report(ckpt, args.quick_eval)?;
     }
