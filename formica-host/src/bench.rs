@@ -78,6 +78,15 @@ pub struct BenchRow {
 /// # Errors
 /// [`EvalError`] for an unknown method or a method that fails on a scenario.
 pub fn run(cfg: &BenchConfig) -> Result<Vec<BenchRow>, EvalError> {
+    if cfg.scenarios == 0 || cfg.scales.is_empty() {
+        return Err(EvalError::NoScenarios);
+    }
+    if cfg.methods.iter().all(|m| m.is_empty()) {
+        return Err(EvalError::NoMethods);
+    }
+    if cfg.repeats == 0 {
+        return Err(EvalError::NoRepeats);
+    }
     let mut rows = Vec::new();
     for &scale in &cfg.scales {
         let params = ScenarioParams::preset(scale);

@@ -80,6 +80,15 @@ pub enum EvalError {
     /// A method named twice.
     #[error("method `{0}` is listed twice")]
     DuplicateMethod(String),
+    /// A scenario parameter out of range.
+    #[error("{0}")]
+    Params(#[from] crate::scenario::ParamError),
+    /// `bench --repeats 0`.
+    #[error("--repeats must be at least 1, got 0")]
+    NoRepeats,
+    /// `jobs` is zero.
+    #[error("--jobs must be at least 1, got 0")]
+    NoJobs,
     /// The scenario parameters give scenarios the core refuses.
     #[error("invalid scenario parameters: {0}")]
     Scenario(formica_core::Error),
@@ -157,6 +166,10 @@ pub fn run(config: &EvalConfig) -> Result<EvalReport, EvalError> {
     }
     if config.methods.is_empty() {
         return Err(EvalError::NoMethods);
+    }
+    config.params.validate()?;
+    if config.jobs == Some(0) {
+        return Err(EvalError::NoJobs);
     }
     for (k, m) in config.methods.iter().enumerate() {
         if config.methods[..k].contains(m) {
@@ -701,10 +714,13 @@ mod tests {
         assert!(matches!(run(&c), Err(EvalError::Method(_))));
         let mut c = EvalConfig::new(Preset::Small, 1, 1, &["greedy"]);
         c.params.capacity = -1.0;
-        assert!(matches!(run(&c), Err(EvalError::Scenario(_))));
+        assert!(matches!(run(&c), Err(EvalError::Params(_))));
         c.params.capacity = 0.5;
         c.params.robots = 0;
-        assert!(matches!(run(&c), Err(EvalError::Scenario(_))));
+        assert!(matches!(run(&c), Err(EvalError::Params(_))));
+        c.params.robots = 16;
+        c.jobs = Some(0);
+        assert!(matches!(run(&c), Err(EvalError::NoJobs)));
     }
 
     #[test]

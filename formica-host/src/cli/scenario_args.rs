@@ -37,13 +37,21 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub eps: Option<f32>,
     /// Capacity of every robot.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["capacity_min", "capacity_max"])]
     pub capacity: Option<f32>,
+    /// Low end of the robots' capacity range: each robot's capacity is drawn uniformly from
+    /// [MIN, MAX] [the preset's capacity].
+    #[arg(long, value_name = "MIN")]
+    pub capacity_min: Option<f32>,
+    /// High end of the robots' capacity range [the preset's capacity].
+    #[arg(long, value_name = "MAX")]
+    pub capacity_max: Option<f32>,
 }
 
 impl ScenarioArgs {
-    /// The preset's parameters with every given override applied (validation happens where
-    /// scenarios are used: the core refuses bad values with a typed error).
+    /// The preset's parameters with every given override applied (validation happens in the
+    /// library, [`ScenarioParams::validate`], where a configuration is run). A capacity range
+    /// with one end given keeps the preset's capacity as the other end.
     pub fn params(&self) -> ScenarioParams {
         let mut p = ScenarioParams::preset(self.scale);
         macro_rules! over {
@@ -53,6 +61,10 @@ impl ScenarioArgs {
             robots, tasks, width, height, clusters, sigma_frac, reward_min, reward_max, eps,
             capacity
         );
+        if self.capacity_min.is_some() || self.capacity_max.is_some() {
+            p.capacity_max = Some(self.capacity_max.unwrap_or(p.capacity));
+            p.capacity = self.capacity_min.unwrap_or(p.capacity);
+        }
         p
     }
 }
