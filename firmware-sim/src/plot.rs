@@ -16,7 +16,9 @@ pub fn fault_svg(
     points: &[FaultPoint],
 ) -> Result<(), String> {
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let root = SVGBackend::new(path, (640, 420)).into_drawing_area();
+    let out = formica_host::atomic::Pending::new(path);
+    let tmp = out.path().to_path_buf();
+    let root = SVGBackend::new(&tmp, (640, 420)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let xs: Vec<f64> = points.iter().map(|p| p.size).collect();
     let (x0, x1) = xs
@@ -77,5 +79,6 @@ pub fn fault_svg(
         .draw()
         .map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))?;
+    out.commit().map_err(|e| err(&e))?;
     Ok(())
 }

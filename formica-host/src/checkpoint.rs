@@ -234,12 +234,12 @@ impl Checkpoint {
         Ok(())
     }
 
-    /// Writes the checkpoint to `path`.
+    /// Writes the checkpoint to `path` (whole or not at all: [`crate::atomic`]).
     ///
     /// # Errors
     /// [`CheckpointError::Io`].
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        std::fs::write(path, self.to_bytes()).map_err(|source| CheckpointError::Io {
+        crate::atomic::write(path, self.to_bytes()).map_err(|source| CheckpointError::Io {
             path: path.display().to_string(),
             source,
         })

@@ -5,6 +5,7 @@
 //! `milp` and sequential `auction`), metrics and statistics, the evaluation harness, the
 //! trainer, export to the robot's weight blob, figures, and the `formica-host` CLI ([`cli`]).
 
+pub mod atomic;
 pub mod auction;
 pub mod bench;
 pub mod calibrate;

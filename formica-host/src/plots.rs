@@ -214,7 +214,9 @@ pub fn ratio_histograms(
     }
     let err = draw_err(path);
     let width = 480 * panels.len() as u32;
-    let root = SVGBackend::new(path, (width, 420)).into_drawing_area();
+    let out = crate::atomic::Pending::new(path);
+    let tmp = out.path().to_path_buf();
+    let root = SVGBackend::new(&tmp, (width, 420)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let root = root
         .titled(heading, ("sans-serif", 20))
@@ -258,6 +260,7 @@ pub fn ratio_histograms(
             .map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;
+    out.commit().map_err(|e| err(&e))?;
     Ok(())
 }
 
@@ -303,8 +306,10 @@ pub fn allocation_map(
     );
     let panel_w = 620u32;
     let panel_h = ((f64::from(panel_w - 70) * h / w) as u32 + 110).clamp(260, 900);
+    let out = crate::atomic::Pending::new(path);
+    let tmp = out.path().to_path_buf();
     let full =
-        SVGBackend::new(path, (panel_w * panels.len() as u32, panel_h + 40)).into_drawing_area();
+        SVGBackend::new(&tmp, (panel_w * panels.len() as u32, panel_h + 40)).into_drawing_area();
     full.fill(&WHITE).map_err(|e| err(&e))?;
     let (body, foot) = full.split_vertically(panel_h + 14);
     let root = body
@@ -401,6 +406,7 @@ pub fn allocation_map(
     ))
     .map_err(|e| err(&e))?;
     full.present().map_err(|e| err(&e))?;
+    out.commit().map_err(|e| err(&e))?;
     Ok(metrics)
 }
 

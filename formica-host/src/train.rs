@@ -759,7 +759,7 @@ pub fn write_csv(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
             r.phase, r.step, r.loss, r.lambda, r.usage
         ));
     }
-    std::fs::write(path, s).map_err(|source| TrainError::Io {
+    crate::atomic::write(path, s).map_err(|source| TrainError::Io {
         path: path.display().to_string(),
         source,
     })
@@ -790,7 +790,9 @@ pub fn write_svg(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
         path: path.display().to_string(),
         reason: e.to_string(),
     };
-    let root = SVGBackend::new(path, (1100, 420)).into_drawing_area();
+    let out = crate::atomic::Pending::new(path);
+    let tmp = out.path().to_path_buf();
+    let root = SVGBackend::new(&tmp, (1100, 420)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let panels = root.split_evenly((1, 2));
     for (panel, (phase, title)) in panels.iter().zip([
@@ -851,6 +853,7 @@ pub fn write_svg(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
             .map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;
+    out.commit().map_err(|e| err(&e))?;
     Ok(())
 }
 

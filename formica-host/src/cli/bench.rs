@@ -58,7 +58,7 @@ pub fn run_bench(args: BenchArgs) -> anyhow::Result<()> {
     print!("{}", table(&rows));
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&rows)?;
-        std::fs::write(path, text + "\n")
+        crate::atomic::write(path, text + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
         eprintln!("wrote {}", path.display());
     }

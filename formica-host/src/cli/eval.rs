@@ -60,7 +60,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     print!("{}", report.table());
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.to_json())?;
-        std::fs::write(path, text + "\n")
+        crate::atomic::write(path, text + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
         eprintln!("wrote {}", path.display());
     }

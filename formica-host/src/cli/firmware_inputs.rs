@@ -155,7 +155,7 @@ pub fn run_firmware_inputs(args: FirmwareInputsArgs) -> anyhow::Result<()> {
     };
     let inputs = robot_inputs(args.preset, args.seed, args.index, &args.robot)?;
     for ((path, bytes), k) in paths.iter().zip(&inputs).zip(&args.robot) {
-        std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))?;
+        crate::atomic::write(path, bytes).with_context(|| format!("writing {}", path.display()))?;
         println!("{}: robot {k}, {} bytes", path.display(), bytes.len());
     }
     Ok(())

@@ -215,7 +215,8 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
         );
         let (bytes, report) = export_weights(&shape, weights, GOLDEN_RULE, weights_crc, &cfg)?;
         let path = args.out.join(file);
-        std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        crate::atomic::write(&path, &bytes)
+            .with_context(|| format!("writing {}", path.display()))?;
         let mut cases = Vec::new();
         for (name, data) in &scenarios {
             cases.push(match (shape == ROBOT_SHAPE, bits) {
@@ -247,7 +248,7 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
         "blobs": blobs,
     });
     let path = args.out.join("vectors.json");
-    std::fs::write(&path, serde_json::to_string(&doc)? + "\n")
+    crate::atomic::write(&path, serde_json::to_string(&doc)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", path.display());
     Ok(())
