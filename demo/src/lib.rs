@@ -124,6 +124,53 @@ impl DemoConfig {
         }
     }
 
+    /// Checks every setting before anything runs: at least 1 small evaluation scenario, a
+    /// finite positive MILP time limit, at least 1 calibration scenario, 8 or 16 activation
+    /// bits, a fallback rule with q_h in [0, 1] and a finite shift, at least 1 worker
+    /// thread and known extra methods.
+    ///
+    /// # Errors
+    /// [`DemoError::Config`] naming the option and its value.
+    pub fn validate(&self) -> Result<(), DemoError> {
+        let bad = |s: String| Err(DemoError::Config(s));
+        if self.small_scenarios == 0 {
+            return bad("--small-scenarios must be at least 1, got 0".into());
+        }
+        if !(self.milp_time_limit.is_finite() && self.milp_time_limit > 0.0) {
+            return bad(format!(
+                "--milp-time-limit must be a positive number of seconds, got {}",
+                self.milp_time_limit
+            ));
+        }
+        if self.calib_scenarios == 0 {
+            return bad("--calib-scenarios must be at least 1, got 0".into());
+        }
+        if self.act_bits != 8 && self.act_bits != 16 {
+            return bad(format!("--act-bits must be 8 or 16, got {}", self.act_bits));
+        }
+        let r = self.fallback_rule;
+        if !(0.0..=1.0).contains(&r.level) || !r.shift.is_finite() {
+            return bad(format!(
+                "--export-rule needs a level in [0, 1] and a finite shift, got {},{}",
+                r.level, r.shift
+            ));
+        }
+        if self.jobs == Some(0) {
+            return bad("--jobs must be at least 1, got 0".into());
+        }
+        if let Some(m) = self
+            .extra_methods
+            .iter()
+            .find(|m| !formica_host::methods::METHODS.contains(&m.trim()))
+        {
+            return bad(format!(
+                "--extra-methods: unknown method `{m}` (known: {})",
+                formica_host::methods::METHODS.join(", ")
+            ));
+        }
+        Ok(())
+    }
+
     /// A smoke run: 20 + 20 training steps, 3 small and 3 large scenarios, MILP at 0.5 s,
     /// no `mfe` at the large preset, calibration on 2 + 2 scenarios, 3 small and 1 large
     /// simulated scenario.
@@ -211,7 +258,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DemoError + '_ {
 }
 
 fn write(path: &Path, text: &str) -> Result<(), DemoError> {
-    std::fs::write(path, text).map_err(io(path))
+    formica_host::atomic::write(path, text).map_err(io(path))
 }
 
 /// One stage and its wall time.
@@ -617,23 +664,7 @@ fn sim_scale(
 /// # Errors
 /// [`DemoError`]: bad settings, unwritable report folder, or a stage that fails.
 pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, DemoError> {
-    if cfg.small_scenarios == 0 {
-        return Err(DemoError::Config(
-            "the small evaluation needs at least 1 scenario".into(),
-        ));
-    }
-    if !(cfg.milp_time_limit.is_finite() && cfg.milp_time_limit > 0.0) {
-        return Err(DemoError::Config(format!(
-            "MILP time limit must be > 0 s, got {}",
-            cfg.milp_time_limit
-        )));
-    }
-    if cfg.act_bits != 8 && cfg.act_bits != 16 {
-        return Err(DemoError::Config(format!(
-            "activation width must be 8 or 16 bits, got {}",
-            cfg.act_bits
-        )));
-    }
+    cfg.validate()?;
     std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
     let start = Instant::now();
     let mut ctx = Ctx {

@@ -10,7 +10,6 @@
 //!              [--extra-methods LIST] [--jobs N]
 //! ```
 
-use clap::Parser;
 use formica_demo::{run, DemoConfig};
 use std::path::PathBuf;
 
@@ -46,7 +45,7 @@ struct Args {
     #[arg(long)]
     large_scenarios: Option<usize>,
     /// MILP time limit per scenario, seconds [2; quick 0.5].
-    #[arg(long, value_name = "SECS")]
+    #[arg(long, value_name = "SECS", value_parser = formica_host::cli::parse::positive_f64)]
     milp_time_limit: Option<f64>,
     /// Also run the MILP at the large preset (minutes per scenario).
     #[arg(long)]
@@ -64,7 +63,7 @@ struct Args {
     #[arg(long)]
     calib_scenarios: Option<u32>,
     /// Activation width of the exported blob, 8 or 16 (weights are int8 either way) [16].
-    #[arg(long)]
+    #[arg(long, value_parser = formica_host::cli::parse::act_bits)]
     act_bits: Option<u8>,
     /// Quantile rule `LEVEL,SHIFT` for the blob when it cannot hold the model's own rule
     /// (the best preset's marginal-value rule) [0.7,0].
@@ -96,8 +95,11 @@ fn parse_rule(s: &str) -> Result<(f32, f32), String> {
     Ok((level, shift))
 }
 
-fn main() -> anyhow::Result<()> {
-    let a = Args::parse();
+fn main() -> std::process::ExitCode {
+    formica_host::cli::exit::main_with(run_demo)
+}
+
+fn run_demo(a: Args) -> anyhow::Result<()> {
     let mut cfg = if a.quick {
         DemoConfig::quick(&a.out)
     } else {

@@ -75,6 +75,42 @@ impl ExportConfig {
             rule: None,
         }
     }
+
+    /// Checks every setting: 8 or 16 activation bits, finite positive headrooms, at least one
+    /// calibration scenario of at least one preset, a quantile rule with q_h in [0, 1] and a
+    /// finite shift.
+    ///
+    /// # Errors
+    /// [`ExportError::Config`] naming the setting (by its command-line option) and its value.
+    pub fn validate(&self) -> Result<(), ExportError> {
+        let bad = |s: String| Err(ExportError::Config(s));
+        if self.act_bits != 8 && self.act_bits != 16 {
+            return bad(format!("--act-bits must be 8 or 16, got {}", self.act_bits));
+        }
+        for (name, h) in [
+            ("--headroom", self.headroom),
+            ("--input-headroom", self.input_headroom),
+        ] {
+            if !(h.is_finite() && h > 0.0) {
+                return bad(format!("{name} must be finite and > 0, got {h}"));
+            }
+        }
+        if self.calib.scenarios == 0 || self.calib.presets.is_empty() {
+            return bad(format!(
+                "--calib-scenarios must be at least 1 (of at least one preset), got {}",
+                self.calib.scenarios
+            ));
+        }
+        if let Some(r) = self.rule {
+            if !(0.0..=1.0).contains(&r.level) {
+                return bad(format!("--rule-level must be in [0, 1], got {}", r.level));
+            }
+            if !r.shift.is_finite() {
+                return bad(format!("--rule-shift must be finite, got {}", r.shift));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Why an export failed.
@@ -453,20 +489,9 @@ pub fn export_weights(
     checkpoint_crc: u32,
     cfg: &ExportConfig,
 ) -> Result<(Vec<u8>, ExportReport), ExportError> {
-    if cfg.act_bits != 8 && cfg.act_bits != 16 {
-        return Err(ExportError::Config(format!(
-            "activation width {} (8 or 16)",
-            cfg.act_bits
-        )));
-    }
+    cfg.validate()?;
     if !rule.is_valid() {
         return Err(ExportError::Config(format!("deployment rule {rule:?}")));
-    }
-    let usable = |h: f64| h.is_finite() && h > 0.0;
-    if !usable(cfg.headroom) || !usable(cfg.input_headroom) {
-        return Err(ExportError::Config(
-            "headroom must be finite and > 0".into(),
-        ));
     }
     if !shape.is_supported() || weights.len() != shape.params() {
         return Err(ExportError::Config(format!(
@@ -646,10 +671,11 @@ pub fn export_file(
         let path = path.display().to_string();
         move |source| ExportError::Io { path, source }
     };
+    cfg.validate()?;
     let bytes = std::fs::read(model).map_err(io(model))?;
     let ckpt = Checkpoint::from_bytes(&bytes)?;
     let (blob, report) = export_checkpoint(&ckpt, &bytes, cfg)?;
-    std::fs::write(out, &blob).map_err(io(out))?;
+    crate::atomic::write(out, &blob).map_err(io(out))?;
     Ok(report)
 }
 

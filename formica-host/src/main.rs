@@ -1,6 +1,6 @@
 //! `formica-host`: see `formica-host --help`.
-use clap::Parser;
+use formica_host::cli::{exit::main_with, run, Cli};
 
-fn main() -> anyhow::Result<()> {
-    formica_host::cli::run(formica_host::cli::Cli::parse())
+fn main() -> std::process::ExitCode {
+    main_with::<Cli>(run)
 }

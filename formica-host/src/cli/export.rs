@@ -2,7 +2,8 @@
 //! `crate::export` for the steps, docs/weights-format.md for the bytes).
 
 use crate::calibrate::CalibConfig;
-use crate::export::{export_file, ExportConfig};
+use crate::checkpoint::Checkpoint;
+use crate::export::{export_checkpoint, ExportConfig};
 use anyhow::Context;
 use std::path::PathBuf;
 
@@ -63,7 +64,27 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
     if let (Some(level), Some(shift)) = (args.rule_level, args.rule_shift) {
         cfg.rule = Some(formica_core::quantile::QuantileRule { level, shift });
     }
-    let report = export_file(&args.model, &args.out, &cfg)?;
+    // the report (if any) is written first but appears only with the blob (crate::atomic)
+    let pending = match &args.report {
+        Some(path) => Some((path, crate::atomic::Pending::new(path))),
+        None => None,
+    };
+    cfg.validate()?;
+    let bytes =
+        std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
+    let ckpt = Checkpoint::from_bytes(&bytes)
+        .with_context(|| format!("checkpoint {}", args.model.display()))?;
+    let (blob, report) = export_checkpoint(&ckpt, &bytes, &cfg)?;
+    if let Some((path, p)) = &pending {
+        std::fs::write(p.path(), serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    crate::atomic::write(&args.out, &blob)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    if let Some((path, p)) = pending {
+        p.commit()
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     println!(
         "{}: {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios{}",
         args.out.display(),
@@ -77,9 +98,5 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
             String::new()
         }
     );
-    if let Some(path) = &args.report {
-        let json = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
-    }
     Ok(())
 }

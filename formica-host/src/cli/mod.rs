@@ -5,10 +5,12 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod eval;
+pub mod exit;
 pub mod export;
 pub mod firmware_inputs;
 pub mod golden;
 pub mod method_args;
+pub mod parse;
 pub mod scenario_args;
 pub mod train;
 

@@ -339,6 +339,7 @@ impl TrainArgs {
 /// # Errors
 /// Bad options, a diverging run, or outputs that cannot be written.
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
+    args.check_values()?;
     let cfg = args.config()?;
     cfg.check()?;
     if args.bench {
@@ -483,4 +484,50 @@ fn progress_bar(len: u64, enabled: bool) -> indicatif::ProgressBar {
         bar.set_style(style);
     }
     bar
+}
+
+impl TrainArgs {
+    /// Each numeric option on its own, named with its value (`TrainConfig::check` then checks
+    /// the whole configuration): rates, β, γ, B finite and > 0; η, σ, the anchor finite and
+    /// ≥ 0; q_h in [0, 1]; Δb' finite; at least 1 validation scenario and benchmark repeat.
+    ///
+    /// # Errors
+    /// The first refused option.
+    pub fn check_values(&self) -> anyhow::Result<()> {
+        let positive = [
+            ("--lr1", self.lr1),
+            ("--lr2", self.lr2),
+            ("--beta", self.beta),
+            ("--gamma", self.gamma),
+            ("--deploy-beta", self.deploy_beta),
+        ];
+        for (name, v) in positive {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                bail!("{name} must be finite and > 0, got {v}");
+            }
+        }
+        let non_negative = [
+            ("--eta", self.eta),
+            ("--noise-sigma", self.noise_sigma),
+            ("--ce-anchor", self.ce_anchor),
+        ];
+        for (name, v) in non_negative {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+                bail!("{name} must be finite and >= 0, got {v}");
+            }
+        }
+        if let Some(v) = self.q_h.filter(|v| !(0.0..=1.0).contains(v)) {
+            bail!("--q-h must be in [0, 1], got {v}");
+        }
+        if let Some(v) = self.shift.filter(|v| !v.is_finite()) {
+            bail!("--shift must be finite, got {v}");
+        }
+        if self.validation == Some(0) {
+            bail!("--validation must be at least 1, got 0");
+        }
+        if self.bench_repeats == 0 {
+            bail!("--bench-repeats must be at least 1, got 0");
+        }
+        Ok(())
+    }
 }
