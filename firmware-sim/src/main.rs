@@ -24,6 +24,7 @@ use formica_core::quant::rule::{BlobRule, Deployed};
 use formica_core::quant::{Activation, QState, RobotQuantModel};
 use formica_core::{Choice, Robot, Scenario, Scratch};
 use formica_host::checkpoint::Checkpoint;
+use formica_host::cli::parse;
 use formica_host::formica::model_from_checkpoint;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
 use std::path::{Path, PathBuf};
@@ -66,7 +67,7 @@ struct CompareArgs {
     #[arg(long, value_enum, default_value = "small")]
     scale: Preset,
     /// Evaluation scenarios.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..))]
     scenarios: u32,
     /// Evaluation seed.
     #[arg(long, default_value_t = 1)]
@@ -74,14 +75,15 @@ struct CompareArgs {
     /// Write the report as JSON here.
     #[arg(long, value_name = "PATH")]
     json: Option<PathBuf>,
-    /// Dropout shares (robots failing after deciding), comma-separated.
-    #[arg(long, value_delimiter = ',')]
+    /// Dropout shares (robots failing after deciding) in [0, 1], comma-separated.
+    #[arg(long, value_delimiter = ',', value_parser = parse::unit_f64)]
     dropout: Vec<f64>,
-    /// Swarm sizes every robot believes in, comma-separated.
-    #[arg(long, value_delimiter = ',')]
+    /// Swarm sizes every robot believes in (at least 1), comma-separated.
+    #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u32).range(1..))]
     believed_robots: Vec<u32>,
-    /// Standard deviations of the task-position noise, workspace units, comma-separated.
-    #[arg(long, value_delimiter = ',')]
+    /// Standard deviations (>= 0) of the task-position noise, workspace units,
+    /// comma-separated.
+    #[arg(long, value_delimiter = ',', value_parser = parse::non_negative_f64)]
     position_noise: Vec<f64>,
     /// Write the fault curves as SVG into this directory.
     #[arg(long, value_name = "DIR")]
@@ -94,10 +96,10 @@ struct ReportArgs {
     #[arg(long, value_name = "PATH")]
     weights: PathBuf,
     /// Activation bits of the image's model type (8 or 16).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = parse::act_bits)]
     act_bits: u8,
     /// Task capacity of the image's memory profile (64 or 4096).
-    #[arg(long, default_value_t = 4096)]
+    #[arg(long, default_value_t = 4096, value_parser = image_capacity)]
     capacity: usize,
     /// The image's model name [formica_core::quant::model_name(act_bits)].
     #[arg(long)]
@@ -144,6 +146,18 @@ struct MemoryArgs {
     /// The int8 weight blob.
     #[arg(long, value_name = "PATH")]
     weights: PathBuf,
+}
+
+/// A memory profile's task capacity: 64 or 4096.
+fn image_capacity(s: &str) -> Result<usize, String> {
+    match s
+        .trim()
+        .parse::<usize>()
+        .map_err(|e| format!("`{s}`: {e}"))?
+    {
+        c @ (64 | 4096) => Ok(c),
+        c => Err(format!("must be 64 or 4096, got {c}")),
+    }
 }
 
 fn read(path: &Path) -> anyhow::Result<Vec<u8>> {
@@ -207,8 +221,6 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
     let (Some(weights), Some(model)) = (&args.weights, &args.model) else {
         bail!("--weights and --model are required (or use a subcommand, see --help)");
     };
-    let blob = read(weights)?;
-    let ckpt = Checkpoint::load(model)?;
     let cfg = SimConfig {
         scale: args.scale,
         scenarios: args.scenarios,
@@ -217,17 +229,23 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
         believed_robots: args.believed_robots,
         position_noise: args.position_noise,
     };
+    cfg.validate()?;
+    let blob = read(weights)?;
+    let ckpt = Checkpoint::load(model)?;
+    if let Some(dir) = &args.plots {
+        // before the run, so an unusable directory fails at once
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let report = match act_bits(&blob)? {
         8 => simulate::<i8>(&blob, &ckpt, &cfg)?,
         _ => simulate::<i16>(&blob, &ckpt, &cfg)?,
     };
     print_summary(&report);
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)?)
+        formica_host::atomic::write(path, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(dir) = &args.plots {
-        std::fs::create_dir_all(dir)?;
         let scale = &report.scale;
         for (file, title, x, pts) in [
             (
@@ -267,15 +285,17 @@ fn report(args: ReportArgs) -> anyhow::Result<()> {
         capacity: args.capacity,
         name: args.name.clone(),
     };
-    let mut all_ok = true;
+    let mut refused = Vec::new();
     for input in &args.inputs {
         let (text, ok) = report_text(&image, &blob, &read(input)?).map_err(anyhow::Error::msg)?;
         print!("{text}");
-        all_ok &= ok;
+        if !ok {
+            refused.push(input.display().to_string());
+        }
     }
-    if !all_ok {
-        // as the image: a robot that did not decide exits non-zero
-        std::process::exit(1);
+    if !refused.is_empty() {
+        // as the image: a robot that did not decide exits non-zero (its report says why)
+        bail!("no decision for {} (see the report)", refused.join(", "));
     }
     Ok(())
 }
@@ -410,8 +430,11 @@ fn memory(args: MemoryArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    formica_host::cli::exit::main_with(run)
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         None => compare(cli.compare),
         Some(Command::Report(a)) => report(a),

@@ -18,10 +18,13 @@
 //!   lost (no re-decision; float and int8);
 //! - believed robots N': every robot decides as if the swarm had N' robots (int8 and float);
 //! - position noise S: every robot sees every task position plus its own N(0, S²) noise per
-//!   axis (clipped to the workspace), draws independent per robot; objective with the true
-//!   bids, without the capacity check (a robot fills its knapsack with the bids it perceives;
-//!   the share of robots over capacity in true bids is reported); int8 only (the float model
-//!   would need a set-level pass per robot).
+//!   axis (clipped to the workspace), draws independent per robot, and decides on what it
+//!   sees; it still has its true capacity, so it executes its chosen set minus its
+//!   last-chosen tasks until the true bid sum fits ([`execute_within_capacity`]), and that is
+//!   scored with the true bids and the capacity check (the share of robots that had to drop
+//!   tasks is reported); int8 only (the float model would need a set-level pass per robot).
+//!
+//! Settings are checked first ([`SimConfig::validate`]).
 //!
 //! Random draws come from ChaCha8 seeded by SplitMix64 of (seed, scenario, fault, size), so
 //! the same seed gives the same numbers.
@@ -62,6 +65,36 @@ pub struct SimConfig {
     pub position_noise: Vec<f64>,
 }
 
+impl SimConfig {
+    /// Checks every setting: at least one scenario; dropout shares in [0, 1]; believed swarm
+    /// sizes at least 1; position-noise σ finite and ≥ 0.
+    ///
+    /// # Errors
+    /// [`SimError::Config`] naming the option and the value.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |s: String| Err(SimError::Config(s));
+        if self.scenarios == 0 {
+            return bad("--scenarios must be at least 1, got 0".into());
+        }
+        if let Some(d) = self.dropout.iter().find(|d| !(0.0..=1.0).contains(*d)) {
+            return bad(format!("--dropout must be a share in [0, 1], got {d}"));
+        }
+        if self.believed_robots.contains(&0) {
+            return bad("--believed-robots must be at least 1, got 0".into());
+        }
+        if let Some(s) = self
+            .position_noise
+            .iter()
+            .find(|s| !(s.is_finite() && **s >= 0.0))
+        {
+            return bad(format!(
+                "--position-noise must be a finite sigma >= 0, got {s}"
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// One point of a fault curve.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FaultPoint {
@@ -73,9 +106,11 @@ pub struct FaultPoint {
     pub objective_float_ratio: Option<f64>,
     /// Mean objective of the int8 swarm under the fault.
     pub objective_quant_mean: f64,
-    /// Share of robots whose true load exceeds their capacity (position noise: a robot fills
-    /// its knapsack with the bids it perceives).
+    /// Position noise: share of robots whose perceived choice exceeds their true capacity in
+    /// true bids (they drop their last-chosen tasks until it fits; 0 for the other faults).
     pub over_capacity_share: f64,
+    /// Position noise: mean share of the chosen tasks dropped that way (0 for the others).
+    pub dropped_task_share: f64,
 }
 
 /// The fault curves.
@@ -235,25 +270,41 @@ fn objective(data: &ScenarioData, bids: &[f32], per_robot: &[Vec<u16>]) -> Resul
     Ok(evaluate(data, bids, &alloc)?.objective)
 }
 
-/// `Σ_j max_i b_ij x_ij` without the capacity check (SPEC.md §6), and how many robots carry
-/// more than their capacity in true bids.
-fn objective_unchecked(data: &ScenarioData, bids: &[f32], per_robot: &[Vec<u16>]) -> (f64, usize) {
+/// What each robot executes of what it chose on perceived bids: its chosen tasks (in the
+/// order it took them) minus the last-chosen ones, until the sum of its true bids fits its
+/// true capacity (the longest prefix that fits: bids are positive). Returns the executed
+/// sets, how many robots had to drop tasks, and how many tasks were dropped.
+pub fn execute_within_capacity(
+    data: &ScenarioData,
+    bids: &[f32],
+    per_robot: &[Vec<u16>],
+) -> (Vec<Vec<u16>>, usize, usize) {
     let t = data.tasks.len();
-    let mut best = vec![0.0f64; t];
-    let mut over = 0;
-    for (i, (tasks, robot)) in per_robot.iter().zip(&data.robots).enumerate() {
-        let mut load = 0.0f64;
-        for &j in tasks {
-            let b = f64::from(bids[i * t + usize::from(j)]);
-            load += b;
-            best[usize::from(j)] = best[usize::from(j)].max(b);
-        }
-        over += usize::from(!formica_host::metrics::within_capacity(
-            load,
-            f64::from(robot.capacity),
-        ));
-    }
-    (best.iter().sum(), over)
+    let (mut over, mut dropped) = (0, 0);
+    let executed = per_robot
+        .iter()
+        .zip(&data.robots)
+        .enumerate()
+        .map(|(i, (tasks, robot))| {
+            let cap = f64::from(robot.capacity);
+            let mut load = 0.0f64;
+            let keep = tasks
+                .iter()
+                .take_while(|&&j| {
+                    let b = bids
+                        .get(i * t + usize::from(j))
+                        .copied()
+                        .unwrap_or(f32::NAN);
+                    load += f64::from(b);
+                    formica_host::metrics::within_capacity(load, cap)
+                })
+                .count();
+            over += usize::from(keep < tasks.len());
+            dropped += tasks.len() - keep;
+            tasks[..keep].to_vec()
+        })
+        .collect();
+    (executed, over, dropped)
 }
 
 fn disagreements(a: &[Vec<u16>], b: &[Vec<u16>], tasks: usize) -> (usize, usize) {
@@ -304,6 +355,7 @@ pub fn simulate<A: Activation>(
     ckpt: &Checkpoint,
     cfg: &SimConfig,
 ) -> Result<SimReport, SimError> {
+    cfg.validate()?;
     let params = ScenarioParams::preset(cfg.scale);
     let n = params.robots as usize;
     let copies = BlobCopies::new(blob, n);
@@ -326,6 +378,7 @@ pub fn simulate<A: Activation>(
     let mut noise_q = vec![Vec::new(); cfg.position_noise.len()];
     let mut noise_abs = vec![Vec::new(); cfg.position_noise.len()];
     let mut noise_over = vec![Vec::new(); cfg.position_noise.len()];
+    let mut noise_dropped = vec![Vec::new(); cfg.position_noise.len()];
     for i in 0..u64::from(cfg.scenarios) {
         let data = generate(&params, Domain::Eval, cfg.seed, i);
         let bids = data.bid_matrix();
@@ -418,10 +471,18 @@ pub fn simulate<A: Activation>(
                     me: *r,
                 })
                 .collect();
-            let (oq, over) = objective_unchecked(&data, &bids, &chosen(&swarm.round(&v)?));
+            let perceived = chosen(&swarm.round(&v)?);
+            let (executed, over, dropped) = execute_within_capacity(&data, &bids, &perceived);
+            let oq = objective(&data, &bids, &executed)?;
+            let picked: usize = perceived.iter().map(Vec::len).sum();
             noise_q[k].push(ratio(oq, obj_q));
             noise_abs[k].push(oq);
             noise_over[k].push(over as f64 / n.max(1) as f64);
+            noise_dropped[k].push(if picked > 0 {
+                dropped as f64 / picked as f64
+            } else {
+                0.0
+            });
         }
     }
     let point = |size: f64, q: &[f64], f: Option<&[f64]>, abs: &[f64]| FaultPoint {
@@ -430,6 +491,7 @@ pub fn simulate<A: Activation>(
         objective_float_ratio: f.map(mean),
         objective_quant_mean: mean(abs),
         over_capacity_share: 0.0,
+        dropped_task_share: 0.0,
     };
     for (k, &s) in cfg.dropout.iter().enumerate() {
         faults
@@ -444,6 +506,7 @@ pub fn simulate<A: Activation>(
     for (k, &s) in cfg.position_noise.iter().enumerate() {
         let mut p = point(s, &noise_q[k], None, &noise_abs[k]);
         p.over_capacity_share = mean(&noise_over[k]);
+        p.dropped_task_share = mean(&noise_dropped[k]);
         faults.position_noise.push(p);
     }
     let of: Vec<f64> = rows.iter().map(|r| r.objective_float).collect();
