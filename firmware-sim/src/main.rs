@@ -231,7 +231,7 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
     };
     cfg.validate()?;
     let blob = read(weights)?;
-    let ckpt = Checkpoint::load(model)?;
+    let ckpt = Checkpoint::load(model).with_context(|| format!("model {}", model.display()))?;
     if let Some(dir) = &args.plots {
         // before the run, so an unusable directory fails at once
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -368,7 +368,8 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
             _ => bench_int8::<i16>(&blob, &args),
         },
         Impl::F32 => {
-            let ckpt = Checkpoint::load(&args.model)?;
+            let ckpt = Checkpoint::load(&args.model)
+                .with_context(|| format!("model {}", args.model.display()))?;
             // the blob's rule, as in the comparison
             let rule = Blob::parse(&blob)
                 .map_err(|e| anyhow::anyhow!("weights: {e}"))?

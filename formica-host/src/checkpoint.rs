@@ -99,6 +99,15 @@ pub enum CheckpointError {
         /// Present.
         found: usize,
     },
+    /// The training scenarios drew capacities from a range, which the format does not
+    /// record (`ScenarioParams::capacity_max` is not serialised).
+    #[error("checkpoints record a fixed robot capacity only, the training scenarios drew theirs from [{min}, {max}]")]
+    CapacityRange {
+        /// Low end.
+        min: f32,
+        /// High end.
+        max: f32,
+    },
     /// A weight is NaN or infinite.
     #[error("weight {index} is not finite")]
     NonFiniteWeight {
@@ -237,8 +246,16 @@ impl Checkpoint {
     /// Writes the checkpoint to `path` (whole or not at all: [`crate::atomic`]).
     ///
     /// # Errors
-    /// [`CheckpointError::Io`].
+    /// [`CheckpointError::Io`]; [`CheckpointError::CapacityRange`] for a configuration with
+    /// a capacity range, which the format cannot record.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let s = &self.config.scenario;
+        if let Some(max) = s.capacity_max.filter(|m| *m != s.capacity) {
+            return Err(CheckpointError::CapacityRange {
+                min: s.capacity,
+                max,
+            });
+        }
         crate::atomic::write(path, self.to_bytes()).map_err(|source| CheckpointError::Io {
             path: path.display().to_string(),
             source,

@@ -487,6 +487,7 @@ impl EvalReport {
         json!({
             "scale": format!("{:?}", c.scale).to_lowercase(),
             "params": c.params,
+            "capacity_max": c.params.capacity_max,
             "seed": c.seed,
             "scenarios": c.scenarios,
             "domain": "eval",

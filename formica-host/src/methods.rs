@@ -20,6 +20,16 @@ use crate::policy::{CorePolicy, Policy};
 use formica_core::{DensityCompetition, Greedy};
 use std::path::PathBuf;
 
+/// [`MethodError::Model`] naming the file (once).
+fn model_error(path: &std::path::Path, e: impl std::fmt::Display) -> MethodError {
+    let (p, e) = (path.display().to_string(), e.to_string());
+    MethodError::Model(if e.contains(&p) {
+        e
+    } else {
+        format!("{p}: {e}")
+    })
+}
+
 /// Every method name [`policy_by_name`] knows, in the order tables list them.
 pub const METHODS: &[&str] = &[
     "formica",
@@ -138,14 +148,14 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "milp-cbc-cpu" => milp_cbc(opts, true),
         "formica" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
-            crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
+            crate::formica::load_policy(path).map_err(|e| model_error(path, e))
         }
         "formica-paper" => {
             let path = opts
                 .paper_model
                 .as_ref()
                 .ok_or(MethodError::RobotModelRequired)?;
-            crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
+            crate::formica::load_policy(path).map_err(|e| model_error(path, e))
         }
         other => Err(MethodError::Unknown(other.to_string())),
     }

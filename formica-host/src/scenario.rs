@@ -57,8 +57,12 @@ pub struct ScenarioParams {
     /// Capacity of every robot; with [`ScenarioParams::capacity_max`], the low end of the
     /// range each robot's capacity is drawn from.
     pub capacity: f32,
-    /// High end of the capacity range (`None`: every robot has `capacity`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// High end of the capacity range (`None`: every robot has `capacity`). Not serialised:
+    /// checkpoints embed these parameters in postcard (not self-describing; blobs record the
+    /// checkpoint's CRC), so their bytes stay what they were; a checkpoint refuses to record
+    /// a range (`checkpoint::CheckpointError::CapacityRange`), and the evaluation JSON writes
+    /// it beside `params`.
+    #[serde(skip)]
     pub capacity_max: Option<f32>,
 }
 
@@ -448,10 +452,14 @@ mod tests {
         assert!(caps.iter().any(|c| *c != caps[0]), "{caps:?}");
         assert_eq!(b, generate(&q, Domain::Eval, 3, 1));
         b.core().unwrap();
-        // the old serialised form (no capacity_max) still reads, and writes the same
+        // the serialised form (checkpoints) is the one without a range
         let json = serde_json::to_string(&p).unwrap();
         assert!(!json.contains("capacity_max"));
         assert_eq!(serde_json::from_str::<ScenarioParams>(&json).unwrap(), p);
+        assert_eq!(
+            postcard::to_stdvec(&q).unwrap(),
+            postcard::to_stdvec(&ScenarioParams { capacity: 0.2, ..p }).unwrap()
+        );
     }
 
     #[test]

@@ -187,11 +187,16 @@ pub fn case<
 /// # Errors
 /// Unreadable checkpoints, unwritable outputs, export failures.
 pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
-    std::fs::create_dir_all(&args.out)?;
     let paper = match &args.model {
-        Some(p) => crate::checkpoint::Checkpoint::load(p)?.weights,
+        Some(p) => {
+            crate::checkpoint::Checkpoint::load(p)
+                .with_context(|| format!("model {}", p.display()))?
+                .weights
+        }
         None => seeded_weights(ROBOT_SHAPE, 7, 1.5)?,
     };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let tiny = seeded_weights(TINY_SHAPE, 7, 1.5)?;
     let calib = CalibConfig {
         scenarios: 4,
