@@ -10,6 +10,7 @@
 //!              [--extra-methods LIST] [--jobs N]
 //! ```
 
+use clap::Parser;
 use formica_demo::{run, DemoConfig};
 use std::path::PathBuf;
 

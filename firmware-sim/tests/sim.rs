@@ -88,6 +88,49 @@ fn the_swarm_decides_like_the_float_model_and_repeats_itself() {
 }
 
 #[test]
+fn noisy_robots_execute_what_fits_their_true_capacity() {
+    use firmware_sim::sim::execute_within_capacity;
+    use formica_core::{Robot, Task, World};
+    use formica_host::scenario::ScenarioData;
+    // two robots of capacity 0.5; true bids (row-major) 0.3, 0.2, 0.1 and 0.4, 0.4, 0.05
+    let data = ScenarioData {
+        world: World {
+            width: 10.0,
+            height: 1.0,
+            robots: 2,
+            eps: 0.5,
+        },
+        tasks: vec![
+            Task {
+                x: 1.0,
+                y: 0.0,
+                reward: 1.0
+            };
+            3
+        ],
+        robots: vec![
+            Robot {
+                x: 0.0,
+                y: 0.0,
+                capacity: 0.5
+            };
+            2
+        ],
+    };
+    let bids = [0.3, 0.2, 0.1, 0.4, 0.4, 0.05];
+    // robot 0 took 0, 2, 1 (0.6 > 0.5: its last-chosen task 1 goes); robot 1 took 2, 0
+    // (0.45 fits)
+    let (exec, over, dropped) = execute_within_capacity(&data, &bids, &[vec![0, 2, 1], vec![2, 0]]);
+    assert_eq!(exec, [vec![0, 2], vec![2, 0]]);
+    assert_eq!((over, dropped), (1, 1));
+    // a first choice that alone exceeds the capacity leaves nothing
+    let (exec, over, dropped) =
+        execute_within_capacity(&data, &[0.6, 0.0, 0.0, 0.0, 0.0, 0.0], &[vec![0], vec![]]);
+    assert_eq!(exec, [Vec::<u16>::new(), vec![]]);
+    assert_eq!((over, dropped), (1, 1));
+}
+
+#[test]
 fn cores_share_nothing() {
     let data = generate(&ScenarioParams::preset(Preset::Small), Domain::Eval, 9, 0);
     let v = views(&data);
