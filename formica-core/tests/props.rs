@@ -36,7 +36,7 @@ fn config(cases: u32) -> Config {
         cases,
         failure_persistence: None,
         rng_algorithm: RngAlgorithm::ChaCha,
-        rng_seed: RngSeed::Fixed(0x464f_524d_4943_41), // "FORMICA"
+        rng_seed: RngSeed::Fixed(0x0046_4f52_4d49_4341), // "FORMICA"
         ..Config::default()
     }
 }

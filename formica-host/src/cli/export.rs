@@ -65,10 +65,10 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         cfg.rule = Some(formica_core::quantile::QuantileRule { level, shift });
     }
     // the report (if any) is written first but appears only with the blob (crate::atomic)
-    let pending = match &args.report {
-        Some(path) => Some((path, crate::atomic::Pending::new(path))),
-        None => None,
-    };
+    let pending = args
+        .report
+        .as_ref()
+        .map(|path| (path, crate::atomic::Pending::new(path)));
     cfg.validate()?;
     let bytes =
         std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
