@@ -81,7 +81,7 @@ pub enum EvalError {
     #[error("method `{0}` is listed twice")]
     DuplicateMethod(String),
     /// A scenario parameter out of range.
-    #[error("{0}")]
+    #[error(transparent)]
     Params(#[from] crate::scenario::ParamError),
     /// `bench --repeats 0`.
     #[error("--repeats must be at least 1, got 0")]

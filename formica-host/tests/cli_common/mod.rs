@@ -47,6 +47,8 @@ pub fn bad_outcome(o: &Outcome, names: &str) -> Option<String> {
         "stderr does not start with `Error: `".to_string()
     } else if !lines[0].contains(names) {
         format!("message does not name `{names}`")
+    } else if repeats_itself(&lines[0]["Error: ".len()..]) {
+        "the message repeats itself".to_string()
     } else {
         return None;
     };
@@ -55,6 +57,12 @@ pub fn bad_outcome(o: &Outcome, names: &str) -> Option<String> {
         o.code,
         o.stderr.trim_end()
     ))
+}
+
+/// Whether `m` is `X: X` (a cause chain that shows one error twice).
+fn repeats_itself(m: &str) -> bool {
+    m.match_indices(": ")
+        .any(|(i, _)| m[..i] == m[i + 2..] || m[i + 2..].starts_with(&format!("{}: ", &m[..i])))
 }
 
 /// Runs every `(args, names)` of `table` and fails with the list of those whose outcome is
