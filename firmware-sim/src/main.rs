@@ -164,9 +164,9 @@ fn read(path: &Path) -> anyhow::Result<Vec<u8>> {
     std::fs::read(path).with_context(|| format!("reading {}", path.display()))
 }
 
-fn act_bits(blob: &[u8]) -> anyhow::Result<u8> {
+fn act_bits(blob: &[u8], path: &Path) -> anyhow::Result<u8> {
     Ok(Blob::parse(blob)
-        .map_err(|e| anyhow::anyhow!("weights: {e}"))?
+        .map_err(|e| anyhow::anyhow!("weights {}: {e}", path.display()))?
         .act_bits())
 }
 
@@ -236,7 +236,7 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
         // before the run, so an unusable directory fails at once
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let report = match act_bits(&blob)? {
+    let report = match act_bits(&blob, weights)? {
         8 => simulate::<i8>(&blob, &ckpt, &cfg)?,
         _ => simulate::<i16>(&blob, &ckpt, &cfg)?,
     };
@@ -363,7 +363,7 @@ fn timed_decision(
 fn bench(args: BenchArgs) -> anyhow::Result<()> {
     let blob = read(&args.weights)?;
     match args.implementation {
-        Impl::Int8 => match act_bits(&blob)? {
+        Impl::Int8 => match act_bits(&blob, &args.weights)? {
             8 => bench_int8::<i8>(&blob, &args),
             _ => bench_int8::<i16>(&blob, &args),
         },
@@ -372,7 +372,7 @@ fn bench(args: BenchArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("model {}", args.model.display()))?;
             // the blob's rule, as in the comparison
             let rule = Blob::parse(&blob)
-                .map_err(|e| anyhow::anyhow!("weights: {e}"))?
+                .map_err(|e| anyhow::anyhow!("weights {}: {e}", args.weights.display()))?
                 .rule();
             let weights = model_from_checkpoint(&ckpt)?.weights().clone();
             let data = generate(&ScenarioParams::preset(args.scale), Domain::Eval, 1, 0);
@@ -424,7 +424,7 @@ fn memory_of<A: Activation>(blob: &[u8]) {
 
 fn memory(args: MemoryArgs) -> anyhow::Result<()> {
     let blob = read(&args.weights)?;
-    match act_bits(&blob)? {
+    match act_bits(&blob, &args.weights)? {
         8 => memory_of::<i8>(&blob),
         _ => memory_of::<i16>(&blob),
     }

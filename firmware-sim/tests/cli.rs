@@ -27,8 +27,8 @@ fn bad_invocations_are_refused_by_name() {
         ("--scenarios 0", "--scenarios"),
         ("--scale huge", "--scale"),
         ("--weights {DIR}/missing.fmw", "{DIR}/missing.fmw"),
-        ("--weights {DIR}/garbage.bin", "weights"),
-        ("--weights {DIR}/empty.bin", "weights"),
+        ("--weights {DIR}/garbage.bin", "weights {DIR}/garbage.bin"),
+        ("--weights {DIR}/empty.bin", "weights {DIR}/empty.bin"),
         ("--model {DIR}/missing.ckpt", "{DIR}/missing.ckpt"),
         ("--model {DIR}/garbage.bin", "{DIR}/garbage.bin"),
         ("--json {DIR}/a-file/r.json", "{DIR}/a-file/r.json"),
@@ -69,7 +69,7 @@ fn bad_invocations_are_refused_by_name() {
     );
     let rows: &[(&str, &str)] = &[
         ("--impl bogus", "--impl"),
-        ("--weights {DIR}/garbage.bin", "weights"),
+        ("--weights {DIR}/garbage.bin", "weights {DIR}/garbage.bin"),
         ("--model {DIR}/garbage.bin --impl f32", "{DIR}/garbage.bin"),
     ];
     check_table(
@@ -81,7 +81,7 @@ fn bad_invocations_are_refused_by_name() {
         ),
     );
     let rows: &[(&str, &str)] = &[
-        ("--weights {DIR}/garbage.bin", "weights"),
+        ("--weights {DIR}/garbage.bin", "weights {DIR}/garbage.bin"),
         ("--weights {DIR}/missing.fmw", "{DIR}/missing.fmw"),
         ("", "--weights"),
     ];
