@@ -2,7 +2,8 @@
 //! ±∞, subnormals, ±0, the extremes and ordinary values mixed) and arbitrary lengths:
 //! bids, the scenario border, the AMF density and histograms, quantiles and CDFs, the greedy
 //! knapsack, `decide` with every competition model (greedy, AMF, the marginal-value rule, the
-//! quantised model at 8 and 16 bits), the blob parser and the marginal rule.
+//! quantised model at 8 and 16 bits), the quantised model's densities, the blob parser and the
+//! marginal rule.
 //!
 //! Each property: no panic; a typed error or a valid result; the invariants (a choice fits
 //! the capacity, ĥ ≥ 0, densities sum to 1, the same input gives the same bytes). The case
@@ -344,6 +345,50 @@ proptest! {
         match Blob::parse(&bytes) {
             Ok(b) => prop_assert!(b.act_bits() == 8 || b.act_bits() == 16),
             Err(e) => prop_assert!(!e.to_string().is_empty()),
+        }
+    }
+}
+
+/// The quantised model's densities on a scenario: finite, non-negative masses summing to 1
+/// (to the rounding of its Q16 softmax), the same bits on a second, fresh model.
+fn quant_densities<A: formica_core::quant::Activation>(
+    blob: &[u8],
+    scn: &Scenario<'_>,
+) -> Result<(), TestCaseError> {
+    use formica_core::DensitySource;
+    let run = || -> Result<Vec<u32>, TestCaseError> {
+        let mut m = RobotQuantModel::<A>::from_bytes(blob)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        m.prepare(scn)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let mut bits = Vec::new();
+        for j in 0..scn.len() {
+            let mut d = [0.0f32; BINS];
+            m.density(scn, j, &mut d);
+            prop_assert!(
+                d.iter().all(|v| v.is_finite() && *v >= 0.0),
+                "task {}: {:?}",
+                j,
+                d
+            );
+            let s: f32 = d.iter().sum();
+            prop_assert!((s - 1.0).abs() < 1e-3, "task {}: masses sum to {}", j, s);
+            bits.extend(d.iter().map(|v| v.to_bits()));
+        }
+        Ok(bits)
+    };
+    prop_assert_eq!(run()?, run()?);
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config(128))]
+
+    #[test]
+    fn the_quantised_model_gives_densities_that_sum_to_one(tasks in tasks(1), w in world()) {
+        if let Ok(scn) = Scenario::new(&tasks, w) {
+            quant_densities::<i8>(ROBOT8, &scn)?;
+            quant_densities::<i16>(ROBOT16, &scn)?;
         }
     }
 }
