@@ -126,12 +126,28 @@ pub fn table(dir: &Path, base: &str, rows: &[(&str, &str)]) -> Vec<(Vec<String>,
         .collect()
 }
 
+/// A temporary folder, removed when dropped.
+pub struct TmpDir(PathBuf);
+
+impl std::ops::Deref for TmpDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TmpDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// A fresh temporary folder for test `name`.
-pub fn tmp(name: &str) -> PathBuf {
+pub fn tmp(name: &str) -> TmpDir {
     let dir = std::env::temp_dir().join(format!("formica-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    TmpDir(dir)
 }
 
 /// The files in `dir` (names, sorted).
