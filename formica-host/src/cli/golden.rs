@@ -187,11 +187,16 @@ pub fn case<
 /// # Errors
 /// Unreadable checkpoints, unwritable outputs, export failures.
 pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
-    std::fs::create_dir_all(&args.out)?;
     let paper = match &args.model {
-        Some(p) => crate::checkpoint::Checkpoint::load(p)?.weights,
+        Some(p) => {
+            crate::checkpoint::Checkpoint::load(p)
+                .with_context(|| format!("model {}", p.display()))?
+                .weights
+        }
         None => seeded_weights(ROBOT_SHAPE, 7, 1.5)?,
     };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let tiny = seeded_weights(TINY_SHAPE, 7, 1.5)?;
     let calib = CalibConfig {
         scenarios: 4,
@@ -215,7 +220,8 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
         );
         let (bytes, report) = export_weights(&shape, weights, GOLDEN_RULE, weights_crc, &cfg)?;
         let path = args.out.join(file);
-        std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        crate::atomic::write(&path, &bytes)
+            .with_context(|| format!("writing {}", path.display()))?;
         let mut cases = Vec::new();
         for (name, data) in &scenarios {
             cases.push(match (shape == ROBOT_SHAPE, bits) {
@@ -247,7 +253,7 @@ pub fn run_golden(args: GoldenArgs) -> anyhow::Result<()> {
         "blobs": blobs,
     });
     let path = args.out.join("vectors.json");
-    std::fs::write(&path, serde_json::to_string(&doc)? + "\n")
+    crate::atomic::write(&path, serde_json::to_string(&doc)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", path.display());
     Ok(())
