@@ -109,6 +109,8 @@ pub struct SeedsConfig {
     /// Also evaluate `mfe` (the equilibrium the model learns from; costly at the large
     /// preset: seconds per scenario).
     pub with_mfe: bool,
+    /// Write each seed's checkpoint here as `seed-S.ckpt`.
+    pub out_dir: Option<std::path::PathBuf>,
 }
 
 /// Why a sweep cannot run.
@@ -310,6 +312,13 @@ pub fn sweep(cfg: &SeedsConfig, progress: &mut dyn FnMut(&str)) -> Result<SeedsR
         let out = train(&tc, &mut |_| {}).map_err(|source| SeedsError::Train { seed, source })?;
         let train_seconds = t0.elapsed().as_secs_f64();
         let ckpt: Checkpoint = out.checkpoint;
+        if let Some(dir) = &cfg.out_dir {
+            let path = dir.join(format!("seed-{seed}.ckpt"));
+            ckpt.save(&path).map_err(|e| SeedsError::Model {
+                seed,
+                reason: format!("{}: {e}", path.display()),
+            })?;
+        }
         let policy = policy_from_checkpoint(&ckpt).map_err(|e| SeedsError::Model {
             seed,
             reason: e.to_string(),
@@ -500,6 +509,7 @@ mod tests {
             base,
             scales: vec![EvalScale::preset(Preset::Small, 3, 777)],
             with_mfe: false,
+            out_dir: None,
         };
         let a = sweep(&cfg, &mut |_| {}).unwrap();
         let b = sweep(&cfg, &mut |_| {}).unwrap();

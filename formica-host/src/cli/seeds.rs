@@ -32,6 +32,9 @@ pub struct SeedsArgs {
     /// Also evaluate `mfe` on the same scenarios (about 10 s per large scenario).
     #[arg(long)]
     pub mfe: bool,
+    /// Write each seed's checkpoint into this folder as `seed-S.ckpt`.
+    #[arg(long, value_name = "DIR")]
+    pub out_dir: Option<PathBuf>,
     /// Write the JSON results here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
@@ -64,12 +67,16 @@ pub fn run_seeds(args: SeedsArgs) -> anyhow::Result<()> {
         base,
         scales,
         with_mfe: args.mfe,
+        out_dir: args.out_dir.clone(),
     };
+    if let Some(dir) = &args.out_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let report = sweep(&cfg, &mut |line| eprintln!("{line}"))?;
     print!("{}", report.table());
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        crate::atomic::write(path, text).with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
     }
     Ok(())
