@@ -18,3 +18,4 @@ if [ ${#need[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${need[@]}"
 fi
 bash firmware/setup.sh >/dev/null
+bash firmware-c/setup.sh >/dev/null

@@ -260,18 +260,14 @@ pub fn decide_prepared<M: CompetitionModel, const T: usize>(
     check_fits::<T>(scn)?;
     robot.check(scn.world())?;
     let n = scn.len();
-    for (j, ((task, v), w)) in scn
-        .tasks()
-        .iter()
-        .zip(scratch.values.iter_mut())
-        .zip(scratch.weights.iter_mut())
-        .enumerate()
-    {
-        let b = robot_bid(scn, robot, task);
-        let h = model.competing_bid(scn, j, robot, b);
-        *w = b;
-        *v = value(b, h);
-    }
+    bid_and_value(
+        scn,
+        robot,
+        model,
+        &mut scratch.values,
+        &mut scratch.weights,
+        None,
+    );
     let (values, weights, order) = (&scratch.values, &scratch.weights, &mut scratch.order);
     let (values, weights) = (
         values.get(..n).unwrap_or_default(),
@@ -279,6 +275,113 @@ pub fn decide_prepared<M: CompetitionModel, const T: usize>(
     );
     greedy_fill(values, weights, robot.capacity, order, out);
     Ok(())
+}
+
+/// Per task: the bid into `weights`, the knapsack value into `values`, and, if asked, the
+/// model's raw ĥ into `h` (as [`CompetitionModel::competing_bid`] returned it).
+#[inline(always)]
+fn bid_and_value<M: CompetitionModel>(
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    model: &M,
+    values: &mut [f32],
+    weights: &mut [f32],
+    mut h_out: Option<&mut [f32]>,
+) {
+    for (j, ((task, v), w)) in scn
+        .tasks()
+        .iter()
+        .zip(values.iter_mut())
+        .zip(weights.iter_mut())
+        .enumerate()
+    {
+        let b = robot_bid(scn, robot, task);
+        let h = model.competing_bid(scn, j, robot, b);
+        if let Some(slot) = h_out.as_deref_mut().and_then(|hs| hs.get_mut(j)) {
+            *slot = h;
+        }
+        *w = b;
+        *v = value(b, h);
+    }
+}
+
+/// Scratch of a size chosen at run time, in the caller's memory: knapsack values, weights
+/// (the bids) and order, one entry per task each (10 bytes a task, as [`Scratch`]).
+#[derive(Debug)]
+pub struct ScratchSlices<'a> {
+    /// Knapsack values v_j (written).
+    pub values: &'a mut [f32],
+    /// Bids b_kj (written).
+    pub weights: &'a mut [f32],
+    /// The knapsack's order (scratch).
+    pub order: &'a mut [u16],
+}
+
+impl ScratchSlices<'_> {
+    /// Tasks these slices hold: the shortest of the three, at most 65 535.
+    pub fn capacity(&self) -> usize {
+        self.values
+            .len()
+            .min(self.weights.len())
+            .min(self.order.len())
+            .min(usize::from(u16::MAX))
+    }
+}
+
+/// [`decide`] with the scratch and the result in slices the caller sized at run time (the C
+/// interface, formica-c): the same decision bit for bit. The chosen indices go to
+/// `out[..k]`, in the order taken, and `k` is returned; with `h` given, `h[j]` receives the
+/// model's ĥ of task j as [`CompetitionModel::competing_bid`] returned it (what
+/// firmware reports checksum). After the call `scratch.weights[..T]` holds the bids.
+///
+/// # Errors
+/// [`Error::TooManyTasks`] if the scenario has more tasks than the shortest of the scratch
+/// slices, `out` and (when given) `h` hold; the errors of [`Robot::check`]; whatever
+/// [`CompetitionModel::prepare`] refuses.
+///
+/// # Examples
+/// ```
+/// use formica_core::{decide_into, Greedy, Robot, Scenario, ScratchSlices, Task, World};
+/// let tasks = [Task { x: 10.0, y: 0.0, reward: 6.0 }, Task { x: 30.0, y: 0.0, reward: 6.0 }];
+/// let world = World { width: 300.0, height: 200.0, robots: 16, eps: 0.5 };
+/// let scn = Scenario::new(&tasks, world)?;
+/// let me = Robot { x: 0.0, y: 0.0, capacity: 0.5 };
+/// let (mut v, mut w, mut o, mut out) = ([0.0; 4], [0.0; 4], [0u16; 4], [0u16; 4]);
+/// let scratch = ScratchSlices { values: &mut v, weights: &mut w, order: &mut o };
+/// let k = decide_into(&scn, &me, &mut Greedy, scratch, &mut out, None)?;
+/// assert_eq!(&out[..k], &[1]);
+/// # Ok::<(), formica_core::Error>(())
+/// ```
+pub fn decide_into<M: CompetitionModel>(
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    model: &mut M,
+    scratch: ScratchSlices<'_>,
+    out: &mut [u16],
+    h: Option<&mut [f32]>,
+) -> Result<usize> {
+    let capacity = scratch
+        .capacity()
+        .min(out.len())
+        .min(h.as_deref().map_or(usize::MAX, <[f32]>::len));
+    let n = scn.len();
+    if n > capacity {
+        return Err(Error::TooManyTasks { tasks: n, capacity });
+    }
+    robot.check(scn.world())?;
+    model.prepare(scn)?;
+    let ScratchSlices {
+        values,
+        weights,
+        order,
+    } = scratch;
+    bid_and_value(scn, robot, model, values, weights, h);
+    let (values, weights) = (
+        values.get(..n).unwrap_or_default(),
+        weights.get(..n).unwrap_or_default(),
+    );
+    let (k, _load) = crate::knapsack::greedy_fill_into(values, weights, robot.capacity, order, out);
+    Ok(k)
 }
 
 #[cfg(test)]
@@ -384,6 +487,46 @@ mod tests {
         assert_eq!(v[2], 0.0); // ∞: no value
         assert!((v[3] - (BIDS[3] - 0.01)).abs() < 1e-6);
         assert_eq!(out.as_slice(), &[1, 3]);
+    }
+
+    #[test]
+    fn slices_decide_as_the_arrays() {
+        let scn = Scenario::new(&TASKS, WORLD).unwrap();
+        for cap in [0.1f32, 0.3, 0.5, 2.0] {
+            let me = Robot {
+                capacity: cap,
+                ..ME
+            };
+            let mut m = Fixed([0.2, 0.01, f32::NAN, 0.0]);
+            let (mut scratch, mut want) = (Scratch::<4>::new(), Choice::<4>::new());
+            decide(&scn, &me, &mut m, &mut scratch, &mut want).unwrap();
+            let (mut v, mut w, mut o, mut out, mut h) =
+                ([9.0; 5], [9.0; 5], [9u16; 5], [9u16; 4], [9.0; 4]);
+            let s = ScratchSlices {
+                values: &mut v,
+                weights: &mut w,
+                order: &mut o,
+            };
+            let k = decide_into(&scn, &me, &mut m, s, &mut out, Some(&mut h)).unwrap();
+            assert_eq!(&out[..k], want.as_slice(), "capacity {cap}");
+            assert_eq!(&w[..4], scratch.bids());
+            assert_eq!(&v[..4], scratch.values());
+            assert_eq!(h[..2], [0.2, 0.01]);
+            assert!(h[2].is_nan());
+        }
+        let (mut v, mut w, mut o, mut out) = ([0.0; 4], [0.0; 4], [0u16; 4], [0u16; 3]);
+        let s = ScratchSlices {
+            values: &mut v,
+            weights: &mut w,
+            order: &mut o,
+        };
+        assert_eq!(
+            decide_into(&scn, &ME, &mut Greedy, s, &mut out, None),
+            Err(Error::TooManyTasks {
+                tasks: 4,
+                capacity: 3
+            })
+        );
     }
 
     #[test]

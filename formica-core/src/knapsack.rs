@@ -141,8 +141,20 @@ fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
         sift_down(v, root, n, &mut less);
     }
     for end in (1..n).rev() {
-        v.swap(0, end);
+        if let (Some(&first), Some(&last)) = (v.first(), v.get(end)) {
+            set(v, 0, last);
+            set(v, end, first);
+        }
         sift_down(v, 0, end, &mut less);
+    }
+}
+
+/// `v[i] = x` where `i` is known to be in bounds: `get_mut`, so no bounds-check panic is
+/// linked (`slice::swap` left one in the C image, formica-c).
+#[inline(always)]
+fn set(v: &mut [u16], i: usize, x: u16) {
+    if let Some(s) = v.get_mut(i) {
+        *s = x;
     }
 }
 
@@ -162,7 +174,8 @@ fn sift_down(v: &mut [u16], mut root: usize, end: usize, less: &mut impl FnMut(u
         if !less(top, c) {
             return;
         }
-        v.swap(root, child);
+        set(v, root, c);
+        set(v, child, top);
         root = child;
     }
 }
@@ -237,6 +250,52 @@ pub fn greedy_fill<const K: usize>(
     out: &mut heapless::Vec<u16, K>,
 ) -> f32 {
     out.clear();
+    fill_with(values, weights, capacity, order, |j| out.push(j).is_ok())
+}
+
+/// [`greedy_fill`] into a caller's slice: the chosen indices are written to `out[0..k]`, in
+/// the order taken, and `(k, load)` is returned. The same fill, bit for bit; a candidate that
+/// fits but finds `out` full is skipped. For callers that size their buffers at run time
+/// (the C interface, formica-c).
+///
+/// # Examples
+/// ```
+/// use formica_core::knapsack::greedy_fill_into;
+/// let values = [0.25, 0.125, 0.1875, 0.0];
+/// let weights = [0.25, 0.125, 0.1875, 0.0625];
+/// let (mut order, mut out) = ([0u16; 4], [0u16; 4]);
+/// let (k, load) = greedy_fill_into(&values, &weights, 0.5, &mut order, &mut out);
+/// assert_eq!(&out[..k], &[0, 2]);
+/// assert_eq!(load, 0.4375);
+/// ```
+pub fn greedy_fill_into(
+    values: &[f32],
+    weights: &[f32],
+    capacity: f32,
+    order: &mut [u16],
+    out: &mut [u16],
+) -> (usize, f32) {
+    let mut k = 0usize;
+    let load = fill_with(values, weights, capacity, order, |j| match out.get_mut(k) {
+        Some(slot) => {
+            *slot = j;
+            k += 1;
+            true
+        }
+        None => false,
+    });
+    (k, load)
+}
+
+/// The fill of [`greedy_fill`]; `push` takes a chosen index and says whether it was kept.
+#[inline(always)]
+fn fill_with(
+    values: &[f32],
+    weights: &[f32],
+    capacity: f32,
+    order: &mut [u16],
+    mut push: impl FnMut(u16) -> bool,
+) -> f32 {
     let n = values
         .len()
         .min(weights.len())
@@ -267,14 +326,14 @@ pub fn greedy_fill<const K: usize>(
             Some(u) => {
                 let next = bound + u.up(w);
                 let ok = next <= u.cap;
-                if ok && out.push(j).is_ok() {
+                if ok && push(j) {
                     bound = next;
                     true
                 } else {
                     false
                 }
             }
-            None => out.push(j).is_ok(),
+            None => push(j),
         };
         if fits {
             load += f64::from(w);

@@ -10,9 +10,11 @@
 
 use crate::error::{Error, Field, Reason, Result};
 
-/// A task: where it is and what it is worth.
+/// A task: where it is and what it is worth. `#[repr(C)]` (three f32, 12 bytes), so a C
+/// caller's task array is read in place (formica-c).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
 pub struct Task {
     /// x position in workspace units, `0 ≤ x ≤ W`.
     pub x: f32,
@@ -25,6 +27,7 @@ pub struct Task {
 /// The workspace and the swarm, as every robot knows them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
 pub struct World {
     /// Workspace width W.
     pub width: f32,
@@ -39,6 +42,7 @@ pub struct World {
 /// One robot: its own position and capacity, the only robot-specific facts it has.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
 pub struct Robot {
     /// x position, `0 ≤ x ≤ W`.
     pub x: f32,
