@@ -33,6 +33,14 @@ if cargo build --release --quiet -p formica-c --lib --manifest-path "$root/Cargo
 else
   bad "host staticlib"
 fi
+for t in thumbv7em-none-eabihf thumbv6m-none-eabi; do
+  if cargo clippy --release --quiet -p formica-c --lib --target "$t" --no-default-features \
+    --features panic-handler --manifest-path "$root/Cargo.toml" -- -D warnings; then
+    ok "clippy -D warnings, $t (staticlib features)"
+  else
+    bad "clippy -D warnings, $t"
+  fi
+done
 lib="$target/release/libformica.a"
 exe="$gen/test_decide"
 if cc -std=c11 -O1 -Wall -Wextra -Werror -I "$here/include" "$here/tests/c/test_decide.c" \

@@ -104,7 +104,7 @@ fn mutate(rng: &mut Rng, data: &mut Vec<u8>, other: &[u8]) {
 }
 
 /// Recomputes a frame's length field and CRC-32 (when its header is there).
-fn repair_frame(d: &mut Vec<u8>) {
+fn repair_frame(d: &mut [u8]) {
     if d.len() < 16 {
         return;
     }

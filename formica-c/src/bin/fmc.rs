@@ -366,8 +366,7 @@ fn host(blob: &[u8], stream: &[u8], cap: u32) -> Result<Vec<u8>> {
         *at += n;
         Some(s)
     };
-    loop {
-        let Some(h) = take(&mut at, 12) else { break };
+    while let Some(h) = take(&mut at, 12) {
         let mut hdr = h.to_vec();
         let mut parsed = frame::parse_header(&hdr, max_payload);
         if let Err((FormicaStatus::FrameBadMagic | FormicaStatus::FrameReservedNotZero, _)) = parsed
