@@ -102,7 +102,8 @@ while read -r case machines weights sim items; do
     fi
     awk -v c="$case" -v m="$m" -v fb="$fb" '
       $1 == "#" && $2 == "decision" { n++; if ($4 > t) t = $4; if ($6 > s) s = $6; if ($4 + 0 > 0) r = $8 + $10 + $6; if (r > ram) ram = r }
-      END { printf "# case %s machine %s tasks %d stack %d ram %d%s\n", c, m, t, s, ram, fb }' "$out"
+      END { printf "# case %s machine %s tasks %d stack %d ram %d%s\n", c, m, t, s, ram, fb }' "$out" |
+      tee -a "$work/case-lines"
   done
 done <"$here/cases.txt"
 
@@ -123,6 +124,10 @@ for m in netduinoplus2 microbit; do
     fi
   done
 done
+# T = 4096 streams within 64 KiB: arena + scratch + the decision's stack (the task list is the
+# caller's, here the frame buffer)
+big="$(awk '$3 == "int8-large-r0" && $5 == "netduinoplus2" { print $11 }' "$work/case-lines")"
+if [ -n "$big" ] && [ "$big" -le 65536 ]; then ok "netduinoplus2 int8-large-r0: arena + scratch + stack $big <= 65536 B at T = 4096"; else bad "netduinoplus2 int8-large-r0: arena + scratch + stack ${big:-?} > 65536 B"; fi
 echo "== firmware-c: done in $((SECONDS - t0)) s"
 echo "firmware-c: $passed passed, $failed failed"
 [ "$failed" = 0 ]

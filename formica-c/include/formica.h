@@ -96,6 +96,10 @@ typedef enum FormicaStatus {
    */
   FORMICA_STATUS_CAPACITY_OUT_OF_RANGE = 6,
   /*
+   Output buffers overlap each other, the scratch or the arena.
+   */
+  FORMICA_STATUS_BUFFERS_OVERLAP = 7,
+  /*
    The world says the swarm has no robots.
    */
   FORMICA_STATUS_ZERO_ROBOTS = 10,
@@ -386,7 +390,7 @@ const char *formica_model_name(void *arena);
  after a decision; any other status leaves `chosen`, `*chosen_count`, `bids` and `h`
  untouched (the previous decision stands), and [`formica_status_write`] gives the detail.
  The output buffers must not overlap each other, the scratch or the arena
- (`FORMICA_STATUS_MISALIGNED` if they do).
+ (`FORMICA_STATUS_BUFFERS_OVERLAP` if they do).
 
  # Safety
  Every pointer points to the number of elements given (see above); `arena` was given to

@@ -486,7 +486,7 @@ fn model_name(c: &Context) -> &'static [u8] {
 /// after a decision; any other status leaves `chosen`, `*chosen_count`, `bids` and `h`
 /// untouched (the previous decision stands), and [`formica_status_write`] gives the detail.
 /// The output buffers must not overlap each other, the scratch or the arena
-/// (`FORMICA_STATUS_MISALIGNED` if they do).
+/// (`FORMICA_STATUS_BUFFERS_OVERLAP` if they do).
 ///
 /// # Safety
 /// Every pointer points to the number of elements given (see above); `arena` was given to
@@ -601,7 +601,7 @@ unsafe fn decide_checked(
     ];
     for (i, a) in regions.iter().enumerate() {
         if regions.iter().skip(i + 1).any(|b| overlap(*a, *b)) {
-            return Err(FormicaStatus::Misaligned);
+            return Err(FormicaStatus::BuffersOverlap);
         }
     }
     // SAFETY: every pointer checked non-NULL and aligned above, the lengths are the caller's
@@ -968,7 +968,7 @@ pub unsafe extern "C" fn formica_frame_write(
         return FormicaStatus::NullPointer;
     }
     if !payload.is_null() && overlap((payload as usize, len), (out as usize, out_len)) {
-        return FormicaStatus::Misaligned;
+        return FormicaStatus::BuffersOverlap;
     }
     // SAFETY: non-NULL (or empty) and the caller's lengths; the two do not overlap.
     let (p, o) = unsafe {

@@ -27,6 +27,8 @@ pub enum FormicaStatus {
     NotInitialised = 5,
     /// A task capacity outside 1 … 65 535.
     CapacityOutOfRange = 6,
+    /// Output buffers overlap each other, the scratch or the arena.
+    BuffersOverlap = 7,
     /// The world says the swarm has no robots.
     ZeroRobots = 10,
     /// The task list is empty.
@@ -79,7 +81,7 @@ pub enum FormicaStatus {
 
 impl FormicaStatus {
     /// Every status, in declaration order (tests, the header check).
-    pub const ALL: [FormicaStatus; 31] = {
+    pub const ALL: [FormicaStatus; 32] = {
         use FormicaStatus::*;
         [
             Ok,
@@ -89,6 +91,7 @@ impl FormicaStatus {
             BufferTooSmall,
             NotInitialised,
             CapacityOutOfRange,
+            BuffersOverlap,
             ZeroRobots,
             NoTasks,
             TooManyTasks,
@@ -132,6 +135,7 @@ impl FormicaStatus {
             BufferTooSmall => "a buffer is too small\0",
             NotInitialised => "the arena was not initialised by formica_init\0",
             CapacityOutOfRange => "task capacity outside 1..65535\0",
+            BuffersOverlap => "output buffers overlap each other, the scratch or the arena\0",
             ZeroRobots => "the swarm has zero robots\0",
             NoTasks => "the task list is empty\0",
             TooManyTasks => "more tasks than the capacity given to init\0",
@@ -170,6 +174,7 @@ impl FormicaStatus {
             BufferTooSmall => "buffer-too-small",
             NotInitialised => "not-initialised",
             CapacityOutOfRange => "capacity-out-of-range",
+            BuffersOverlap => "buffers-overlap",
             ZeroRobots => "zero-robots",
             NoTasks => "no-tasks",
             TooManyTasks => "too-many-tasks",

@@ -428,7 +428,7 @@ fn bad_arguments_are_refused_and_outputs_stay() {
     // the bids overlap the scratch
     assert_eq!(
         call(arena, &world, tasks.as_ptr(), 2, sp, 64, c, 8, k, sp.cast()),
-        FormicaStatus::Misaligned
+        FormicaStatus::BuffersOverlap
     );
     let bad_world = FormicaWorld { robots: 0, ..world };
     assert_eq!(
