@@ -82,7 +82,7 @@ while read -r case machines weights sim items; do
       ok "$case on $m: the robot's output = the host's run of the same loop, byte for byte"
     else
       bad "$case on $m: status $st, output differs from the host's"
-      diff "$work/$case.$m.host" "$work/$case.$m.image" | head -20; tail -5 "$out.err" "$out.herr"
+      diff "$work/$case.$m.host" "$work/$case.$m.image" | head -20; tail -n 5 "$out.err" "$out.herr"
     fi
     if [ "$sim" != - ]; then
       awk '/^formica-fw report/{p=1} p{print} p&&/^ok$/{exit}' "$work/$case.$m.image" >"$work/$case.$m.first"

@@ -31,7 +31,7 @@ void board_write(const uint8_t *bytes, size_t n) {
   for (size_t i = 0; i < n; i++) {
     TXDRDY = 0;
     TXD = bytes[i];
-    for (int k = 0; k < 1000 && !TXDRDY; k++) {
+    while (!TXDRDY) { /* QEMU sets it when its backend took the byte */
     }
   }
 }

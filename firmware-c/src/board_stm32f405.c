@@ -26,8 +26,7 @@ uint8_t board_read(void) {
 
 void board_write(const uint8_t *bytes, size_t n) {
   for (size_t i = 0; i < n; i++) {
-    /* a real USART needs TXE; QEMU sends at once (bounded wait) */
-    for (int k = 0; k < 1000 && !(SR & SR_TXE); k++) {
+    while (!(SR & SR_TXE)) { /* QEMU's writes are synchronous: TXE stays set */
     }
     DR = bytes[i];
   }

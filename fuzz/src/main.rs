@@ -411,6 +411,12 @@ fn main() -> ExitCode {
     let t0 = std::time::Instant::now();
     let mut ok_statuses = 0u64;
     for i in 0..execs {
+        if i > 0 && i % 1_000_000 == 0 {
+            println!(
+                "formica-fuzz {target}: {i} executions, 0 crashes so far, {:.0} s",
+                t0.elapsed().as_secs_f64()
+            );
+        }
         let a = &corpus[rng.below(corpus.len())];
         let b = &corpus[rng.below(corpus.len())];
         let mut d = a.clone();
