@@ -12,11 +12,11 @@ case "$machine" in
   netduinoplus2)
     triple=thumbv7em-none-eabihf
     cflags=(-mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -DBOARD_STM32F405
-      -DCAPACITY=4096 -DARENA_BYTES=8384)
+      -DCAPACITY=4096 -DARENA_BYTES=7872)
     board=board_stm32f405.c ;;
   microbit)
     triple=thumbv6m-none-eabi
-    cflags=(-mcpu=cortex-m0 -mthumb -mfloat-abi=soft -DBOARD_NRF51 -DCAPACITY=64 -DARENA_BYTES=2432)
+    cflags=(-mcpu=cortex-m0 -mthumb -mfloat-abi=soft -DBOARD_NRF51 -DCAPACITY=64 -DARENA_BYTES=1920)
     board=board_nrf51.c ;;
   *) echo "unknown machine $machine (netduinoplus2 or microbit)" >&2; exit 2 ;;
 esac

@@ -55,7 +55,8 @@ use formica_core::density::Amf;
 use formica_core::quant::rule::Deployed;
 use formica_core::quant::{DspTables, RobotQuantModel, RobotQuantWeights};
 use formica_core::{
-    decide_into, DensityCompetition, Error, Robot, Scenario, ScratchSlices, Task, World,
+    decide_prepared_into, CompetitionModel, DensityCompetition, Error, Robot, Scenario,
+    ScratchSlices, Task, World,
 };
 use formica_fw_report::checksum::Fnv1a64;
 use formica_fw_report::{Input, Outcome, Report};
@@ -645,13 +646,19 @@ unsafe fn decide_checked(
         weights,
         order,
     };
-    let (decided, ok) = match &mut ctx.model {
+    if let Err(e) = robot
+        .check(scn.world())
+        .and_then(|()| prepare(&mut ctx.model, &scn))
+    {
+        return Err(refuse(ctx, e));
+    }
+    let (decided, ok) = match &ctx.model {
         Model::Learned(m) => (
-            decide_into(&scn, &robot, m, scratch, out, h_out),
+            decide_prepared_into(&scn, &robot, m, scratch, out, h_out),
             FormicaStatus::Ok,
         ),
         Model::Fallback(m) => (
-            decide_into(&scn, &robot, m, scratch, out, h_out),
+            decide_prepared_into(&scn, &robot, m, scratch, out, h_out),
             FormicaStatus::Fallback,
         ),
     };
@@ -665,6 +672,17 @@ unsafe fn decide_checked(
     unsafe { chosen_count.write(k as u32) };
     ctx.last_error = None;
     Ok(ok)
+}
+
+/// The model's set-level pass. Never inlined: its working memory (for the learned model, the
+/// running sums over the task set) lives in a frame that is gone before the per-task work,
+/// so the two do not add up on the caller's stack.
+#[inline(never)]
+fn prepare(model: &mut Model, scn: &Scenario<'_>) -> Result<(), Error> {
+    match model {
+        Model::Learned(m) => m.prepare(scn),
+        Model::Fallback(m) => m.prepare(scn),
+    }
 }
 
 /// A `fmt::Write` into a byte buffer that refuses to overflow.

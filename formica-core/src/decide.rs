@@ -370,6 +370,32 @@ pub fn decide_into<M: CompetitionModel>(
     }
     robot.check(scn.world())?;
     model.prepare(scn)?;
+    decide_prepared_into(scn, robot, model, scratch, out, h)
+}
+
+/// [`decide_into`] for a model already prepared on this scenario
+/// ([`CompetitionModel::prepare`]): a caller that prepares in a frame of its own keeps the
+/// set-level pass's working memory off the stack the per-task work then uses (formica-c).
+///
+/// # Errors
+/// [`Error::TooManyTasks`] and the errors of [`Robot::check`].
+pub fn decide_prepared_into<M: CompetitionModel>(
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    model: &M,
+    scratch: ScratchSlices<'_>,
+    out: &mut [u16],
+    h: Option<&mut [f32]>,
+) -> Result<usize> {
+    let capacity = scratch
+        .capacity()
+        .min(out.len())
+        .min(h.as_deref().map_or(usize::MAX, <[f32]>::len));
+    let n = scn.len();
+    if n > capacity {
+        return Err(Error::TooManyTasks { tasks: n, capacity });
+    }
+    robot.check(scn.world())?;
     let ScratchSlices {
         values,
         weights,

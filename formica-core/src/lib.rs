@@ -51,8 +51,8 @@ pub mod quant;
 pub mod quantile;
 
 pub use decide::{
-    decide, decide_into, decide_prepared, Choice, CompetitionModel, DensityCompetition,
-    DensitySource, Greedy, Scratch, ScratchSlices,
+    decide, decide_into, decide_prepared, decide_prepared_into, Choice, CompetitionModel,
+    DensityCompetition, DensitySource, Greedy, Scratch, ScratchSlices,
 };
 pub use density::Amf;
 pub use error::{Error, Result};

@@ -558,10 +558,6 @@ pub struct QState<A, const D: usize, const M: usize, const C: usize = 0> {
     keys: [[[A; D]; M]; LAYERS],
     values: [[[A; D]; M]; LAYERS],
     cache: [[[A; D]; LAYERS]; C],
-    /// [`QuantWeights::prepare`]'s running value sums per inducing point (scratch, M·D·8
-    /// bytes): kept here, in the caller's memory, instead of on the stack, whose peak it set
-    /// (formica-c: a C caller's decision stack).
-    acc: [[i64; D]; M],
 }
 
 /// The model's rows laid out for the Cortex-M4/M7 DSP loops (5 964 bytes there, nothing on
@@ -591,7 +587,6 @@ impl<A: Activation, const D: usize, const M: usize, const C: usize> QState<A, D,
             keys: [[[A::default(); D]; M]; LAYERS],
             values: [[[A::default(); D]; M]; LAYERS],
             cache: [[[A::default(); D]; LAYERS]; C],
-            acc: [[0; D]; M],
         }
     }
     /// Summary keys of block `layer` (scale `isab{l}.b.k`).
@@ -944,9 +939,7 @@ impl<
             // ±2^30) makes the first rescale 0
             let mut mx = [[i32::MIN; H]; M];
             let mut den = [[0i64; H]; M];
-            for row in state.acc.iter_mut() {
-                *row = [0; D];
-            }
+            let mut acc = [[0i64; D]; M];
             let score_parts = score_l.linear.parts(D, M * H, false);
             let score_rows = score_parts.weight.as_chunks::<D>().0;
             for (j, task) in scn.tasks().iter().enumerate() {
@@ -975,7 +968,7 @@ impl<
                         *s = r.apply(dot.wrapping_add(i32::from_le_bytes(*b)));
                     });
                 }
-                let per_point = mx.iter_mut().zip(&mut den).zip(&mut state.acc).zip(&scores);
+                let per_point = mx.iter_mut().zip(&mut den).zip(&mut acc).zip(&scores);
                 for (((mxm, denm), accm), sm) in per_point {
                     let heads = accm
                         .chunks_exact_mut(dh)
@@ -1017,7 +1010,7 @@ impl<
             };
             let rows = qi
                 .iter()
-                .zip(&state.acc)
+                .zip(&acc)
                 .zip(&den)
                 .zip(keys.iter_mut().zip(values.iter_mut()));
             for (((q, accm), denm), (key, value)) in rows {
