@@ -356,6 +356,33 @@ mod tests {
     }
 
     #[test]
+    fn fill_into_a_slice_equals_the_vec_fill() {
+        let mut z = 11u64;
+        let mut next = move || {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((z >> 40) as f32) / (1u64 << 24) as f32
+        };
+        for round in 0..2000 {
+            let n = 1 + round % 16;
+            let values: std::vec::Vec<f32> = (0..n).map(|_| next() - 0.2).collect();
+            let weights: std::vec::Vec<f32> = (0..n).map(|_| next()).collect();
+            let c = next() * 3.0;
+            let (want, load) = fill(&values, &weights, c);
+            let mut order = [0u16; 16];
+            let mut out = [u16::MAX; 16];
+            let (k, l) = greedy_fill_into(&values, &weights, c, &mut order, &mut out);
+            assert_eq!(&out[..k], want.as_slice(), "round {round}");
+            assert_eq!(l.to_bits(), load.to_bits());
+            // a short output keeps the first candidates that fit, as a full Vec does
+            let mut short = [0u16; 1];
+            let (k1, _) = greedy_fill_into(&values, &weights, c, &mut order, &mut short);
+            assert_eq!(&short[..k1], &want[..want.len().min(1)]);
+        }
+    }
+
+    #[test]
     fn integer_products_order_as_the_exact_f64_products() {
         let mut z = 7u64;
         let mut next = move || {
