@@ -134,8 +134,7 @@ fn get(s: &[f32], i: u16) -> f32 {
 /// same permutation): in-place heapsort, O(K log K) comparisons, no recursion, no
 /// allocation, and a few hundred bytes of code where `sort_unstable_by` takes 6 KB on a
 /// Cortex-M4 (docs/firmware.md, "int8 measurements").
-#[cfg_attr(not(target_os = "none"), allow(dead_code))]
-fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
+pub(crate) fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
     let n = v.len();
     for root in (0..n / 2).rev() {
         sift_down(v, root, n, &mut less);

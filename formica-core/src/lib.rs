@@ -43,12 +43,14 @@ pub mod error;
 pub mod fixed;
 pub mod float;
 pub mod grid;
+pub mod id_deal;
 pub mod knapsack;
 pub mod marginal;
 pub mod model;
 pub mod problem;
 pub mod quant;
 pub mod quantile;
+pub mod roster;
 
 pub use decide::{
     decide, decide_prepared, Choice, CompetitionModel, DensityCompetition, DensitySource, Greedy,

@@ -1,0 +1,601 @@
+//! `id-deal`: a communication-free allocation for robots that know their IDs (docs/ids.md §2).
+//!
+//! # Method
+//! 1. **The deal** ([`deal_order`]): every robot ranks the tasks by their angle around the
+//!    workspace centre; the task of rank r belongs to the robot with ID `r mod N`. The rank
+//!    depends only on the task list and the workspace, which every robot shares, never on a
+//!    robot's position, so every robot computes the same deal.
+//! 2. **The fill** ([`id_deal`]): the robot takes its own tasks first (nearest first, or by
+//!    bid: [`OwnOrder`]), then, with what capacity is left, the other robots' tasks by bid
+//!    (largest first), each if it still fits. The fill is the core's greedy knapsack
+//!    ([`crate::knapsack::greedy_fill`]) with values that encode this order, so its capacity
+//!    guarantee holds: the chosen bids never exceed C in exact arithmetic.
+//!
+//! # Exactly the same order on every robot
+//! Coordinates are quantised to integers on a 2²⁰ grid over the longer side,
+//! `q(v) = trunc(v / max(W, H) · 2²⁰)`: one correctly rounded f32 division and an exact
+//! power-of-two scaling, so the same bits on every IEEE-754 target (x86-64, Cortex-M4F, and
+//! the soft-float Cortex-M0+). Offsets from the quantised centre `(q(W/2), q(H/2))` lie in
+//! `[−2²⁰, 2²⁰]`. The angle order is the half-plane and cross-product order, in `i64` and
+//! exact: the centre itself first, then the half-plane `dy > 0 or (dy = 0, dx > 0)` (angles
+//! in [0, π)), then the other (angles in [π, 2π)); inside a half-plane `a` precedes `b` iff
+//! `dx_a·dy_b − dy_a·dx_b > 0`; equal directions by task index. This is a strict total order,
+//! so every correct sort gives the same permutation.
+//!
+//! # Complexity
+//! O(T log T) comparisons (a heapsort, in place), O(T) bids, and the greedy fill's
+//! O(K log K). Everything lives in a caller-provided [`DealScratch`] of about 22 bytes per task:
+//! no allocation, no panic. Bad input is a typed [`IdError`].
+
+use crate::bids::bid;
+use crate::error::Error;
+use crate::knapsack::{greedy_fill, heap_sort};
+use crate::problem::{Robot, Scenario};
+use crate::roster::{Roster, RosterError};
+use core::cmp::Ordering;
+use core::fmt;
+
+/// The quantisation grid: 2²⁰ steps over the longer workspace side.
+pub const GRID: f32 = 1_048_576.0;
+
+/// How a robot orders its own tasks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum OwnOrder {
+    /// Nearest first (ties by task index).
+    Nearest,
+    /// Largest bid first (ties by task index), like greedy.
+    Bid,
+}
+
+/// Settings of `id-deal`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct DealConfig {
+    /// Order of the robot's own tasks.
+    pub own: OwnOrder,
+    /// Whether spare capacity goes to the other robots' tasks (by bid).
+    pub fill_others: bool,
+}
+
+impl Default for DealConfig {
+    /// Own tasks nearest first, then the others' by bid (the rule of issue 15).
+    fn default() -> Self {
+        Self {
+            own: OwnOrder::Nearest,
+            fill_others: true,
+        }
+    }
+}
+
+/// Why `id-deal` refused its input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum IdError {
+    /// The task list, world or robot was refused, or the scratch holds too few tasks.
+    Core(Error),
+    /// The roster was refused.
+    Roster(RosterError),
+}
+
+impl From<Error> for IdError {
+    fn from(e: Error) -> Self {
+        IdError::Core(e)
+    }
+}
+
+impl From<RosterError> for IdError {
+    fn from(e: RosterError) -> Self {
+        IdError::Roster(e)
+    }
+}
+
+impl fmt::Display for IdError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            IdError::Core(e) => write!(f, "{e}"),
+            IdError::Roster(e) => write!(f, "roster: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for IdError {}
+
+/// Buffers of one `id-deal` decision over at most `T` tasks.
+#[derive(Debug, Clone)]
+pub struct DealScratch<const T: usize> {
+    dx: [i32; T],
+    dy: [i32; T],
+    order: [u16; T],
+    rank: [u16; T],
+    bids: [f32; T],
+    values: [f32; T],
+    own: [u16; T],
+    fill: [u16; T],
+}
+
+impl<const T: usize> Default for DealScratch<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const T: usize> DealScratch<T> {
+    /// Empty buffers.
+    pub const fn new() -> Self {
+        Self {
+            dx: [0; T],
+            dy: [0; T],
+            order: [0; T],
+            rank: [0; T],
+            bids: [0.0; T],
+            values: [0.0; T],
+            own: [0; T],
+            fill: [0; T],
+        }
+    }
+
+    /// The rank of every task after [`deal_order`] (or [`id_deal`]): `rank()[j]` is task j's
+    /// place in the angle order.
+    pub fn rank(&self) -> &[u16; T] {
+        &self.rank
+    }
+}
+
+/// `trunc(v / side · 2²⁰)` (module header).
+#[inline]
+fn quantise(v: f32, side: f32) -> i32 {
+    (v / side * GRID) as i32
+}
+
+/// 0 for the centre, 1 for angles in [0, π), 2 for [π, 2π).
+#[inline]
+fn half(dx: i32, dy: i32) -> u8 {
+    if dx == 0 && dy == 0 {
+        0
+    } else if dy > 0 || (dy == 0 && dx > 0) {
+        1
+    } else {
+        2
+    }
+}
+
+/// The angle order of two offsets (module header), ties by index.
+#[inline]
+fn angle_cmp(a: (i32, i32, u16), b: (i32, i32, u16)) -> Ordering {
+    let (ha, hb) = (half(a.0, a.1), half(b.0, b.1));
+    ha.cmp(&hb)
+        .then_with(|| {
+            // exact: |dx|, |dy| ≤ 2²⁰, products ≤ 2⁴⁰
+            let cross = i64::from(a.0) * i64::from(b.1) - i64::from(a.1) * i64::from(b.0);
+            0i64.cmp(&cross)
+        })
+        .then(a.2.cmp(&b.2))
+}
+
+/// The owner of the task of rank `rank` in a swarm of `robots` (≥ 1): `rank mod N`.
+#[inline]
+pub fn owner(rank: u16, robots: u32) -> u32 {
+    u32::from(rank) % robots.max(1)
+}
+
+/// The deal: the task indices in angle order around the workspace centre (module header).
+/// The ranks are left in the scratch ([`DealScratch::rank`]).
+///
+/// # Errors
+/// [`Error::TooManyTasks`] when the scenario has more than `T` tasks.
+///
+/// # Examples
+/// ```
+/// use formica_core::id_deal::{deal_order, DealScratch};
+/// use formica_core::{Scenario, Task, World};
+/// let world = World { width: 4.0, height: 4.0, robots: 2, eps: 0.5 };
+/// // east, north, west, south of the centre (2, 2), listed out of order
+/// let t = |x, y| Task { x, y, reward: 1.0 };
+/// let tasks = [t(2.0, 0.0), t(0.0, 2.0), t(4.0, 2.0), t(2.0, 4.0)];
+/// let scn = Scenario::new(&tasks, world)?;
+/// let mut s = DealScratch::<4>::new();
+/// assert_eq!(deal_order(&scn, &mut s)?, &[2, 3, 1, 0]);
+/// # Ok::<(), formica_core::Error>(())
+/// ```
+pub fn deal_order<'s, const T: usize>(
+    scn: &Scenario<'_>,
+    scratch: &'s mut DealScratch<T>,
+) -> Result<&'s [u16], Error> {
+    let n = scn.len();
+    if n > T {
+        return Err(Error::TooManyTasks {
+            tasks: n,
+            capacity: T,
+        });
+    }
+    let w = scn.world();
+    let side = if w.width >= w.height {
+        w.width
+    } else {
+        w.height
+    };
+    let (cx, cy) = (
+        quantise(w.width * 0.5, side),
+        quantise(w.height * 0.5, side),
+    );
+    for (j, ((task, dx), dy)) in scn
+        .tasks()
+        .iter()
+        .zip(scratch.dx.iter_mut())
+        .zip(scratch.dy.iter_mut())
+        .enumerate()
+    {
+        *dx = quantise(task.x, side) - cx;
+        *dy = quantise(task.y, side) - cy;
+        if let Some(o) = scratch.order.get_mut(j) {
+            // j < n ≤ Scenario::MAX_TASKS = u16::MAX
+            *o = j as u16;
+        }
+    }
+    let (dx, dy) = (&scratch.dx, &scratch.dy);
+    let key = |j: u16| {
+        let i = usize::from(j);
+        (
+            dx.get(i).copied().unwrap_or(0),
+            dy.get(i).copied().unwrap_or(0),
+            j,
+        )
+    };
+    let order = scratch.order.get_mut(..n).unwrap_or_default();
+    heap_sort(order, |a, b| angle_cmp(key(a), key(b)) == Ordering::Less);
+    for (r, &j) in order.iter().enumerate() {
+        if let Some(slot) = scratch.rank.get_mut(usize::from(j)) {
+            *slot = r as u16;
+        }
+    }
+    Ok(scratch.order.get(..n).unwrap_or_default())
+}
+
+/// The `id-deal` decision of `robot` with roster entry `roster` (module header): its task
+/// indices pushed to `out` (cleared first) in the order taken. Returns the load Σ b (≤ C).
+///
+/// # Errors
+/// [`IdError::Core`] for a robot that fails [`Robot::check`] or a scenario of more than `T`
+/// tasks; [`IdError::Roster`] for a roster that fails [`Roster::check`] with
+/// [`Roster::MIN_ROBOTS`]. On error `out` is left empty.
+///
+/// # Examples
+/// ```
+/// use formica_core::id_deal::{id_deal, DealConfig, DealScratch};
+/// use formica_core::roster::Roster;
+/// use formica_core::{Robot, Scenario, Task, World};
+/// let world = World { width: 4.0, height: 4.0, robots: 2, eps: 0.5 };
+/// let t = |x, y| Task { x, y, reward: 1.0 };
+/// let tasks = [t(2.0, 0.0), t(0.0, 2.0), t(4.0, 2.0), t(2.0, 4.0)];
+/// let scn = Scenario::new(&tasks, world)?;
+/// // the deal is [2, 3, 1, 0]: robot 0 owns tasks 2 and 1, robot 1 owns 3 and 0
+/// let me = Robot { x: 4.0, y: 2.0, capacity: 3.0 };
+/// let mut s = DealScratch::<4>::new();
+/// let mut out = heapless::Vec::<u16, 4>::new();
+/// let cfg = DealConfig { fill_others: false, ..DealConfig::default() };
+/// id_deal(&scn, &me, &Roster { id: 0, robots: 2 }, &cfg, &mut s, &mut out)?;
+/// assert_eq!(out.as_slice(), &[2, 1]); // its own, nearest first: bids 2 and 1/4.5
+/// # Ok::<(), formica_core::id_deal::IdError>(())
+/// ```
+pub fn id_deal<const T: usize>(
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    roster: &Roster,
+    config: &DealConfig,
+    scratch: &mut DealScratch<T>,
+    out: &mut heapless::Vec<u16, T>,
+) -> Result<f32, IdError> {
+    out.clear();
+    robot.check(scn.world())?;
+    roster.check(scn.world(), Roster::MIN_ROBOTS)?;
+    let n = deal_order(scn, scratch)?.len();
+    let eps = scn.world().eps;
+    // own tasks (in task order), and the bids
+    let mut own_count = 0usize;
+    for (j, (task, b)) in scn.tasks().iter().zip(scratch.bids.iter_mut()).enumerate() {
+        *b = bid(robot.x, robot.y, task, eps);
+        let rank = scratch.rank.get(j).copied().unwrap_or(0);
+        if owner(rank, roster.robots) == roster.id {
+            if let Some(o) = scratch.own.get_mut(own_count) {
+                *o = j as u16;
+                own_count += 1;
+            }
+        }
+    }
+    let own = scratch.own.get_mut(..own_count).unwrap_or_default();
+    if config.own == OwnOrder::Nearest {
+        // nearest first: the distance is local to this robot, any f32 order will do
+        let dist = |j: u16| {
+            scn.tasks().get(usize::from(j)).map_or(f32::INFINITY, |t| {
+                crate::float::hypot(robot.x - t.x, robot.y - t.y)
+            })
+        };
+        heap_sort(own, |a, b| {
+            dist(a).total_cmp(&dist(b)).then(a.cmp(&b)) == Ordering::Less
+        });
+    }
+    // values that make the greedy's ratio order the rule's order: the others' tasks have
+    // ratio 1/4 (ties by larger bid, then index); own tasks ratio 1/2 + (count − place)·2⁻¹⁷
+    // in [1/2, 1] when nearest first, or 1/2 for all (ties by larger bid) when by bid. Both
+    // factors are exact in f32 (17 significant bits) and only scale the bid down.
+    let others = if config.fill_others { 0.25 } else { 0.0 };
+    for (v, &b) in scratch.values.iter_mut().zip(scratch.bids.iter()).take(n) {
+        *v = b * others;
+    }
+    for (place, &j) in own.iter().enumerate() {
+        let factor = match config.own {
+            OwnOrder::Nearest => 0.5 + (own_count - place) as f32 * (1.0 / 131_072.0),
+            OwnOrder::Bid => 0.5,
+        };
+        let i = usize::from(j);
+        if let (Some(v), Some(&b)) = (scratch.values.get_mut(i), scratch.bids.get(i)) {
+            *v = b * factor;
+        }
+    }
+    let (values, bids) = (
+        scratch.values.get(..n).unwrap_or_default(),
+        scratch.bids.get(..n).unwrap_or_default(),
+    );
+    Ok(greedy_fill(
+        values,
+        bids,
+        robot.capacity,
+        &mut scratch.fill,
+        out,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::{Task, World};
+    use std::vec::Vec;
+
+    const W: World = World {
+        width: 300.0,
+        height: 200.0,
+        robots: 16,
+        eps: 0.5,
+    };
+
+    /// 64 tasks from a fixed integer LCG (the same on every platform).
+    fn tasks() -> Vec<Task> {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            ((s >> 40) as u32) as f32 / (1u32 << 24) as f32
+        };
+        (0..64)
+            .map(|_| Task {
+                x: next() * 300.0,
+                y: next() * 200.0,
+                reward: 6.0 + 18.0 * next(),
+            })
+            .collect()
+    }
+
+    /// The deal order of [`tasks`], computed on x86-64 and pinned: a change of a single
+    /// rank is a change of the deal every robot must agree on.
+    const GOLDEN: [u16; 64] = [
+        24, 53, 52, 30, 17, 37, 48, 6, 49, 41, 5, 63, 33, 61, 42, 58, 29, 11, 35, 36, 50, 25, 45,
+        43, 10, 4, 32, 19, 27, 28, 46, 0, 22, 15, 1, 18, 16, 39, 3, 9, 34, 38, 2, 7, 57, 31, 44,
+        60, 12, 23, 55, 26, 21, 51, 62, 8, 54, 20, 40, 14, 59, 47, 13, 56,
+    ];
+
+    #[test]
+    fn golden_deal_order() {
+        let t = tasks();
+        let scn = Scenario::new(&t, W).unwrap();
+        let mut s = DealScratch::<64>::new();
+        let order = deal_order(&scn, &mut s).unwrap();
+        assert_eq!(order, &GOLDEN);
+    }
+
+    #[test]
+    fn order_is_by_angle() {
+        let t = tasks();
+        let scn = Scenario::new(&t, W).unwrap();
+        let mut s = DealScratch::<64>::new();
+        let order: Vec<u16> = deal_order(&scn, &mut s).unwrap().to_vec();
+        let angle = |j: u16| {
+            let t = &t[usize::from(j)];
+            let a = f64::atan2(f64::from(t.y) - 100.0, f64::from(t.x) - 150.0);
+            if a < 0.0 {
+                a + 2.0 * core::f64::consts::PI
+            } else {
+                a
+            }
+        };
+        for w in order.windows(2) {
+            assert!(angle(w[0]) <= angle(w[1]) + 1e-5, "{w:?}");
+        }
+        // a permutation, and rank is its inverse
+        let mut seen = [false; 64];
+        for (r, &j) in order.iter().enumerate() {
+            assert!(!seen[usize::from(j)]);
+            seen[usize::from(j)] = true;
+            assert_eq!(usize::from(s.rank()[usize::from(j)]), r);
+        }
+    }
+
+    #[test]
+    fn ties_by_index_and_centre_first() {
+        let world = World {
+            width: 4.0,
+            height: 4.0,
+            robots: 2,
+            eps: 0.5,
+        };
+        let t = |x, y| Task { x, y, reward: 1.0 };
+        // 0 and 2 on the same ray (east), 1 at the centre, 3 on the west ray (angle π)
+        let tasks = [t(4.0, 2.0), t(2.0, 2.0), t(3.0, 2.0), t(0.0, 2.0)];
+        let scn = Scenario::new(&tasks, world).unwrap();
+        let mut s = DealScratch::<4>::new();
+        assert_eq!(deal_order(&scn, &mut s).unwrap(), &[1, 0, 2, 3]);
+        let mut small = DealScratch::<3>::new();
+        assert_eq!(
+            deal_order(&scn, &mut small),
+            Err(Error::TooManyTasks {
+                tasks: 4,
+                capacity: 3
+            })
+        );
+    }
+
+    #[test]
+    fn every_robot_computes_the_same_deal_and_own_tasks_partition() {
+        let t = tasks();
+        let scn = Scenario::new(&t, W).unwrap();
+        let mut reference = DealScratch::<64>::new();
+        let golden: Vec<u16> = deal_order(&scn, &mut reference).unwrap().to_vec();
+        let mut owned = [u32::MAX; 64];
+        for id in 0..16u32 {
+            let robot = Robot {
+                x: (id * 17 % 300) as f32,
+                y: (id * 29 % 200) as f32,
+                capacity: 100.0, // room for everything: the robot takes all its own tasks
+            };
+            let mut s = DealScratch::<64>::new();
+            let mut out = heapless::Vec::<u16, 64>::new();
+            let cfg = DealConfig {
+                fill_others: false,
+                ..DealConfig::default()
+            };
+            id_deal(
+                &scn,
+                &robot,
+                &Roster { id, robots: 16 },
+                &cfg,
+                &mut s,
+                &mut out,
+            )
+            .unwrap();
+            assert_eq!(s.order.as_slice(), golden.as_slice());
+            assert_eq!(out.len(), 4);
+            // nearest first
+            let d = |j: u16| {
+                let t = &t[usize::from(j)];
+                crate::float::hypot(robot.x - t.x, robot.y - t.y)
+            };
+            assert!(out.windows(2).all(|w| d(w[0]) <= d(w[1])));
+            for &j in &out {
+                assert_eq!(owned[usize::from(j)], u32::MAX, "task {j} dealt twice");
+                owned[usize::from(j)] = id;
+            }
+        }
+        assert!(owned.iter().all(|&o| o != u32::MAX));
+    }
+
+    #[test]
+    fn capacity_holds_and_others_fill_the_rest() {
+        let t = tasks();
+        let scn = Scenario::new(&t, W).unwrap();
+        for (cap, own) in [
+            (0.5f32, OwnOrder::Nearest),
+            (0.5, OwnOrder::Bid),
+            (0.05, OwnOrder::Nearest),
+        ] {
+            let robot = Robot {
+                x: 120.0,
+                y: 80.0,
+                capacity: cap,
+            };
+            let mut s = DealScratch::<64>::new();
+            let mut out = heapless::Vec::<u16, 64>::new();
+            let cfg = DealConfig {
+                own,
+                fill_others: true,
+            };
+            let load = id_deal(
+                &scn,
+                &robot,
+                &Roster { id: 3, robots: 16 },
+                &cfg,
+                &mut s,
+                &mut out,
+            )
+            .unwrap();
+            let bids: Vec<f32> = t.iter().map(|x| bid(120.0, 80.0, x, 0.5)).collect();
+            let sum: f64 = out.iter().map(|&j| f64::from(bids[usize::from(j)])).sum();
+            assert!(sum <= f64::from(cap));
+            assert!((f64::from(load) - sum).abs() < 1e-6);
+            // own tasks come first in the order taken
+            let is_own = |j: u16| owner(s.rank()[usize::from(j)], 16) == 3;
+            let first_other = out.iter().position(|&j| !is_own(j)).unwrap_or(out.len());
+            assert!(out[first_other..].iter().all(|&j| !is_own(j)));
+            // every own task that was left out did not fit at its turn; the others are by bid
+            let others = &out[first_other..];
+            assert!(others
+                .windows(2)
+                .all(|w| bids[usize::from(w[0])] >= bids[usize::from(w[1])]));
+        }
+    }
+
+    #[test]
+    fn bad_input_is_typed() {
+        let t = tasks();
+        let scn = Scenario::new(&t, W).unwrap();
+        let mut s = DealScratch::<64>::new();
+        let mut out = heapless::Vec::<u16, 64>::new();
+        let good = Robot {
+            x: 1.0,
+            y: 1.0,
+            capacity: 0.5,
+        };
+        let cfg = DealConfig::default();
+        let err =
+            |r: &Robot, ro: Roster, s: &mut DealScratch<64>, out: &mut heapless::Vec<u16, 64>| {
+                id_deal(&scn, r, &ro, &cfg, s, out).unwrap_err()
+            };
+        assert_eq!(
+            err(&good, Roster { id: 16, robots: 16 }, &mut s, &mut out),
+            IdError::Roster(RosterError::IdOutOfRange { id: 16, robots: 16 })
+        );
+        assert!(out.is_empty());
+        assert_eq!(
+            err(&good, Roster { id: 0, robots: 8 }, &mut s, &mut out),
+            IdError::Roster(RosterError::SwarmSizeMismatch {
+                roster: 8,
+                world: 16
+            })
+        );
+        let bad = Robot {
+            x: f32::NAN,
+            ..good
+        };
+        assert!(matches!(
+            err(&bad, Roster { id: 0, robots: 16 }, &mut s, &mut out),
+            IdError::Core(Error::InvalidRobot { .. })
+        ));
+        let one = World { robots: 1, ..W };
+        let scn1 = Scenario::new(&t, one).unwrap();
+        assert_eq!(
+            id_deal(
+                &scn1,
+                &good,
+                &Roster { id: 0, robots: 1 },
+                &cfg,
+                &mut s,
+                &mut out
+            ),
+            Err(IdError::Roster(RosterError::TooFewRobots {
+                robots: 1,
+                needed: 2
+            }))
+        );
+        let mut tiny = DealScratch::<8>::new();
+        let mut out8 = heapless::Vec::<u16, 8>::new();
+        assert!(matches!(
+            id_deal(
+                &scn,
+                &good,
+                &Roster { id: 0, robots: 16 },
+                &cfg,
+                &mut tiny,
+                &mut out8
+            ),
+            Err(IdError::Core(Error::TooManyTasks { .. }))
+        ));
+    }
+}
