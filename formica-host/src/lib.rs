@@ -14,6 +14,7 @@ pub mod eval;
 pub mod export;
 pub mod formica;
 pub mod gradcheck;
+pub mod ids;
 pub mod loss;
 pub mod methods;
 pub mod metrics;

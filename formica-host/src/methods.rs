@@ -11,6 +11,8 @@
 //! | `milp-cbc-cpu` | `milp-cbc` with its time limit on CBC's CPU clock             | central|
 //! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
 //! | `mfe`     | mean-field equilibrium: each robot computes it from the task list and plays its own mixed best response ([`crate::mfe`]) | no |
+//! | `id-deal` | robots know their IDs: the tasks dealt round-robin by angle, own tasks first ([`crate::ids`]) | no |
+//! | `id-br`   | robots know their IDs: per-ID best-response equilibrium on a shared virtual swarm ([`crate::ids::br`]) | no |
 //!
 //! `formica` loads its checkpoint through `crate::formica::load_policy`; without `--model` it
 //! is [`MethodError::ModelRequired`], a file that does not load is [`MethodError::Model`].
@@ -31,6 +33,8 @@ pub const METHODS: &[&str] = &[
     "milp-cbc-cpu",
     "auction",
     "mfe",
+    "id-deal",
+    "id-br",
 ];
 
 /// Settings of the MILP baselines `milp` (HiGHS) and `milp-cbc(-cpu)` (CBC uses `time_limit` and
@@ -133,6 +137,8 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "greedy" => Ok(Box::new(CorePolicy::new("greedy", Greedy))),
         "auction" => Ok(Box::new(AuctionPolicy)),
         "mfe" => Ok(Box::new(crate::mfe::MfePolicy::default())),
+        "id-deal" => Ok(Box::new(crate::ids::IdDealPolicy::default())),
+        "id-br" => Ok(Box::new(crate::ids::br::IdBrPolicy::default())),
         "milp" => milp(opts),
         "milp-cbc" => milp_cbc(opts, false),
         "milp-cbc-cpu" => milp_cbc(opts, true),
@@ -186,7 +192,7 @@ mod tests {
     #[test]
     fn every_name_resolves_or_says_why() {
         let opts = MethodOptions::default();
-        for name in ["amf", "greedy", "auction"] {
+        for name in ["amf", "greedy", "auction", "id-deal", "id-br"] {
             assert_eq!(policy_by_name(name, &opts).expect("known").name(), name);
         }
         assert!(matches!(
