@@ -59,10 +59,11 @@ pub struct DealConfig {
 }
 
 impl Default for DealConfig {
-    /// Own tasks nearest first, then the others' by bid (the rule of issue 15).
+    /// Own tasks by bid, then the others' by bid (chosen over nearest first on evaluation
+    /// seed 2, docs/ids.md §2).
     fn default() -> Self {
         Self {
-            own: OwnOrder::Nearest,
+            own: OwnOrder::Bid,
             fill_others: true,
         }
     }
@@ -261,7 +262,7 @@ pub fn deal_order<'s, const T: usize>(
 ///
 /// # Examples
 /// ```
-/// use formica_core::id_deal::{id_deal, DealConfig, DealScratch};
+/// use formica_core::id_deal::{id_deal, DealConfig, DealScratch, OwnOrder};
 /// use formica_core::roster::Roster;
 /// use formica_core::{Robot, Scenario, Task, World};
 /// let world = World { width: 4.0, height: 4.0, robots: 2, eps: 0.5 };
@@ -272,7 +273,7 @@ pub fn deal_order<'s, const T: usize>(
 /// let me = Robot { x: 4.0, y: 2.0, capacity: 3.0 };
 /// let mut s = DealScratch::<4>::new();
 /// let mut out = heapless::Vec::<u16, 4>::new();
-/// let cfg = DealConfig { fill_others: false, ..DealConfig::default() };
+/// let cfg = DealConfig { own: OwnOrder::Nearest, fill_others: false };
 /// id_deal(&scn, &me, &Roster { id: 0, robots: 2 }, &cfg, &mut s, &mut out)?;
 /// assert_eq!(out.as_slice(), &[2, 1]); // its own, nearest first: bids 2 and 1/4.5
 /// # Ok::<(), formica_core::id_deal::IdError>(())
@@ -459,8 +460,8 @@ mod tests {
             let mut s = DealScratch::<64>::new();
             let mut out = heapless::Vec::<u16, 64>::new();
             let cfg = DealConfig {
+                own: OwnOrder::Nearest,
                 fill_others: false,
-                ..DealConfig::default()
             };
             id_deal(
                 &scn,

@@ -74,13 +74,14 @@ pub struct BrConfig {
 }
 
 impl Default for BrConfig {
-    /// M auto, at most 8 sweeps, tol 1e-4, all three starts, the `mfe` knapsack settings.
+    /// M auto, at most 8 sweeps, tol 1e-4, the two deal starts (greedy was chosen in 1 of 20
+    /// tuning scenarios, docs/ids.md §3), the `mfe` knapsack settings.
     fn default() -> Self {
         Self {
             virtual_robots: 0,
             rounds: 8,
             tol: 1e-4,
-            start_greedy: true,
+            start_greedy: false,
             start_deal: true,
             start_deal_bid: true,
             cells: 500,
