@@ -332,7 +332,8 @@ pub fn curves(
 /// The plot's drawing errors, as text.
 pub fn plot(curves: &Curves, path: &std::path::Path, heading: &str) -> Result<(), String> {
     use plotters::prelude::*;
-    let kinds: [(&str, fn(&Fault) -> bool); 4] = [
+    type Kind = (&'static str, fn(&Fault) -> bool);
+    let kinds: [Kind; 4] = [
         ("dropout share", |f| {
             matches!(f, Fault::Dropout(_) | Fault::None)
         }),
