@@ -53,7 +53,8 @@ use super::{believed_world, greedy_decision, RosterAssignment};
 /// Settings of the `id-br` equilibrium.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BrConfig {
-    /// Virtual points M (shared by every ID); 0 picks `clamp(4096 / N, 32, 256)`.
+    /// Virtual points M (shared by every ID); 0 picks 256 for N ≤ 64, else `max(8192 / N, 32)`
+    /// (docs/ids.md §3).
     pub virtual_robots: usize,
     /// Most sweeps over the IDs per start.
     pub rounds: usize,
@@ -97,7 +98,12 @@ impl BrConfig {
         if self.virtual_robots > 0 {
             self.virtual_robots
         } else {
-            (4096 / robots.max(1) as usize).clamp(32, 256)
+            let n = robots.max(1) as usize;
+            if n <= 64 {
+                256
+            } else {
+                (8192 / n).max(32)
+            }
         }
     }
 }
