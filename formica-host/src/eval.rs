@@ -406,7 +406,8 @@ impl EvalReport {
             o.insert("conflicts".into(), arr(&conflicts));
             o.insert("wasted_capacity".into(), arr(&wasted));
             o.insert("seconds".into(), arr(&seconds));
-            if name.starts_with("milp") {
+            // id-br: `gap` is its person-by-person certificate (docs/ids.md §3)
+            if name.starts_with("milp") || name == "id-br" {
                 let b = self.column(k, |r| r.info.bound);
                 let g = self.column(k, |r| r.info.gap);
                 let gaps = flat(&g);
