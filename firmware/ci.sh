@@ -123,6 +123,14 @@ for t in panic fault; do
     bad "selftest-$t: exit status $st"; tail -5 "$CARGO_TARGET_DIR/selftest.out"
   fi
 done
+step "id-deal on the Cortex-M4F"
+st=0
+./run.sh --profile small --model greedy --selftest deal >"$CARGO_TARGET_DIR/selftest.out" 2>&1 || st=$?
+if [ "$st" = 0 ] && grep -q "^# id-deal reference order: equal" "$CARGO_TARGET_DIR/selftest.out"; then
+  ok "selftest-deal: the reference deal order equals the x86-64 one"
+else
+  bad "selftest-deal: exit status $st"; tail -5 "$CARGO_TARGET_DIR/selftest.out"
+fi
 if FW_MEMORY=memory/too-small.x cargo build --release --quiet >"$CARGO_TARGET_DIR/link.out" 2>&1; then
   bad "the T = 4096 image linked into a 48 KiB-RAM part (memory/too-small.x)"
 elif grep -qE "will not fit in region 'RAM'|FW_MIN_STACK" "$CARGO_TARGET_DIR/link.out"; then

@@ -4,7 +4,7 @@
 #
 #   firmware/run.sh [--profile big|small] [--input FILE] [--model amf-paper|amf-noshift|greedy|int8]
 #                   [--weights FILE] [--count] [--pcs FILE [--pcs-interval N]] [--save FILE]
-#                   [--timeout SECONDS] [--selftest panic|fault]
+#                   [--timeout SECONDS] [--selftest panic|fault|deal]
 #
 # stdout: the image's output (the report, then its "# " measurement lines), then
 # "# elf PATH" (a copy of the image, kept per profile/model/input) and, with --count, the
@@ -42,7 +42,7 @@ case "$model" in
   amf-paper) ;; amf-noshift) features+=(amf-noshift) ;; greedy) features+=(greedy) ;;
   int8) features+=(int8) ;; *) usage ;;
 esac
-case "$selftest" in '') ;; panic|fault) features+=("selftest-$selftest") ;; *) usage ;; esac
+case "$selftest" in '') ;; panic|fault|deal) features+=("selftest-$selftest") ;; *) usage ;; esac
 [ -f "$input" ] || { echo "run.sh: no input $input" >&2; exit 2; }
 [ "$model" != int8 ] || [ -n "$weights" ] || { echo "run.sh: --model int8 needs --weights" >&2; exit 2; }
 

@@ -79,6 +79,16 @@ fn selftest() {
     }
     #[cfg(feature = "selftest-fault")]
     cortex_m::asm::udf();
+    // id-deal's reference deal (docs/ids.md §2) must come out here exactly as on x86-64
+    #[cfg(feature = "selftest-deal")]
+    match black_box(formica_core::id_deal::reference_check()) {
+        Ok(()) => {
+            let _ = Host::open().write_str("# id-deal reference order: equal\n");
+        }
+        Err(rank) => fail(format_args!(
+            "id-deal reference order differs at rank {rank}\n"
+        )),
+    }
 }
 
 /// Validates, decides and returns the report; `run` counts the intervals entered.

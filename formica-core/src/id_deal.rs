@@ -346,6 +346,63 @@ pub fn id_deal<const T: usize>(
     ))
 }
 
+/// The cross-platform check vector: 64 tasks of a 300 × 200 workspace from a fixed integer
+/// LCG (integer arithmetic and exact conversions only, so the same on every target).
+pub fn reference_tasks() -> [crate::Task; 64] {
+    let mut s = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+        // 24 bits, exact in f32, divided by 2^24: exact
+        ((s >> 40) as u32) as f32 / 16_777_216.0
+    };
+    let mut tasks = [crate::Task {
+        x: 0.0,
+        y: 0.0,
+        reward: 1.0,
+    }; 64];
+    for t in tasks.iter_mut() {
+        t.x = next() * 300.0;
+        t.y = next() * 200.0;
+        t.reward = 6.0 + 18.0 * next();
+    }
+    tasks
+}
+
+/// The deal order of [`reference_tasks`] (N = 16, 300 × 200, ε = 0.5), computed on x86-64 and
+/// pinned: every target must compute exactly this permutation (the core's tests on the host,
+/// the firmware's `selftest-deal` image on the Cortex-M4F under QEMU).
+pub const REFERENCE_ORDER: [u16; 64] = [
+    24, 53, 52, 30, 17, 37, 48, 6, 49, 41, 5, 63, 33, 61, 42, 58, 29, 11, 35, 36, 50, 25, 45, 43,
+    10, 4, 32, 19, 27, 28, 46, 0, 22, 15, 1, 18, 16, 39, 3, 9, 34, 38, 2, 7, 57, 31, 44, 60, 12,
+    23, 55, 26, 21, 51, 62, 8, 54, 20, 40, 14, 59, 47, 13, 56,
+];
+
+/// Computes the deal of [`reference_tasks`] and compares it with [`REFERENCE_ORDER`].
+///
+/// # Errors
+/// `Err(r)` with the first rank `r` where the deal differs (or the core's error, as rank
+/// `u16::MAX`).
+pub fn reference_check() -> Result<(), u16> {
+    let tasks = reference_tasks();
+    let world = crate::World {
+        width: 300.0,
+        height: 200.0,
+        robots: 16,
+        eps: 0.5,
+    };
+    let scn = Scenario::new(&tasks, world).map_err(|_| u16::MAX)?;
+    let mut scratch = DealScratch::<64>::new();
+    let order = deal_order(&scn, &mut scratch).map_err(|_| u16::MAX)?;
+    match order
+        .iter()
+        .zip(REFERENCE_ORDER.iter())
+        .position(|(a, b)| a != b)
+    {
+        Some(r) => Err(r as u16),
+        None => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -360,29 +417,9 @@ mod tests {
         eps: 0.5,
     };
 
-    /// 64 tasks from a fixed integer LCG (the same on every platform).
     fn tasks() -> Vec<Task> {
-        let mut s = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
-            ((s >> 40) as u32) as f32 / (1u32 << 24) as f32
-        };
-        (0..64)
-            .map(|_| Task {
-                x: next() * 300.0,
-                y: next() * 200.0,
-                reward: 6.0 + 18.0 * next(),
-            })
-            .collect()
+        reference_tasks().to_vec()
     }
-
-    /// The deal order of [`tasks`], computed on x86-64 and pinned: a change of a single
-    /// rank is a change of the deal every robot must agree on.
-    const GOLDEN: [u16; 64] = [
-        24, 53, 52, 30, 17, 37, 48, 6, 49, 41, 5, 63, 33, 61, 42, 58, 29, 11, 35, 36, 50, 25, 45,
-        43, 10, 4, 32, 19, 27, 28, 46, 0, 22, 15, 1, 18, 16, 39, 3, 9, 34, 38, 2, 7, 57, 31, 44,
-        60, 12, 23, 55, 26, 21, 51, 62, 8, 54, 20, 40, 14, 59, 47, 13, 56,
-    ];
 
     #[test]
     fn golden_deal_order() {
@@ -390,7 +427,8 @@ mod tests {
         let scn = Scenario::new(&t, W).unwrap();
         let mut s = DealScratch::<64>::new();
         let order = deal_order(&scn, &mut s).unwrap();
-        assert_eq!(order, &GOLDEN);
+        assert_eq!(order, &REFERENCE_ORDER);
+        assert_eq!(reference_check(), Ok(()));
     }
 
     #[test]
