@@ -29,7 +29,7 @@ fn temp(name: &str) -> PathBuf {
 #[test]
 fn trained_model_loads_and_decides_end_to_end() {
     let out = train(&short_config(7), &mut |_| {}).expect("training runs");
-    let s = out.checkpoint.summary;
+    let s = out.checkpoint.summary.clone();
     assert!(
         s.cross_entropy[1] < s.cross_entropy[0],
         "Phase 1 lowers the cross-entropy: {s:?}"

@@ -635,11 +635,11 @@ impl TrainArgs {
     /// The first refused option.
     pub fn check_values(&self) -> anyhow::Result<()> {
         let positive = [
-            ("--lr1", self.lr1),
-            ("--lr2", self.lr2),
-            ("--beta", self.beta),
-            ("--gamma", self.gamma),
-            ("--deploy-beta", self.deploy_beta),
+            ("--lr1", self.options.lr1),
+            ("--lr2", self.options.lr2),
+            ("--beta", self.options.beta),
+            ("--gamma", self.options.gamma),
+            ("--deploy-beta", self.options.deploy_beta),
         ];
         for (name, v) in positive {
             if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
@@ -647,22 +647,22 @@ impl TrainArgs {
             }
         }
         let non_negative = [
-            ("--eta", self.eta),
-            ("--noise-sigma", self.noise_sigma),
-            ("--ce-anchor", self.ce_anchor),
+            ("--eta", self.options.eta),
+            ("--noise-sigma", self.options.noise_sigma),
+            ("--ce-anchor", self.options.ce_anchor),
         ];
         for (name, v) in non_negative {
             if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
                 bail!("{name} must be finite and >= 0, got {v}");
             }
         }
-        if let Some(v) = self.q_h.filter(|v| !(0.0..=1.0).contains(v)) {
+        if let Some(v) = self.options.q_h.filter(|v| !(0.0..=1.0).contains(v)) {
             bail!("--q-h must be in [0, 1], got {v}");
         }
-        if let Some(v) = self.shift.filter(|v| !v.is_finite()) {
+        if let Some(v) = self.options.shift.filter(|v| !v.is_finite()) {
             bail!("--shift must be finite, got {v}");
         }
-        if self.validation == Some(0) {
+        if self.options.validation == Some(0) {
             bail!("--validation must be at least 1, got 0");
         }
         if self.bench_repeats == 0 {
