@@ -207,6 +207,76 @@ impl Units {
     }
 }
 
+/// The candidates of [`greedy_fill`] in its order (module header): writes them to the front
+/// of `order` and returns their count. Only the first
+/// `min(values.len(), weights.len(), order.len(), 65535)` tasks are considered.
+///
+/// # Examples
+/// ```
+/// use formica_core::knapsack::rank;
+/// let mut order = [0u16; 3];
+/// // ratios 1, 0.5, 1: equal ratios go by the larger value; task 1 last
+/// let k = rank(&[0.25, 0.1, 0.3], &[0.25, 0.2, 0.3], 0.5, &mut order);
+/// assert_eq!(&order[..k], &[2, 0, 1]);
+/// ```
+pub fn rank(values: &[f32], weights: &[f32], capacity: f32, order: &mut [u16]) -> usize {
+    let n = values
+        .len()
+        .min(weights.len())
+        .min(order.len())
+        .min(usize::from(u16::MAX));
+    let mut k = 0usize;
+    for (j, (&v, &w)) in values.iter().zip(weights.iter()).take(n).enumerate() {
+        if candidate(v, w, capacity) {
+            if let Some(slot) = order.get_mut(k) {
+                // j < n ≤ 65535
+                *slot = j as u16;
+                k += 1;
+            }
+        }
+    }
+    sort_candidates(order.get_mut(..k).unwrap_or_default(), values, weights);
+    k
+}
+
+/// [`rank`], then the tasks that fit on their own (`0 < w_j ≤ capacity`, finite) but are no
+/// candidates (no positive value), by weight descending, ties by lower index: a robot's whole
+/// preference order, the knapsack's candidates first. Returns the count written to `order`.
+///
+/// # Examples
+/// ```
+/// use formica_core::knapsack::preference_order;
+/// let mut order = [0u16; 4];
+/// // task 0 is the only candidate; 1 and 3 fit but have no value; 2 is too heavy
+/// let k = preference_order(&[0.1, 0.0, 0.9, 0.0], &[0.2, 0.1, 0.9, 0.3], 0.5, &mut order);
+/// assert_eq!(&order[..k], &[0, 3, 1]);
+/// ```
+pub fn preference_order(
+    values: &[f32],
+    weights: &[f32],
+    capacity: f32,
+    order: &mut [u16],
+) -> usize {
+    let k1 = rank(values, weights, capacity, order);
+    let n = values
+        .len()
+        .min(weights.len())
+        .min(order.len())
+        .min(usize::from(u16::MAX));
+    let mut k = k1;
+    for (j, (&v, &w)) in values.iter().zip(weights.iter()).take(n).enumerate() {
+        if !candidate(v, w, capacity) && candidate(w, w, capacity) {
+            if let Some(slot) = order.get_mut(k) {
+                *slot = j as u16;
+                k += 1;
+            }
+        }
+    }
+    // equal ratios (w/w): by the larger weight, then the lower index
+    sort_candidates(order.get_mut(k1..k).unwrap_or_default(), weights, weights);
+    k
+}
+
 /// Greedy fill (module header). `values[j]`, `weights[j]` for every task; `order` is scratch
 /// of at least `values.len()` entries; the chosen indices are pushed to `out` (cleared first),
 /// in the order they were taken. Returns the load `Σ w_j` of the chosen tasks (≤ `capacity`).
@@ -237,23 +307,8 @@ pub fn greedy_fill<const K: usize>(
     out: &mut heapless::Vec<u16, K>,
 ) -> f32 {
     out.clear();
-    let n = values
-        .len()
-        .min(weights.len())
-        .min(order.len())
-        .min(usize::from(u16::MAX));
-    let mut k = 0usize;
-    for (j, (&v, &w)) in values.iter().zip(weights.iter()).take(n).enumerate() {
-        if candidate(v, w, capacity) {
-            if let Some(slot) = order.get_mut(k) {
-                // j < n ≤ 65535
-                *slot = j as u16;
-                k += 1;
-            }
-        }
-    }
-    let cands = order.get_mut(..k).unwrap_or_default();
-    sort_candidates(cands, values, weights);
+    let k = rank(values, weights, capacity, order);
+    let cands = order.get(..k).unwrap_or_default();
 
     // weights in units u = 2^(e − 52), e with cap < 2^e ≤ 2·cap, rounded up (module header):
     // integers below 2^53, summed exactly; an infinite capacity needs no bound (every finite

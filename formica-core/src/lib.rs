@@ -36,6 +36,7 @@
 
 pub mod bids;
 pub mod blob;
+pub mod claims;
 pub mod crc;
 pub mod decide;
 pub mod density;

@@ -331,8 +331,10 @@ impl EvalReport {
     /// `wasted_capacity_mean` (bid units), `wasted_share_mean`, `capacity_filled_mean`,
     /// `seconds_mean`, `solved`, the per-scenario arrays `objective`, `coverage`,
     /// `conflicts`, `wasted_capacity`, `seconds`, and for the MILP `bound`, `gap`, `status`
-    /// (plus `bound_mean`, `gap_mean`, `gap_max`), for the auction `messages` (and
-    /// `messages_mean`). Run metadata under `_meta`.
+    /// (plus `bound_mean`, `gap_mean`, `gap_max`), for the auction and the protocols over
+    /// the radio `messages` (and `messages_mean`), for the latter also `rounds_mean`,
+    /// `packets_mean`, `bytes_mean`, `dropped_mean`, `settled_mean` ([`crate::network`]).
+    /// Run metadata under `_meta`.
     pub fn to_json(&self) -> Value {
         let mut top = Map::new();
         let names = &self.config.methods;
@@ -432,6 +434,23 @@ impl EvalReport {
                     .collect();
                 o.insert("status".into(), Value::Array(status));
             }
+            let net = |f: fn(&crate::network::NetCounts) -> f64| {
+                self.column(k, move |r| r.info.net.as_ref().map(f))
+            };
+            if self.results.iter().any(|r| r.runs[k].info.net.is_some()) {
+                for (key, f) in [
+                    (
+                        "rounds",
+                        (|c| f64::from(c.rounds)) as fn(&crate::network::NetCounts) -> f64,
+                    ),
+                    ("packets", |c| c.packets as f64),
+                    ("bytes", |c| c.bytes as f64),
+                    ("dropped", |c| c.dropped as f64),
+                    ("settled", |c| f64::from(u8::from(c.settled))),
+                ] {
+                    o.insert(format!("{key}_mean"), num(summary(&flat(&net(f))).mean));
+                }
+            }
             let messages = self.column(k, |r| r.info.messages.map(|m| m as f64));
             if messages.iter().any(Option::is_some) {
                 o.insert("messages_mean".into(), num(summary(&flat(&messages)).mean));
@@ -481,6 +500,7 @@ impl EvalReport {
             "milp": c.options.milp,
             "model": c.options.model.as_ref().map(|p| p.display().to_string()),
             "paper_model": c.options.paper_model.as_ref().map(|p| p.display().to_string()),
+            "net": c.options.net,
             "jobs": c.jobs,
             "seconds_total": self.seconds,
             "version": env!("CARGO_PKG_VERSION"),

@@ -8,7 +8,9 @@
 pub mod auction;
 pub mod bench;
 pub mod calibrate;
+pub mod cbba;
 pub mod checkpoint;
+pub mod claims;
 pub mod cli;
 pub mod eval;
 pub mod export;
@@ -20,6 +22,8 @@ pub mod metrics;
 pub mod mfe;
 #[cfg(any(feature = "milp", feature = "cbc"))]
 pub mod milp;
+pub mod network;
+pub mod network_sweep;
 pub mod nn;
 pub mod plots;
 pub mod policy;

@@ -11,6 +11,9 @@
 //! | `milp-cbc-cpu` | `milp-cbc` with its time limit on CBC's CPU clock             | central|
 //! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
 //! | `mfe`     | mean-field equilibrium: each robot computes it from the task list and plays its own mixed best response ([`crate::mfe`]) | no |
+//! | `cbba`    | CBBA (Choi, Brunet, How 2009) over the `--net-*` radio ([`crate::cbba`]) | radio |
+//! | `formica-claims` | `formica`'s decision, then rounds of one claims packet per robot (`--model PATH`, [`crate::claims`]) | radio |
+//! | `greedy-claims` | the same protocol started from greedy, refilled by bid | radio |
 //!
 //! `formica` loads its checkpoint through `crate::formica::load_policy`; without `--model` it
 //! is [`MethodError::ModelRequired`], a file that does not load is [`MethodError::Model`].
@@ -31,6 +34,9 @@ pub const METHODS: &[&str] = &[
     "milp-cbc-cpu",
     "auction",
     "mfe",
+    "cbba",
+    "formica-claims",
+    "greedy-claims",
 ];
 
 /// Settings of the MILP baselines `milp` (HiGHS) and `milp-cbc(-cpu)` (CBC uses `time_limit` and
@@ -83,6 +89,8 @@ pub struct MethodOptions {
     pub model: Option<PathBuf>,
     /// A second learned model, for `formica-paper`.
     pub paper_model: Option<PathBuf>,
+    /// The radio of the protocols over the network (`cbba`, `*-claims`).
+    pub net: crate::network::NetConfig,
 }
 
 /// Why a method name does not give a policy.
@@ -108,6 +116,9 @@ pub enum MethodError {
     /// The learned model could not be loaded.
     #[error("method `formica`: cannot load model: {0}")]
     Model(String),
+    /// The radio's settings are refused (`--net-*`).
+    #[error(transparent)]
+    Net(#[from] crate::network::NetError),
 }
 
 /// The policy of method `name`.
@@ -146,6 +157,16 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
                 .as_ref()
                 .ok_or(MethodError::RobotModelRequired)?;
             crate::formica::load_policy(path).map_err(|e| MethodError::Model(e.to_string()))
+        }
+        "cbba" => Ok(Box::new(crate::cbba::CbbaPolicy::new(opts.net)?)),
+        "greedy-claims" => Ok(crate::claims::greedy_claims(opts.net)?),
+        "formica-claims" => {
+            let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
+            match crate::claims::formica_claims(path, opts.net) {
+                Ok(p) => Ok(p),
+                Err(crate::claims::FormicaClaimsError::Net(n)) => Err(MethodError::Net(n)),
+                Err(other) => Err(MethodError::Model(other.to_string())),
+            }
         }
         other => Err(MethodError::Unknown(other.to_string())),
     }

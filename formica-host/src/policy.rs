@@ -52,6 +52,10 @@ pub struct RunInfo {
     /// Solver status in words (MILP: HiGHS model status, warm start used or not).
     #[serde(default)]
     pub status: Option<String>,
+    /// What a protocol over the radio used (`cbba`, `formica-claims`, `greedy-claims`;
+    /// [`crate::network`]).
+    #[serde(default)]
+    pub net: Option<crate::network::NetCounts>,
 }
 
 /// An allocation method.

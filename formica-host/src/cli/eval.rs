@@ -25,6 +25,9 @@ pub struct EvalArgs {
     /// Method settings.
     #[command(flatten)]
     pub method: MethodArgs,
+    /// The radio of `cbba`, `formica-claims`, `greedy-claims`.
+    #[command(flatten)]
+    pub net: super::net_args::NetArgs,
     /// Write the JSON results here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
@@ -52,7 +55,10 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             .map(|m| m.trim().to_string())
             .filter(|m| !m.is_empty())
             .collect(),
-        options: args.method.options(10.0)?,
+        options: crate::methods::MethodOptions {
+            net: args.net.config()?,
+            ..args.method.options(10.0)?
+        },
         jobs: args.jobs,
         progress: !args.quiet,
     };

@@ -55,6 +55,7 @@ impl MethodArgs {
             },
             model: self.model.clone(),
             paper_model: self.paper_model.clone(),
+            ..MethodOptions::default()
         })
     }
 }

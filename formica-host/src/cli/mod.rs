@@ -9,6 +9,8 @@ pub mod export;
 pub mod firmware_inputs;
 pub mod golden;
 pub mod method_args;
+pub mod net_args;
+pub mod network;
 pub mod scenario_args;
 pub mod train;
 
@@ -32,6 +34,8 @@ pub enum Command {
     Export(export::ExportArgs),
     /// Write the scenario inputs a firmware build embeds (firmware/inputs, docs/firmware.md).
     FirmwareInputs(firmware_inputs::FirmwareInputsArgs),
+    /// Sweep loss, range and round budget for the protocols over a radio (docs/network.md).
+    Network(network::NetworkArgs),
     /// Regenerate the committed golden vectors of the quantised core (tests/golden).
     Golden(golden::GoldenArgs),
     /// Train the density model (paper Algorithm 1): Phase 1 supervised, Phase 2 decision-focused.
@@ -49,6 +53,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Export(args) => export::run_export(args),
         Command::FirmwareInputs(args) => firmware_inputs::run_firmware_inputs(args),
         Command::Golden(args) => golden::run_golden(args),
+        Command::Network(args) => network::run_network(args),
         Command::Train(args) => train::run_train(args),
     }
 }

@@ -1,0 +1,413 @@
+//! Methods `formica-claims` and `greedy-claims`: a communication-free decision, then K rounds
+//! of the core's claims protocol ([`formica_core::claims`]) over the radio of
+//! [`crate::network`] (issue 17, docs/network.md).
+//!
+//! Every robot runs `formica_core::decide_prepared` with the method's competition model (the
+//! checkpoint's deployment rule for `formica-claims`, ĥ = 0 for `greedy-claims`), holds that
+//! decision as its claims, and keeps the knapsack's own ranking as its preference order
+//! (`formica_core::knapsack::preference_order`: the rule's candidates by value/weight, then
+//! the other tasks that fit by bid). For greedy the ranking is by bid, so `greedy-claims`
+//! refills by bid. Then, in each round, every working robot that holds a claim broadcasts one
+//! packet ([`formica_core::claims::Claims::encode`]), every receiver reads it through the
+//! core, and every working robot drops what it lost and refills. With K = 0 the result is the
+//! starting rule's own allocation (tested); without a budget the rounds go on until settled
+//! ([`crate::network`]). Failed robots execute nothing.
+//!
+//! The core state is const-sized for [`crate::policy::HOST_MAX_TASKS`] tasks (7 bytes per
+//! task per robot: 14.7 MB for 256 robots).
+
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::formica::{model_from_checkpoint, DeployRule, PerTask, PerTaskDensity};
+use crate::network::{NetConfig, NetCounts, NetError, Network, NET_ROUND_CAP};
+use crate::policy::{Allocation, Policy, PolicyError, RunInfo, HOST_MAX_TASKS};
+use crate::scenario::ScenarioData;
+use formica_core::claims::{claims_per_packet, Claims, CLAIM_BYTES, HEADER_BYTES};
+use formica_core::knapsack::preference_order;
+use formica_core::marginal::{MarginalValue, Noise};
+use formica_core::quant::rule::RandomisedMarginal;
+use formica_core::{
+    decide_prepared, Choice, CompetitionModel, DensityCompetition, Greedy, Scratch,
+};
+use std::path::Path;
+
+/// What a claims run gives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClaimsOutcome {
+    /// The executed allocation.
+    pub allocation: Allocation,
+    /// The radio's counts (`dropped`: messages the cores refused).
+    pub counts: NetCounts,
+}
+
+/// Every robot's starting point: its decision, bid row and preference order.
+#[derive(Debug, Clone)]
+pub struct Start {
+    bids: Vec<Vec<f32>>,
+    orders: Vec<Vec<u16>>,
+    initial: Vec<Vec<u16>>,
+    capacities: Vec<f32>,
+    tasks: usize,
+}
+
+impl Start {
+    /// The starting decisions of `model` on `scn` (module header).
+    ///
+    /// # Errors
+    /// The core's refusals of the scenario or a robot.
+    pub fn new<M: CompetitionModel + Clone>(
+        scn: &ScenarioData,
+        model: &M,
+    ) -> Result<Self, PolicyError> {
+        let core = scn.core()?;
+        let mut model = model.clone();
+        model.prepare(&core)?;
+        let n = scn.robots.len();
+        let t = scn.tasks.len();
+        let mut scratch = Box::new(Scratch::<HOST_MAX_TASKS>::new());
+        let mut choice = Box::new(Choice::<HOST_MAX_TASKS>::new());
+        let mut start = Self {
+            bids: Vec::with_capacity(n),
+            orders: Vec::with_capacity(n),
+            initial: Vec::with_capacity(n),
+            capacities: scn.robots.iter().map(|r| r.capacity).collect(),
+            tasks: t,
+        };
+        let mut order = vec![0u16; t];
+        for robot in &scn.robots {
+            decide_prepared(&core, robot, &model, &mut scratch, &mut choice)?;
+            let (v, b) = (&scratch.values()[..t], &scratch.bids()[..t]);
+            let k = preference_order(v, b, robot.capacity, &mut order);
+            start.orders.push(order[..k].to_vec());
+            start.bids.push(b.to_vec());
+            start.initial.push(choice.to_vec());
+        }
+        Ok(start)
+    }
+
+    /// The starting decisions (what K = 0 executes).
+    pub fn initial(&self) -> &[Vec<u16>] {
+        &self.initial
+    }
+}
+
+/// The claims protocol on one scenario: start from `model`'s decisions, then rounds over `net`.
+///
+/// # Errors
+/// The core's refusals (scenario, robot, claims state).
+pub fn run<M: CompetitionModel + Clone>(
+    scn: &ScenarioData,
+    model: &M,
+    net: &mut Network,
+    rounds: Option<u32>,
+    packet_bytes: usize,
+) -> Result<ClaimsOutcome, PolicyError> {
+    rounds_from(&Start::new(scn, model)?, net, rounds, packet_bytes)
+}
+
+/// The rounds of the claims protocol from `start` over `net` (module header).
+///
+/// # Errors
+/// The core's refusal of a claims state (more than 65534 robots, a bad capacity).
+pub fn rounds_from(
+    start: &Start,
+    net: &mut Network,
+    rounds: Option<u32>,
+    packet_bytes: usize,
+) -> Result<ClaimsOutcome, PolicyError> {
+    let n = start.bids.len();
+    let t = start.tasks;
+    let robots = u16::try_from(n).map_err(|_| PolicyError::Other("too many robots".into()))?;
+    let bids = &start.bids;
+    let orders = &start.orders;
+    let mut states: Vec<Box<Claims<HOST_MAX_TASKS>>> = Vec::with_capacity(n);
+    for (i, (initial, &cap)) in start.initial.iter().zip(&start.capacities).enumerate() {
+        let mut st = Box::new(
+            Claims::<HOST_MAX_TASKS>::new(i as u16, robots, t, cap)
+                .map_err(|e| PolicyError::Other(e.to_string()))?,
+        );
+        st.start(initial, &bids[i])
+            .map_err(|e| PolicyError::Other(e.to_string()))?;
+        states.push(st);
+    }
+    // one packet: the header and as many claims as fit
+    let full = HEADER_BYTES + claims_per_packet(packet_bytes) * CLAIM_BYTES;
+    let (limit, window) = match rounds {
+        Some(k) => (k, u32::MAX),
+        None => (NET_ROUND_CAP, net.settle_window(full)),
+    };
+    let mut settled = rounds.is_some();
+    let mut buf = vec![0u8; full];
+    let mut msgs: Vec<Vec<u8>> = vec![Vec::new(); n];
+    let mut out = Vec::new();
+    let mut quiet = 0u32;
+    for round in 1..=limit {
+        net.note_round(round);
+        for (k, st) in states.iter().enumerate() {
+            let len = st.encode(&bids[k], &mut buf);
+            msgs[k].clear();
+            if len > HEADER_BYTES {
+                msgs[k].extend_from_slice(&buf[..len]);
+            }
+        }
+        for (k, m) in msgs.iter().enumerate() {
+            if m.is_empty() {
+                continue; // nothing claimed, nothing to say
+            }
+            net.broadcast(round, k, m.len(), &mut out);
+            for &r in &out {
+                // a refused message is counted by the receiver's core
+                let _ = states[r as usize].receive(m);
+            }
+        }
+        let mut changed = false;
+        for (i, st) in states.iter_mut().enumerate() {
+            if net.alive(i, round) {
+                let c = st.end_round(&bids[i], &orders[i]);
+                changed |= c.dropped > 0 || c.added > 0;
+            }
+        }
+        if changed {
+            quiet = 0;
+        } else {
+            quiet += 1;
+            if quiet >= window {
+                settled = true;
+                break;
+            }
+        }
+    }
+    if limit == 0 {
+        settled = true;
+    }
+    net.set_settled(settled);
+    let dropped: u64 = states.iter().map(|s| u64::from(s.drops().total())).sum();
+    net.note_dropped(dropped);
+    let per_robot = states
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            if net.survives(i) {
+                s.held().collect()
+            } else {
+                Vec::new()
+            }
+        })
+        .collect();
+    Ok(ClaimsOutcome {
+        allocation: Allocation { per_robot },
+        counts: net.counts(),
+    })
+}
+
+/// A claims method as a [`Policy`] (module header).
+#[derive(Debug, Clone)]
+pub struct ClaimsPolicy<M> {
+    name: String,
+    model: M,
+    net: NetConfig,
+}
+
+impl<M> ClaimsPolicy<M> {
+    /// The method `name` starting from `model`'s decisions, over `net`.
+    ///
+    /// # Errors
+    /// [`NetConfig::check`]'s errors.
+    pub fn new(name: impl Into<String>, model: M, net: NetConfig) -> Result<Self, NetError> {
+        net.check()?;
+        Ok(Self {
+            name: name.into(),
+            model,
+            net,
+        })
+    }
+}
+
+impl<M: CompetitionModel + Clone + Send + Sync> Policy for ClaimsPolicy<M> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn communication_free(&self) -> bool {
+        false
+    }
+    fn allocate(&self, scn: &ScenarioData) -> Result<(Allocation, RunInfo), PolicyError> {
+        let start = std::time::Instant::now();
+        let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
+        let mut net = Network::new(&self.net, &pos, crate::network::scenario_key(scn))
+            .map_err(|e| PolicyError::Other(e.to_string()))?;
+        let out = run(
+            scn,
+            &self.model,
+            &mut net,
+            self.net.rounds,
+            self.net.packet_bytes,
+        )?;
+        let info = RunInfo {
+            seconds: start.elapsed().as_secs_f64(),
+            messages: Some(out.counts.messages),
+            net: Some(out.counts),
+            ..RunInfo::default()
+        };
+        Ok((out.allocation, info))
+    }
+}
+
+/// A claims method: a [`Policy`] whose starting decisions can be computed once and reused
+/// for many radios ([`rounds_from`]; the `network` sweep does).
+pub trait ClaimsMethod: Policy {
+    /// The starting decisions on `scn`.
+    ///
+    /// # Errors
+    /// As [`Start::new`].
+    fn start(&self, scn: &ScenarioData) -> Result<Start, PolicyError>;
+}
+
+impl<M: CompetitionModel + Clone + Send + Sync> ClaimsMethod for ClaimsPolicy<M> {
+    fn start(&self, scn: &ScenarioData) -> Result<Start, PolicyError> {
+        Start::new(scn, &self.model)
+    }
+}
+
+/// `greedy-claims` over `net`.
+///
+/// # Errors
+/// [`NetConfig::check`]'s errors.
+pub fn greedy_claims(net: NetConfig) -> Result<Box<dyn ClaimsMethod>, NetError> {
+    Ok(Box::new(ClaimsPolicy::new("greedy-claims", Greedy, net)?))
+}
+
+/// Why `formica-claims` cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum FormicaClaimsError {
+    /// The checkpoint.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// The radio.
+    #[error(transparent)]
+    Net(#[from] NetError),
+}
+
+/// `formica-claims` from a checkpoint's deployment rule (the same competition models as
+/// `crate::formica::policy_from_checkpoint`), over `net`.
+///
+/// # Errors
+/// [`FormicaClaimsError`].
+pub fn formica_claims_from(
+    ckpt: &Checkpoint,
+    net: NetConfig,
+) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
+    let model = model_from_checkpoint(ckpt)?;
+    let name = "formica-claims";
+    Ok(match ckpt.config.deploy {
+        DeployRule::Quantile(rule) => Box::new(ClaimsPolicy::new(
+            name,
+            PerTask::new(DensityCompetition {
+                source: model,
+                rule,
+            }),
+            net,
+        )?),
+        DeployRule::Marginal { sigma, seed } => Box::new(ClaimsPolicy::new(
+            name,
+            MarginalValue {
+                source: PerTaskDensity::new(model),
+                noise: Noise { sigma, seed },
+            },
+            net,
+        )?),
+        DeployRule::RandomisedMarginal { beta, seed } => Box::new(ClaimsPolicy::new(
+            name,
+            RandomisedMarginal {
+                source: PerTaskDensity::new(model),
+                beta,
+                seed,
+            },
+            net,
+        )?),
+    })
+}
+
+/// `formica-claims` from a checkpoint file.
+///
+/// # Errors
+/// [`FormicaClaimsError`].
+pub fn formica_claims(
+    path: &Path,
+    net: NetConfig,
+) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
+    formica_claims_from(&Checkpoint::load(path)?, net)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::evaluate;
+    use crate::network::Range;
+    use crate::policy::CorePolicy;
+    use crate::scenario::{generate, Domain, Preset, ScenarioParams};
+
+    #[test]
+    fn zero_rounds_is_the_starting_rule() {
+        let p = ScenarioParams::preset(Preset::Small);
+        let net = NetConfig {
+            rounds: Some(0),
+            ..NetConfig::default()
+        };
+        let claims = greedy_claims(net).unwrap();
+        let greedy = CorePolicy::new("greedy", Greedy);
+        for s in 0..10 {
+            let scn = generate(&p, Domain::Eval, 3, s);
+            let (a, info) = claims.allocate(&scn).unwrap();
+            let (mut b, _) = greedy.allocate(&scn).unwrap();
+            b.per_robot.iter_mut().for_each(|t| t.sort_unstable());
+            assert_eq!(a, b);
+            assert_eq!(info.net.unwrap().messages, 0);
+        }
+    }
+
+    #[test]
+    fn rounds_remove_duplicates_and_never_hurt_on_a_perfect_radio() {
+        let p = ScenarioParams::preset(Preset::Small);
+        for s in 0..10 {
+            let scn = generate(&p, Domain::Eval, 4, s);
+            let bids = scn.bid_matrix();
+            let obj = |k: Option<u32>| {
+                let pol = greedy_claims(NetConfig {
+                    rounds: k,
+                    ..NetConfig::default()
+                })
+                .unwrap();
+                let (a, info) = pol.allocate(&scn).unwrap();
+                (evaluate(&scn, &bids, &a).unwrap(), info.net.unwrap())
+            };
+            let (m0, _) = obj(Some(0));
+            let (m3, c3) = obj(Some(3));
+            let (mu, cu) = obj(None);
+            assert!(m3.objective >= m0.objective - 1e-9, "{s}");
+            assert!(cu.settled && mu.conflicts == 0, "{s} {cu:?}");
+            // one packet per robot per round, at most
+            assert!(c3.packets <= 3 * 16 && c3.packets == c3.messages);
+        }
+    }
+
+    #[test]
+    fn lossy_runs_are_reproducible_and_feasible() {
+        let p = ScenarioParams::preset(Preset::Small);
+        let net = NetConfig {
+            loss: 0.3,
+            burst: Some(3.0),
+            range: Range::Times(1.5),
+            rounds: Some(3),
+            fail: 0.1,
+            seed: 2,
+            ..NetConfig::default()
+        };
+        let pol = greedy_claims(net).unwrap();
+        for s in 0..3 {
+            let scn = generate(&p, Domain::Eval, 8, s);
+            let (a, i1) = pol.allocate(&scn).unwrap();
+            let (b, i2) = pol.allocate(&scn).unwrap();
+            assert_eq!((a.clone(), i1.net), (b, i2.net));
+            evaluate(&scn, &scn.bid_matrix(), &a).unwrap();
+        }
+    }
+}
