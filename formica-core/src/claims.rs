@@ -204,6 +204,9 @@ pub struct Claims<const T: usize> {
     heard_bid: [f32; T],
     heard_robot: [u16; T],
     drops: DropCounts,
+    /// Refill in two passes, the tasks nobody was heard claiming before those with a lower
+    /// heard claim (default; `false`: one pass in the preference order).
+    pub free_first: bool,
 }
 
 /// Whether claim `(b1, r1)` beats claim `(b2, r2)`: a higher bid, or an equal bid from a lower
@@ -256,6 +259,7 @@ impl<const T: usize> Claims<T> {
                 nan_bid: 0,
                 bad_bid: 0,
             },
+            free_first: true,
         })
     }
 
@@ -468,8 +472,8 @@ impl<const T: usize> Claims<T> {
 
     /// Ends a round (module header): drops every held task with a better heard claim, then
     /// walks `order` (this robot's preference order, task indices) and takes each task not
-    /// held, not beaten, with a finite positive bid that fits the remaining capacity.
-    /// Indices outside the task list in `order` are skipped.
+    /// held, not beaten, with a finite positive bid that fits the remaining capacity (free
+    /// tasks first, [`Claims::free_first`]). Indices outside the task list are skipped.
     pub fn end_round(&mut self, bids: &[f32], order: &[u16]) -> RoundChange {
         let mut change = RoundChange::default();
         let tasks = usize::from(self.tasks);
@@ -490,20 +494,33 @@ impl<const T: usize> Claims<T> {
             self.load = 0.0; // no rounding residue on an empty knapsack
         }
         let cap = f64::from(self.capacity);
-        for &j in order {
-            let ju = usize::from(j);
-            if ju >= tasks || self.held.get(ju).copied().unwrap_or(true) {
-                continue;
+        // pass 0: tasks nobody was heard claiming; pass 1: tasks with a lower heard claim
+        for pass in 0..2u8 {
+            for &j in order {
+                let ju = usize::from(j);
+                if ju >= tasks || self.held.get(ju).copied().unwrap_or(true) {
+                    continue;
+                }
+                let heard = self.heard_robot.get(ju).copied().unwrap_or(NO_ROBOT) != NO_ROBOT;
+                if self.free_first && (pass == 0) == heard {
+                    continue;
+                }
+                if !self.free_first && pass == 1 {
+                    break;
+                }
+                let b = bids.get(ju).copied().unwrap_or(0.0);
+                if !(b.is_finite() && b > 0.0)
+                    || self.load + f64::from(b) > cap
+                    || self.beaten(ju, b)
+                {
+                    continue;
+                }
+                if let Some(h) = self.held.get_mut(ju) {
+                    *h = true;
+                }
+                self.load += f64::from(b);
+                change.added = change.added.saturating_add(1);
             }
-            let b = bids.get(ju).copied().unwrap_or(0.0);
-            if !(b.is_finite() && b > 0.0) || self.load + f64::from(b) > cap || self.beaten(ju, b) {
-                continue;
-            }
-            if let Some(h) = self.held.get_mut(ju) {
-                *h = true;
-            }
-            self.load += f64::from(b);
-            change.added = change.added.saturating_add(1);
         }
         change
     }

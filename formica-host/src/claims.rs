@@ -3,15 +3,16 @@
 //! [`crate::network`] (issue 17, docs/network.md).
 //!
 //! Every robot runs `formica_core::decide_prepared` with the method's competition model (the
-//! checkpoint's deployment rule for `formica-claims`, ĥ = 0 for `greedy-claims`), holds that
-//! decision as its claims, and keeps the knapsack's own ranking as its preference order
-//! (`formica_core::knapsack::preference_order`: the rule's candidates by value/weight, then
-//! the other tasks that fit by bid). For greedy the ranking is by bid, so `greedy-claims`
-//! refills by bid. Then, in each round, every working robot that holds a claim broadcasts one
-//! packet ([`formica_core::claims::Claims::encode`]), every receiver reads it through the
-//! core, and every working robot drops what it lost and refills. With K = 0 the result is the
-//! starting rule's own allocation (tested); without a budget the rounds go on until settled
-//! ([`crate::network`]). Failed robots execute nothing.
+//! checkpoint's deployment rule for `formica-claims`, ĥ = 0 for `greedy-claims`) and holds
+//! that decision as its claims. Its refill order ([`Refill`]) is by bid for both methods
+//! (`formica_core::knapsack::preference_order` with values = bids): measured at the small
+//! preset, refilling in the rule's own value/weight order (`formica-claims-rule`) packs the
+//! knapsacks less fully once the conflicts are resolved (docs/network.md). Then, in each
+//! round, every working robot that holds a claim broadcasts one packet
+//! ([`formica_core::claims::Claims::encode`]), every receiver reads it through the core, and
+//! every working robot drops what it lost and refills (free tasks first). With K = 0 the
+//! result is the starting rule's own allocation (tested); without a budget the rounds go on
+//! until settled ([`crate::network`]). Failed robots execute nothing.
 //!
 //! The core state is const-sized for [`crate::policy::HOST_MAX_TASKS`] tasks (7 bytes per
 //! task per robot: 14.7 MB for 256 robots).
@@ -39,6 +40,16 @@ pub struct ClaimsOutcome {
     pub counts: NetCounts,
 }
 
+/// The refill's preference order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refill {
+    /// By bid, descending (ties: lower task): `greedy-claims` and `formica-claims`.
+    Bid,
+    /// The starting rule's own knapsack ranking (value / weight), then the other tasks that
+    /// fit by bid: `formica-claims-rule`.
+    Rule,
+}
+
 /// Every robot's starting point: its decision, bid row and preference order.
 #[derive(Debug, Clone)]
 pub struct Start {
@@ -57,6 +68,7 @@ impl Start {
     pub fn new<M: CompetitionModel + Clone>(
         scn: &ScenarioData,
         model: &M,
+        refill: Refill,
     ) -> Result<Self, PolicyError> {
         let core = scn.core()?;
         let mut model = model.clone();
@@ -76,7 +88,10 @@ impl Start {
         for robot in &scn.robots {
             decide_prepared(&core, robot, &model, &mut scratch, &mut choice)?;
             let (v, b) = (&scratch.values()[..t], &scratch.bids()[..t]);
-            let k = preference_order(v, b, robot.capacity, &mut order);
+            let k = match refill {
+                Refill::Bid => preference_order(b, b, robot.capacity, &mut order),
+                Refill::Rule => preference_order(v, b, robot.capacity, &mut order),
+            };
             start.orders.push(order[..k].to_vec());
             start.bids.push(b.to_vec());
             start.initial.push(choice.to_vec());
@@ -101,7 +116,12 @@ pub fn run<M: CompetitionModel + Clone>(
     rounds: Option<u32>,
     packet_bytes: usize,
 ) -> Result<ClaimsOutcome, PolicyError> {
-    rounds_from(&Start::new(scn, model)?, net, rounds, packet_bytes)
+    rounds_from(
+        &Start::new(scn, model, Refill::Bid)?,
+        net,
+        rounds,
+        packet_bytes,
+    )
 }
 
 /// The rounds of the claims protocol from `start` over `net` (module header).
@@ -205,6 +225,7 @@ pub struct ClaimsPolicy<M> {
     name: String,
     model: M,
     net: NetConfig,
+    refill: Refill,
 }
 
 impl<M> ClaimsPolicy<M> {
@@ -212,12 +233,18 @@ impl<M> ClaimsPolicy<M> {
     ///
     /// # Errors
     /// [`NetConfig::check`]'s errors.
-    pub fn new(name: impl Into<String>, model: M, net: NetConfig) -> Result<Self, NetError> {
+    pub fn new(
+        name: impl Into<String>,
+        model: M,
+        net: NetConfig,
+        refill: Refill,
+    ) -> Result<Self, NetError> {
         net.check()?;
         Ok(Self {
             name: name.into(),
             model,
             net,
+            refill,
         })
     }
 }
@@ -263,7 +290,7 @@ pub trait ClaimsMethod: Policy {
 
 impl<M: CompetitionModel + Clone + Send + Sync> ClaimsMethod for ClaimsPolicy<M> {
     fn start(&self, scn: &ScenarioData) -> Result<Start, PolicyError> {
-        Start::new(scn, &self.model)
+        Start::new(scn, &self.model, self.refill)
     }
 }
 
@@ -272,7 +299,12 @@ impl<M: CompetitionModel + Clone + Send + Sync> ClaimsMethod for ClaimsPolicy<M>
 /// # Errors
 /// [`NetConfig::check`]'s errors.
 pub fn greedy_claims(net: NetConfig) -> Result<Box<dyn ClaimsMethod>, NetError> {
-    Ok(Box::new(ClaimsPolicy::new("greedy-claims", Greedy, net)?))
+    Ok(Box::new(ClaimsPolicy::new(
+        "greedy-claims",
+        Greedy,
+        net,
+        Refill::Bid,
+    )?))
 }
 
 /// Why `formica-claims` cannot be built.
@@ -286,7 +318,8 @@ pub enum FormicaClaimsError {
     Net(#[from] NetError),
 }
 
-/// `formica-claims` from a checkpoint's deployment rule (the same competition models as
+/// `formica-claims` (refill by bid) or `formica-claims-rule` (refill in the rule's order)
+/// from a checkpoint's deployment rule (the same competition models as
 /// `crate::formica::policy_from_checkpoint`), over `net`.
 ///
 /// # Errors
@@ -294,9 +327,13 @@ pub enum FormicaClaimsError {
 pub fn formica_claims_from(
     ckpt: &Checkpoint,
     net: NetConfig,
+    refill: Refill,
 ) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
     let model = model_from_checkpoint(ckpt)?;
-    let name = "formica-claims";
+    let name = match refill {
+        Refill::Bid => "formica-claims",
+        Refill::Rule => "formica-claims-rule",
+    };
     Ok(match ckpt.config.deploy {
         DeployRule::Quantile(rule) => Box::new(ClaimsPolicy::new(
             name,
@@ -305,6 +342,7 @@ pub fn formica_claims_from(
                 rule,
             }),
             net,
+            refill,
         )?),
         DeployRule::Marginal { sigma, seed } => Box::new(ClaimsPolicy::new(
             name,
@@ -313,6 +351,7 @@ pub fn formica_claims_from(
                 noise: Noise { sigma, seed },
             },
             net,
+            refill,
         )?),
         DeployRule::RandomisedMarginal { beta, seed } => Box::new(ClaimsPolicy::new(
             name,
@@ -322,6 +361,7 @@ pub fn formica_claims_from(
                 seed,
             },
             net,
+            refill,
         )?),
     })
 }
@@ -333,8 +373,9 @@ pub fn formica_claims_from(
 pub fn formica_claims(
     path: &Path,
     net: NetConfig,
+    refill: Refill,
 ) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
-    formica_claims_from(&Checkpoint::load(path)?, net)
+    formica_claims_from(&Checkpoint::load(path)?, net, refill)
 }
 
 #[cfg(test)]

@@ -13,7 +13,8 @@
 //! | `mfe`     | mean-field equilibrium: each robot computes it from the task list and plays its own mixed best response ([`crate::mfe`]) | no |
 //! | `cbba`    | CBBA (Choi, Brunet, How 2009) over the `--net-*` radio ([`crate::cbba`]) | radio |
 //! | `formica-claims` | `formica`'s decision, then rounds of one claims packet per robot (`--model PATH`, [`crate::claims`]) | radio |
-//! | `greedy-claims` | the same protocol started from greedy, refilled by bid | radio |
+//! | `formica-claims-rule` | the same, refilled in the rule's own order instead of by bid | radio |
+//! | `greedy-claims` | the same protocol started from greedy | radio |
 //!
 //! `formica` loads its checkpoint through `crate::formica::load_policy`; without `--model` it
 //! is [`MethodError::ModelRequired`], a file that does not load is [`MethodError::Model`].
@@ -36,6 +37,7 @@ pub const METHODS: &[&str] = &[
     "mfe",
     "cbba",
     "formica-claims",
+    "formica-claims-rule",
     "greedy-claims",
 ];
 
@@ -160,9 +162,14 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         }
         "cbba" => Ok(Box::new(crate::cbba::CbbaPolicy::new(opts.net)?)),
         "greedy-claims" => Ok(crate::claims::greedy_claims(opts.net)?),
-        "formica-claims" => {
+        "formica-claims" | "formica-claims-rule" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
-            match crate::claims::formica_claims(path, opts.net) {
+            let refill = if name == "formica-claims" {
+                crate::claims::Refill::Bid
+            } else {
+                crate::claims::Refill::Rule
+            };
+            match crate::claims::formica_claims(path, opts.net, refill) {
                 Ok(p) => Ok(p),
                 Err(crate::claims::FormicaClaimsError::Net(n)) => Err(MethodError::Net(n)),
                 Err(other) => Err(MethodError::Model(other.to_string())),

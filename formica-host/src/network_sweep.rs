@@ -283,13 +283,19 @@ pub fn run(cfg: &SweepConfig) -> Result<SweepReport, SweepError> {
         match m.as_str() {
             "cbba" => net_impls.push(NetMethod::Cbba),
             "greedy-claims" => net_impls.push(NetMethod::Claims(greedy_claims(cfg.base)?)),
-            "formica-claims" => {
+            "formica-claims" | "formica-claims-rule" => {
+                let refill = if m == "formica-claims" {
+                    crate::claims::Refill::Bid
+                } else {
+                    crate::claims::Refill::Rule
+                };
                 let path = cfg
                     .model
                     .as_ref()
                     .ok_or_else(|| SweepError::Model("needs --model PATH".into()))?;
                 net_impls.push(NetMethod::Claims(
-                    formica_claims(path, cfg.base).map_err(|e| SweepError::Model(e.to_string()))?,
+                    formica_claims(path, cfg.base, refill)
+                        .map_err(|e| SweepError::Model(e.to_string()))?,
                 ));
             }
             other => {
