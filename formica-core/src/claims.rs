@@ -6,7 +6,9 @@
 //! A robot starts from its communication-free decision (FORMICA's rule, or greedy) and holds
 //! those tasks as its *claims*. Then, in each of K synchronous rounds:
 //! 1. it broadcasts one claim message ([`Claims::encode`]): its robot index and up to
-//!    [`claims_per_packet`] `(task, bid)` pairs, its highest bids first, in one packet;
+//!    [`claims_per_packet`] `(task, bid)` pairs in one packet, in the caller's priority order
+//!    when it holds more than fit (the host: highest bid for greedy, highest competing
+//!    estimate ĥ = b − v for FORMICA's rule, the claims most likely to be duplicated);
 //! 2. it reads every message it hears ([`Claims::receive`]) and keeps, per task, the best
 //!    claim heard so far (highest bid; equal bids: lower robot index);
 //! 3. at the end of the round ([`Claims::end_round`]) it drops every held task on which it
@@ -34,7 +36,7 @@
 //!
 //! # Cost
 //! Memory: 7 bytes per task (`T` const: held flag, best heard bid and robot). Time per round:
-//! O(n) per message heard, O(T·n) to encode (selection of the n highest bids, no sort),
+//! O(n) per message heard, O(T·n) to encode (selection of the n first by priority, no sort),
 //! O(T) to drop and refill. The load is summed in f64 (exact for f32 bids whose ratio is
 //! below 2^29), and a task is added only if `load + b ≤ C`.
 
@@ -341,8 +343,10 @@ impl<const T: usize> Claims<T> {
     }
 
     /// Writes this robot's claim message into `buf` (wire format in the module header): the
-    /// held tasks with the highest bids first (equal bids: lower task), as many as fit in
-    /// `buf` (at most 255). Returns the bytes written, 0 if `buf` is shorter than a header.
+    /// held tasks with the highest `priority` first (equal priorities: lower task; a NaN or
+    /// missing priority ranks last), each with its bid from `bids`, as many as fit in `buf`
+    /// (at most 255). Returns the bytes written, 0 if `buf` is shorter than a header.
+    /// `priority = bids` announces the highest bids first.
     ///
     /// # Examples
     /// ```
@@ -351,18 +355,22 @@ impl<const T: usize> Claims<T> {
     /// let mut c = Claims::<3>::new(1, 2, 3, 0.5)?;
     /// c.start(&[1, 2], &bids)?;
     /// let mut buf = [0u8; 60];
-    /// let n = c.encode(&bids, &mut buf);
+    /// let n = c.encode(&bids, &bids, &mut buf);
     /// assert_eq!(n, 3 + 2 * 6);
     /// assert_eq!(&buf[..5], &[1, 0, 2, 1, 0]); // robot 1, two claims, task 1 first
     /// # Ok::<(), formica_core::claims::ClaimsError>(())
     /// ```
-    pub fn encode(&self, bids: &[f32], buf: &mut [u8]) -> usize {
+    pub fn encode(&self, bids: &[f32], priority: &[f32], buf: &mut [u8]) -> usize {
         let room = claims_per_packet(buf.len());
         if buf.len() < HEADER_BYTES {
             return 0;
         }
+        let key = |j: usize| match priority.get(j) {
+            Some(&p) if !p.is_nan() => p,
+            _ => f32::NEG_INFINITY,
+        };
         let mut n = 0usize;
-        // the previous pick (bid, task): the next is the best strictly below it
+        // the previous pick (key, task): the next is the best strictly below it
         let mut prev: Option<(f32, usize)> = None;
         while n < room {
             let mut pick: Option<(f32, usize)> = None;
@@ -370,20 +378,21 @@ impl<const T: usize> Claims<T> {
                 if !h {
                     continue;
                 }
-                let b = bids.get(j).copied().unwrap_or(0.0);
+                let p = key(j);
                 let below = match prev {
                     None => true,
-                    Some((pb, pj)) => b < pb || (b == pb && j > pj),
+                    Some((pp, pj)) => p < pp || (p == pp && j > pj),
                 };
                 let better = match pick {
                     None => true,
-                    Some((kb, kj)) => b > kb || (b == kb && j < kj),
+                    Some((kp, kj)) => p > kp || (p == kp && j < kj),
                 };
                 if below && better {
-                    pick = Some((b, j));
+                    pick = Some((p, j));
                 }
             }
-            let Some((b, j)) = pick else { break };
+            let Some((p, j)) = pick else { break };
+            let b = bids.get(j).copied().unwrap_or(0.0);
             let at = HEADER_BYTES + n * CLAIM_BYTES;
             if let Some(slot) = buf.get_mut(at..at + CLAIM_BYTES) {
                 let task = (j as u16).to_le_bytes();
@@ -393,7 +402,7 @@ impl<const T: usize> Claims<T> {
                 }
             }
             n += 1;
-            prev = Some((b, j));
+            prev = Some((p, j));
         }
         let me = self.me.to_le_bytes();
         if let Some(h) = buf.get_mut(..HEADER_BYTES) {
@@ -557,7 +566,7 @@ mod tests {
         let mut a = Claims::<4>::new(0, 3, 4, 1.0).unwrap();
         a.start(&[0, 1, 2, 3], &bids).unwrap();
         let mut buf = [0u8; 60];
-        let n = a.encode(&bids, &mut buf);
+        let n = a.encode(&bids, &bids, &mut buf);
         // highest first, equal bids by lower task: 1, 3, 2, 0
         assert_eq!(
             buf[..n],
@@ -565,9 +574,16 @@ mod tests {
         );
         // a 9-byte buffer carries the best claim only
         let mut small = [0u8; 14];
-        assert_eq!(a.encode(&bids, &mut small), 9);
+        assert_eq!(a.encode(&bids, &bids, &mut small), 9);
         assert_eq!(small[..9], msg(0, &[(1, 0.3)])[..]);
-        assert_eq!(a.encode(&bids, &mut [0u8; 2]), 0);
+        assert_eq!(a.encode(&bids, &bids, &mut [0u8; 2]), 0);
+        // another priority: task 0 first, NaN last, the bids unchanged
+        let prio = [0.9, f32::NAN, 0.5, 0.1];
+        let n = a.encode(&bids, &prio, &mut buf);
+        assert_eq!(
+            buf[..n],
+            msg(0, &[(0, 0.1), (2, 0.2), (3, 0.3), (1, 0.3)])[..]
+        );
         let mut b = Claims::<4>::new(2, 3, 4, 1.0).unwrap();
         b.start(&[], &bids).unwrap();
         assert_eq!(b.receive(&buf[..n]), Ok(4));

@@ -40,6 +40,11 @@ pub struct ClaimsOutcome {
     pub counts: NetCounts,
 }
 
+/// Whether the rule's values differ from the bids anywhere (a rule with competition).
+fn has_competition(v: &[f32], b: &[f32]) -> bool {
+    v.iter().zip(b).any(|(&v, &b)| v != b && b > 0.0)
+}
+
 /// The refill's preference order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refill {
@@ -54,6 +59,8 @@ pub enum Refill {
 #[derive(Debug, Clone)]
 pub struct Start {
     bids: Vec<Vec<f32>>,
+    /// Which claims a robot announces first when they do not all fit in a packet.
+    priority: Vec<Vec<f32>>,
     orders: Vec<Vec<u16>>,
     initial: Vec<Vec<u16>>,
     capacities: Vec<f32>,
@@ -79,6 +86,7 @@ impl Start {
         let mut choice = Box::new(Choice::<HOST_MAX_TASKS>::new());
         let mut start = Self {
             bids: Vec::with_capacity(n),
+            priority: Vec::with_capacity(n),
             orders: Vec::with_capacity(n),
             initial: Vec::with_capacity(n),
             capacities: scn.robots.iter().map(|r| r.capacity).collect(),
@@ -94,6 +102,13 @@ impl Start {
             };
             start.orders.push(order[..k].to_vec());
             start.bids.push(b.to_vec());
+            // the competing estimate ĥ = b − v for a rule with competition (the expected
+            // duplicate), the bid for greedy (v = b)
+            start.priority.push(if has_competition(v, b) {
+                v.iter().zip(b).map(|(&v, &b)| b - v).collect()
+            } else {
+                b.to_vec()
+            });
             start.initial.push(choice.to_vec());
         }
         Ok(start)
@@ -163,7 +178,7 @@ pub fn rounds_from(
     for round in 1..=limit {
         net.note_round(round);
         for (k, st) in states.iter().enumerate() {
-            let len = st.encode(&bids[k], &mut buf);
+            let len = st.encode(&bids[k], &start.priority[k], &mut buf);
             msgs[k].clear();
             if len > HEADER_BYTES {
                 msgs[k].extend_from_slice(&buf[..len]);
