@@ -339,6 +339,7 @@ impl Policy for MilpPolicy {
                 "{:?}, {} columns{improved}",
                 sol.status, sol.columns
             )),
+            ..RunInfo::default()
         };
         Ok((sol.allocation, info))
     }

@@ -266,6 +266,7 @@ impl Policy for CbcPolicy {
                 sol.columns,
                 sol.seconds
             )),
+            ..RunInfo::default()
         };
         Ok((sol.allocation, info))
     }
