@@ -653,12 +653,25 @@ impl SweepReport {
         Ok(out)
     }
 
+    /// From 90 % of the lowest mean drawn to 2 % above Σ C.
     fn y_range(&self) -> (f64, f64) {
         let mut hi = mean(self.scenarios.iter().map(|s| s.sum_capacity));
+        let mut lo = f64::INFINITY;
         for k in 0..self.fixed_methods.len() {
             hi = hi.max(self.fixed_mean(k));
+            lo = lo.min(self.fixed_mean(k));
         }
-        (0.0, hi * 1.02)
+        for p in 0..self.points.len() {
+            for m in 0..self.net_methods.len() {
+                lo = lo.min(self.objective_mean(p, m));
+            }
+        }
+        let lo = if lo.is_finite() {
+            0.9 * lo.max(0.0)
+        } else {
+            0.0
+        };
+        (lo, hi * 1.02)
     }
 
     fn axis_figure(&self, path: &Path, axis: &str, label: &str) -> Result<(), String> {
