@@ -9,7 +9,9 @@ pub mod atomic;
 pub mod auction;
 pub mod bench;
 pub mod calibrate;
+pub mod cbba;
 pub mod checkpoint;
+pub mod claims;
 pub mod cli;
 pub mod eval;
 pub mod export;
@@ -22,6 +24,8 @@ pub mod metrics;
 pub mod mfe;
 #[cfg(any(feature = "milp", feature = "cbc"))]
 pub mod milp;
+pub mod network;
+pub mod network_sweep;
 pub mod nn;
 pub mod plots;
 pub mod policy;

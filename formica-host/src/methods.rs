@@ -13,6 +13,10 @@
 //! | `mfe`     | mean-field equilibrium: each robot computes it from the task list and plays its own mixed best response ([`crate::mfe`]) | no |
 //! | `id-deal` | robots know their IDs: the tasks dealt round-robin by angle, own tasks first ([`crate::ids`]) | no |
 //! | `id-br`   | robots know their IDs: per-ID best-response equilibrium on a shared virtual swarm ([`crate::ids::br`]) | no |
+//! | `cbba`    | CBBA (Choi, Brunet, How 2009) over the `--net-*` radio ([`crate::cbba`]) | radio |
+//! | `formica-claims` | `formica`'s decision, then rounds of one claims packet per robot (`--model PATH`, [`crate::claims`]) | radio |
+//! | `formica-claims-rule` | the same, refilled in the rule's own order instead of by bid | radio |
+//! | `greedy-claims` | the same protocol started from greedy | radio |
 //!
 //! `formica` loads its checkpoint through `crate::formica::load_policy`; without `--model` it
 //! is [`MethodError::ModelRequired`], a file that does not load is [`MethodError::Model`].
@@ -45,6 +49,10 @@ pub const METHODS: &[&str] = &[
     "mfe",
     "id-deal",
     "id-br",
+    "cbba",
+    "formica-claims",
+    "formica-claims-rule",
+    "greedy-claims",
 ];
 
 /// Settings of the MILP baselines `milp` (HiGHS) and `milp-cbc(-cpu)` (CBC uses `time_limit` and
@@ -97,6 +105,8 @@ pub struct MethodOptions {
     pub model: Option<PathBuf>,
     /// A second learned model, for `formica-paper`.
     pub paper_model: Option<PathBuf>,
+    /// The radio of the protocols over the network (`cbba`, `*-claims`).
+    pub net: crate::network::NetConfig,
 }
 
 /// Why a method name does not give a policy.
@@ -122,6 +132,9 @@ pub enum MethodError {
     /// The learned model could not be loaded.
     #[error("method `formica`: cannot load model: {0}")]
     Model(String),
+    /// The radio's settings are refused (`--net-*`).
+    #[error(transparent)]
+    Net(#[from] crate::network::NetError),
 }
 
 /// The policy of method `name`.
@@ -162,6 +175,21 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
                 .as_ref()
                 .ok_or(MethodError::RobotModelRequired)?;
             crate::formica::load_policy(path).map_err(|e| model_error(path, e))
+        }
+        "cbba" => Ok(Box::new(crate::cbba::CbbaPolicy::new(opts.net)?)),
+        "greedy-claims" => Ok(crate::claims::greedy_claims(opts.net)?),
+        "formica-claims" | "formica-claims-rule" => {
+            let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
+            let refill = if name == "formica-claims" {
+                crate::claims::Refill::Bid
+            } else {
+                crate::claims::Refill::Rule
+            };
+            match crate::claims::formica_claims(path, opts.net, refill) {
+                Ok(p) => Ok(p),
+                Err(crate::claims::FormicaClaimsError::Net(n)) => Err(MethodError::Net(n)),
+                Err(other) => Err(MethodError::Model(other.to_string())),
+            }
         }
         other => Err(MethodError::Unknown(other.to_string())),
     }
