@@ -673,10 +673,13 @@ fn sim_scale(
 ///
 /// # Errors
 /// [`DemoError`]: bad settings, unwritable report folder, or a stage that fails.
+///
+/// A run that fails removes every file it had written into the report folder (each file is
+/// written whole, through a temporary file and a rename), so no report is left half-made;
+/// files of an earlier run that this one had not yet rewritten stay as they were.
 pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, DemoError> {
     cfg.validate()?;
     std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
-    let start = Instant::now();
     let mut ctx = Ctx {
         cfg,
         log,
@@ -684,6 +687,18 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
         files: Vec::new(),
         omitted: Vec::new(),
     };
+    let out = run_in(&mut ctx);
+    if out.is_err() {
+        for f in &ctx.files {
+            let _ = std::fs::remove_file(cfg.out.join(f));
+        }
+    }
+    out
+}
+
+fn run_in(ctx: &mut Ctx<'_>) -> Result<DemoOutcome, DemoError> {
+    let cfg = ctx.cfg;
+    let start = Instant::now();
 
     // 1. training
     let paper_preset = train_preset("paper")
@@ -710,12 +725,12 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
     let opts = options(cfg, best.as_ref(), &paper);
 
     // 2.–3. evaluation
-    let small_methods = methods(&mut ctx, false, best.is_some());
+    let small_methods = methods(ctx, false, best.is_some());
     let small = ctx.stage("evaluate small", |c| {
         evaluate_scale(c, Preset::Small, cfg.small_scenarios, small_methods, &opts)
     })?;
     let large = if cfg.large_scenarios > 0 {
-        let large_methods = methods(&mut ctx, true, best.is_some());
+        let large_methods = methods(ctx, true, best.is_some());
         Some(ctx.stage("evaluate large", |c| {
             evaluate_scale(c, Preset::Large, cfg.large_scenarios, large_methods, &opts)
         })?)
@@ -837,7 +852,7 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
     let summary_path = ctx.path("summary.md");
     let mut outcome = DemoOutcome {
         summary: summary_path.clone(),
-        stages: ctx.stages,
+        stages: std::mem::take(&mut ctx.stages),
         models,
         small,
         large,
@@ -845,8 +860,8 @@ pub fn run(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoOutcome, D
         exported: exported_preset,
         export_rule,
         sims,
-        omitted: ctx.omitted,
-        files: ctx.files,
+        omitted: std::mem::take(&mut ctx.omitted),
+        files: ctx.files.clone(),
     };
     let text = summary(cfg, &outcome, headline, headline_label, &maps, total);
     write(&summary_path, &text)?;

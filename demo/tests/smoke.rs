@@ -205,3 +205,36 @@ fn bad_settings_are_typed_errors() {
     );
     assert!(matches!(run(&c, &mut |_| {}), Err(DemoError::Io { .. })));
 }
+
+#[test]
+fn a_failed_run_leaves_none_of_its_files() {
+    let out = tmp("fails-last");
+    std::fs::create_dir_all(out.join("summary.md")).unwrap(); // the last file cannot be written
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_formica-demo"))
+        .args([
+            "--quick",
+            "--small-scenarios",
+            "2",
+            "--large-scenarios",
+            "0",
+        ])
+        .args(["--sim-large", "0", "--milp-time-limit", "0.3", "--out"])
+        .arg(&out)
+        .output()
+        .expect("runs");
+    assert!(!run.status.success(), "the summary cannot be written");
+    fn files(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                files(&p, out);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    let mut left = Vec::new();
+    files(&out, &mut left);
+    assert!(left.is_empty(), "files left by a failed run: {left:?}");
+    let _ = std::fs::remove_dir_all(&out);
+}

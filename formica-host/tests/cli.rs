@@ -313,6 +313,8 @@ fn failing_commands_leave_no_partial_output() {
         format!("export --model {d}/model.ckpt --out {d}/w.fmw --headroom nan --report {d}/r.json"),
         format!("export --model {d}/model.ckpt --out {d}/w.fmw --calib-scenarios 1 --report {d}/a-file/r.json"),
         format!("train --lr1 nan --out {d}/t.ckpt"),
+        // trains, writes the CSV, then cannot write the SVG (a-file is a file): nothing stays
+        format!("train --preset paper --steps1 3 --steps2 3 --validation 1 --quiet --out {d}/t.ckpt --csv {d}/t.csv --svg {d}/a-file/t.svg"),
         format!("bench --scenarios 0 --json {d}/b.json"),
     ] {
         let a: Vec<&str> = args.split_whitespace().collect();

@@ -520,9 +520,19 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
     }
-    ckpt.save(&out)?;
-    write_csv(&csv, &outcome.steps)?;
-    write_svg(&svg, &outcome.steps)?;
+    // the checkpoint last; if any of the three fails, none of this run's files stays
+    let written = (|| -> anyhow::Result<()> {
+        write_csv(&csv, &outcome.steps)?;
+        write_svg(&svg, &outcome.steps)?;
+        ckpt.save(&out)?;
+        Ok(())
+    })();
+    if let Err(e) = written {
+        for p in [&csv, &svg] {
+            let _ = std::fs::remove_file(p);
+        }
+        return Err(e);
+    }
     let s = &ckpt.summary;
     println!(
         "validation cross-entropy: {:.4} (initial) → {:.4} (after phase 1) → {:.4} (after phase 2)",
