@@ -360,17 +360,29 @@ pub fn decide_into<M: CompetitionModel>(
     out: &mut [u16],
     h: Option<&mut [f32]>,
 ) -> Result<usize> {
+    check_into(scn, robot, &scratch, out, h.as_deref())?;
+    model.prepare(scn)?;
+    decide_prepared_into(scn, robot, model, scratch, out, h)
+}
+
+/// The border checks of [`decide_into`] and [`decide_prepared_into`]: every buffer holds the
+/// task list, and the robot is valid in the world.
+fn check_into(
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    scratch: &ScratchSlices<'_>,
+    out: &[u16],
+    h: Option<&[f32]>,
+) -> Result<()> {
     let capacity = scratch
         .capacity()
         .min(out.len())
-        .min(h.as_deref().map_or(usize::MAX, <[f32]>::len));
+        .min(h.map_or(usize::MAX, <[f32]>::len));
     let n = scn.len();
     if n > capacity {
         return Err(Error::TooManyTasks { tasks: n, capacity });
     }
-    robot.check(scn.world())?;
-    model.prepare(scn)?;
-    decide_prepared_into(scn, robot, model, scratch, out, h)
+    robot.check(scn.world())
 }
 
 /// [`decide_into`] for a model already prepared on this scenario
@@ -387,15 +399,8 @@ pub fn decide_prepared_into<M: CompetitionModel>(
     out: &mut [u16],
     h: Option<&mut [f32]>,
 ) -> Result<usize> {
-    let capacity = scratch
-        .capacity()
-        .min(out.len())
-        .min(h.as_deref().map_or(usize::MAX, <[f32]>::len));
+    check_into(scn, robot, &scratch, out, h.as_deref())?;
     let n = scn.len();
-    if n > capacity {
-        return Err(Error::TooManyTasks { tasks: n, capacity });
-    }
-    robot.check(scn.world())?;
     let ScratchSlices {
         values,
         weights,
