@@ -511,6 +511,10 @@ pub struct Timing {
     pub validation: f64,
     /// Scoring the restarts on the selection scenarios, seconds.
     pub selection: f64,
+    /// The restarts (both phases, validation and selection of each; they run in parallel),
+    /// wall seconds. `phase1`, `phase2`, `validation` and `selection` are summed over the
+    /// restarts, so they can add up to more.
+    pub restarts: f64,
     /// Everything, seconds.
     pub total: f64,
 }
@@ -658,10 +662,17 @@ impl Targeted {
         base: u64,
         n: u32,
     ) -> Result<(), TrainError> {
-        for v in 0..u64::from(n) {
-            let s = Sample::new(params, cfg.seed, base + v)?;
-            let mut t = Vec::new();
-            s.targets_for(&cfg.phase1.target, &mut t)?;
+        // one scenario per task (the teacher's result does not depend on the threads)
+        let done: Vec<(Sample, Vec<f32>)> = (0..u64::from(n))
+            .into_par_iter()
+            .map(|v| {
+                let s = Sample::new(params, cfg.seed, base + v)?;
+                let mut t = Vec::new();
+                s.targets_for(&cfg.phase1.target, &mut t)?;
+                Ok((s, t))
+            })
+            .collect::<Result<_, TrainError>>()?;
+        for (s, t) in done {
             self.samples.push(s);
             self.targets.push(t);
         }
@@ -816,7 +827,6 @@ pub fn train(
     cfg.check()?;
     let start = Instant::now();
     let net = Net::new(cfg.shape)?;
-    let mut ws = Workspace::new();
     let mut timing = Timing::default();
 
     let t0 = Instant::now();
@@ -833,21 +843,51 @@ pub fn train(
     let selection = SelectionSet::new(cfg)?;
     timing.validation += t0.elapsed().as_secs_f64();
 
-    let mut best: Option<(f64, DeployRule, Fit)> = None;
-    let mut scores = Vec::new();
-    for restart in 0..cfg.selection.restarts.max(1) {
+    // The restarts are independent (own initial weights and robot streams, shared targets),
+    // so they run on threads of their own; restart 0 runs here and reports progress. The
+    // result does not depend on the threads: the kept restart is the first best in order.
+    let restarts = if cfg.selection.active() {
+        cfg.selection.restarts.max(1)
+    } else {
+        1
+    };
+    let t0 = Instant::now();
+    let run = |restart: u32, progress: &mut dyn FnMut(Progress)| -> Result<Scored, TrainError> {
+        let mut ws = Workspace::new();
         let fit = fit_once(cfg, &net, restart, pool.as_ref(), &val, &mut ws, progress)?;
-        timing.phase1 += fit.phase1_seconds;
-        timing.phase2 += fit.phase2_seconds;
-        timing.validation += fit.validation_seconds;
         if !cfg.selection.active() {
-            best = Some((0.0, cfg.deploy, fit));
-            break;
+            return Ok((0.0, cfg.deploy, fit, 0.0));
         }
         let t0 = Instant::now();
         let (score, rule) = selection.score(cfg, &fit.params)?;
-        timing.selection += t0.elapsed().as_secs_f64();
-        scores.push(score);
+        Ok((score, rule, fit, t0.elapsed().as_secs_f64()))
+    };
+    let results: Vec<Result<Scored, TrainError>> = std::thread::scope(|scope| {
+        let others: Vec<_> = (1..restarts)
+            .map(|r| scope.spawn(move || run(r, &mut |_| {})))
+            .collect();
+        let mut all = vec![run(0, progress)];
+        for h in others {
+            all.push(h.join().unwrap_or_else(|_| {
+                Err(TrainError::InvalidConfig(
+                    "a restart's thread panicked".into(),
+                ))
+            }));
+        }
+        all
+    });
+    timing.restarts = t0.elapsed().as_secs_f64();
+    let mut best: Option<(f64, DeployRule, Fit)> = None;
+    let mut scores = Vec::new();
+    for result in results {
+        let (score, rule, fit, seconds) = result?;
+        timing.phase1 += fit.phase1_seconds;
+        timing.phase2 += fit.phase2_seconds;
+        timing.validation += fit.validation_seconds;
+        timing.selection += seconds;
+        if cfg.selection.active() {
+            scores.push(score);
+        }
         if best.as_ref().is_none_or(|(b, _, _)| score > *b) {
             best = Some((score, rule, fit));
         }
@@ -874,6 +914,9 @@ pub fn train(
         timing,
     })
 }
+
+/// A restart's selection score, deployed rule, fit and scoring seconds.
+type Scored = (f64, DeployRule, Fit, f64);
 
 /// One restart's result.
 struct Fit {

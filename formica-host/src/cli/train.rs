@@ -548,8 +548,8 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     );
     let t = &outcome.timing;
     println!(
-        "wall time {:.3} s (teacher targets {:.3} s, phase 1 {:.3} s, phase 2 {:.3} s, validation {:.3} s)",
-        t.total, t.teacher, t.phase1, t.phase2, t.validation
+        "wall time {:.3} s (teacher targets {:.3} s; restarts {:.3} s, in parallel: phase 1 {:.3} s, phase 2 {:.3} s, validation {:.3} s, selection {:.3} s summed over them)",
+        t.total, t.teacher, t.restarts, t.phase1, t.phase2, t.validation, t.selection
     );
     println!(
         "wrote {} ({} parameters), {}, {}",
