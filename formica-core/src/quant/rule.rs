@@ -244,7 +244,14 @@ impl<S: DensitySource> CompetitionModel for RandomisedMarginal<S> {
 }
 
 /// The competition model of a [`BlobRule`] over a density source.
+///
+/// `repr(u8)`: a tag, then every variant's model at the same offset. Without it the
+/// compiler keeps the tag in a niche of the largest variant ([`RandomisedMarginal`]), whose
+/// source then sits at another offset than the others', and moving the source into the enum
+/// ([`Deployed::new`]) becomes a second, word-by-word copy of the whole model in the
+/// Cortex-M4 image (docs/firmware.md, "int8 measurements").
 #[derive(Debug, Clone, Copy)]
+#[repr(u8)]
 pub enum Deployed<S> {
     /// [`BlobRule::Quantile`].
     Quantile(DensityCompetition<S>),
@@ -257,30 +264,29 @@ pub enum Deployed<S> {
 impl<S> Deployed<S> {
     /// The competition model of `rule` over `source`.
     pub fn new(source: S, rule: BlobRule) -> Self {
-        match rule {
-            BlobRule::Quantile { level, shift } => Deployed::Quantile(DensityCompetition {
-                source,
-                rule: QuantileRule { level, shift },
-            }),
-            BlobRule::Marginal { sigma, seed } => Deployed::Marginal(MarginalValue {
-                source,
-                noise: Noise { sigma, seed },
-            }),
-            BlobRule::RandomisedMarginal { beta, seed } => {
-                Deployed::RandomisedMarginal(RandomisedMarginal::new(source, beta, seed))
+        // one construction per variant: both randomised rules make the same one
+        let (beta, scale, seed) = match rule {
+            BlobRule::Quantile { level, shift } => {
+                return Deployed::Quantile(DensityCompetition {
+                    source,
+                    rule: QuantileRule { level, shift },
+                })
             }
+            BlobRule::Marginal { sigma, seed } => {
+                return Deployed::Marginal(MarginalValue {
+                    source,
+                    noise: Noise { sigma, seed },
+                })
+            }
+            BlobRule::RandomisedMarginal { beta, seed } => (beta, BetaScale::NONE, seed),
             BlobRule::ScaledRandomisedMarginal {
                 beta,
                 robots,
                 exponent,
                 seed,
-            } => Deployed::RandomisedMarginal(RandomisedMarginal::scaled(
-                source,
-                beta,
-                BetaScale { robots, exponent },
-                seed,
-            )),
-        }
+            } => (beta, BetaScale { robots, exponent }, seed),
+        };
+        Deployed::RandomisedMarginal(RandomisedMarginal::scaled(source, beta, scale, seed))
     }
 
     /// The density source.
