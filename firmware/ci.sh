@@ -37,14 +37,10 @@ budgets() {
   case "$1" in
     small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     large-r0) echo "ram_total 65536" ;;
-    # int8 at T = 64: both blobs meet the 1 M instructions (0.90 M measured for the
-    # golden blob's quantile rule, 0.996 M for the best blob's marginal-value rule,
-    # docs/firmware.md)
-    # flash: 66 728 B measured, 1 192 B over the 64 KiB target since the randomised marginal
-    # rule's β follows N (BetaScale, blob rule tag 3; docs/firmware.md): held at 66 KiB here
-    # so that growth is caught, the 64 KiB target is reported as missed
-    int8-small-r0) echo "flash_total 67584"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
-    best-small-r0) echo "flash_total 67584"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
+    # int8 at T = 64: both blobs meet the 1 M instructions and 64 KiB of flash
+    # (docs/firmware.md, "int8 measurements")
+    int8-small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
+    best-small-r0) echo "flash_total 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     int8-large-r0) echo "ram_total 65536" ;;
   esac
 }
