@@ -16,17 +16,16 @@
 //! kind, `L` against what it can hold), then reads `L + 4` more bytes and checks the CRC
 //! ([`check`]). A refused header whose length is still plausible lets the receiver skip the
 //! frame; after a bad magic it scans for the next `FMFR`.
+//!
+//! The layout and the parser are the core's ([`formica_core::frame`], also used by the Rust
+//! image `firmware/`); this module gives them the C kinds and statuses.
 
-use formica_fw_report::checksum::crc32;
+use formica_core::frame::{self as core_frame, FrameError, Kind};
 
 use crate::status::FormicaStatus;
 
-/// The frame magic.
-pub const MAGIC: [u8; 4] = *b"FMFR";
-/// Header bytes before the payload.
-pub const HEADER_LEN: usize = 12;
-/// CRC bytes after the payload.
-pub const CRC_LEN: usize = 4;
+pub(crate) use core_frame::put;
+pub use core_frame::{encoded_len, CRC_LEN, HEADER_LEN, MAGIC};
 
 /// What a frame carries.
 #[repr(C)]
@@ -47,14 +46,44 @@ pub enum FormicaFrameKind {
 impl FormicaFrameKind {
     /// The kind for a raw byte.
     pub fn from_raw(b: u8) -> Option<Self> {
-        Some(match b {
-            1 => Self::Tasks,
-            2 => Self::End,
-            0x81 => Self::Report,
-            0x82 => Self::Status,
-            0x83 => Self::Info,
-            _ => return None,
-        })
+        Kind::from_raw(b).map(Self::from)
+    }
+
+    fn core(self) -> Kind {
+        match self {
+            Self::Tasks => Kind::Tasks,
+            Self::End => Kind::End,
+            Self::Report => Kind::Report,
+            Self::Status => Kind::Status,
+            Self::Info => Kind::Info,
+        }
+    }
+}
+
+impl From<Kind> for FormicaFrameKind {
+    fn from(k: Kind) -> Self {
+        match k {
+            Kind::Tasks => Self::Tasks,
+            Kind::End => Self::End,
+            Kind::Report => Self::Report,
+            Kind::Status => Self::Status,
+            Kind::Info => Self::Info,
+        }
+    }
+}
+
+impl From<FrameError> for FormicaStatus {
+    fn from(e: FrameError) -> Self {
+        match e {
+            FrameError::Truncated => FormicaStatus::FrameTruncated,
+            FrameError::BadMagic => FormicaStatus::FrameBadMagic,
+            FrameError::ReservedNotZero => FormicaStatus::FrameReservedNotZero,
+            FrameError::UnknownKind => FormicaStatus::FrameUnknownKind,
+            FrameError::CrcMismatch => FormicaStatus::FrameCrcMismatch,
+            FrameError::BufferTooSmall => FormicaStatus::BufferTooSmall,
+            // TooLong, and any later variant of the core's non-exhaustive enum
+            _ => FormicaStatus::FrameTooLong,
+        }
     }
 }
 
@@ -67,120 +96,55 @@ pub struct Header {
     pub len: u32,
 }
 
-/// Little-endian u32 at `at` (0 past the end).
-pub(crate) fn u32_at(b: &[u8], at: usize) -> u32 {
-    let mut w = [0u8; 4];
-    put(&mut w, 0, b.get(at..).unwrap_or_default());
-    u32::from_le_bytes(w)
-}
-
-/// Copies `src` into `dst` from `at` on, as far as both go (no length panics).
-pub(crate) fn put(dst: &mut [u8], at: usize, src: &[u8]) {
-    for (d, s) in dst.iter_mut().skip(at).zip(src) {
-        *d = *s;
+impl From<core_frame::Header> for Header {
+    fn from(h: core_frame::Header) -> Self {
+        Self {
+            kind: h.kind.into(),
+            len: h.len,
+        }
     }
 }
 
-/// Checks a frame header (its first [`HEADER_LEN`] bytes) against a receiver that holds at
-/// most `max_payload` payload bytes. On [`FormicaStatus::FrameTooLong`] and
-/// [`FormicaStatus::FrameUnknownKind`] the header is otherwise well formed and its length is
-/// returned with the error, so the receiver can skip `L + 4` bytes.
+/// [`formica_core::frame::parse_header`] with the C statuses.
 ///
 /// # Errors
 /// `FrameTruncated`, `FrameBadMagic`, `FrameReservedNotZero`, `FrameUnknownKind`,
-/// `FrameTooLong`, in that order.
+/// `FrameTooLong`, in that order (with the length for the last two).
 pub fn parse_header(bytes: &[u8], max_payload: u32) -> Result<Header, (FormicaStatus, u32)> {
-    if bytes.len() < HEADER_LEN {
-        return Err((FormicaStatus::FrameTruncated, 0));
-    }
-    if bytes.get(..4) != Some(&MAGIC[..]) {
-        return Err((FormicaStatus::FrameBadMagic, 0));
-    }
-    if bytes.get(5..8) != Some(&[0u8; 3][..]) {
-        return Err((FormicaStatus::FrameReservedNotZero, 0));
-    }
-    let len = u32_at(bytes, 8);
-    let Some(kind) = bytes.get(4).copied().and_then(FormicaFrameKind::from_raw) else {
-        return Err((FormicaStatus::FrameUnknownKind, len));
-    };
-    if len > max_payload {
-        return Err((FormicaStatus::FrameTooLong, len));
-    }
-    Ok(Header { kind, len })
+    core_frame::parse_header(bytes, max_payload)
+        .map(Header::from)
+        .map_err(|(e, len)| (e.into(), len))
 }
 
-/// Checks a whole frame (`HEADER_LEN + L + CRC_LEN` bytes, nothing after) and returns its
-/// header and payload.
+/// [`formica_core::frame::check`] with the C statuses.
 ///
 /// # Errors
-/// Those of [`parse_header`] (with `max_payload` = `u32::MAX`), `FrameTruncated` when the
-/// length is not exactly what the header calls for, `FrameCrcMismatch`.
+/// Those of [`parse_header`], `FrameTruncated` when the length is not exactly what the
+/// header calls for, `FrameCrcMismatch`.
 pub fn check(bytes: &[u8]) -> Result<(Header, &[u8]), FormicaStatus> {
-    let h = parse_header(bytes, u32::MAX).map_err(|(s, _)| s)?;
-    let body = usize::try_from(h.len)
-        .ok()
-        .and_then(|l| l.checked_add(HEADER_LEN))
-        .ok_or(FormicaStatus::FrameTooLong)?;
-    if body.checked_add(CRC_LEN) != Some(bytes.len()) {
-        return Err(FormicaStatus::FrameTruncated);
-    }
-    let stored = u32_at(bytes, body);
-    let computed = crc32(bytes.get(..body).unwrap_or_default());
-    if stored != computed {
-        return Err(FormicaStatus::FrameCrcMismatch);
-    }
-    Ok((h, bytes.get(HEADER_LEN..body).unwrap_or_default()))
+    core_frame::check(bytes)
+        .map(|(h, p)| (h.into(), p))
+        .map_err(FormicaStatus::from)
 }
 
-/// Bytes a frame with an `len`-byte payload takes, or `None` on overflow.
-pub fn encoded_len(len: usize) -> Option<usize> {
-    len.checked_add(HEADER_LEN + CRC_LEN)
-}
-
-/// Writes a frame of `kind` around `payload` into `out`; returns the bytes written.
+/// [`formica_core::frame::write`] with the C statuses.
 ///
 /// # Errors
-/// `BufferTooSmall` if `out` is shorter than [`encoded_len`], `FrameTooLong` for a payload
-/// above `u32::MAX` bytes.
+/// `BufferTooSmall`, `FrameTooLong`.
 pub fn write(
     kind: FormicaFrameKind,
     payload: &[u8],
     out: &mut [u8],
 ) -> Result<usize, FormicaStatus> {
-    let len = u32::try_from(payload.len()).map_err(|_| FormicaStatus::FrameTooLong)?;
-    let total = encoded_len(payload.len()).ok_or(FormicaStatus::FrameTooLong)?;
-    let body = total - CRC_LEN;
-    let dst = out.get_mut(..total).ok_or(FormicaStatus::BufferTooSmall)?;
-    let mut head = [0u8; HEADER_LEN];
-    put(&mut head, 0, &MAGIC);
-    put(&mut head, 4, &[kind as u8]);
-    put(&mut head, 8, &len.to_le_bytes());
-    put(dst, 0, &head);
-    put(dst, HEADER_LEN, payload);
-    let c = crc32(dst.get(..body).unwrap_or_default());
-    put(dst, body, &c.to_le_bytes());
-    Ok(total)
+    core_frame::write(kind.core(), payload, out).map_err(FormicaStatus::from)
 }
 
-/// Seals a frame whose payload is already in place at `buf[12 .. 12 + len]`: writes the
-/// header before it and the CRC after it (no copy); returns the frame's length.
+/// [`formica_core::frame::seal`] with the C statuses.
 ///
 /// # Errors
-/// `BufferTooSmall` if `buf` is shorter than [`encoded_len`]`(len)`, `FrameTooLong` for a
-/// payload above `u32::MAX` bytes.
+/// `BufferTooSmall`, `FrameTooLong`.
 pub fn seal(kind: FormicaFrameKind, buf: &mut [u8], len: usize) -> Result<usize, FormicaStatus> {
-    let l = u32::try_from(len).map_err(|_| FormicaStatus::FrameTooLong)?;
-    let total = encoded_len(len).ok_or(FormicaStatus::FrameTooLong)?;
-    let dst = buf.get_mut(..total).ok_or(FormicaStatus::BufferTooSmall)?;
-    let mut head = [0u8; HEADER_LEN];
-    put(&mut head, 0, &MAGIC);
-    put(&mut head, 4, &[kind as u8]);
-    put(&mut head, 8, &l.to_le_bytes());
-    put(dst, 0, &head);
-    let body = total - CRC_LEN;
-    let c = crc32(dst.get(..body).unwrap_or_default());
-    put(dst, body, &c.to_le_bytes());
-    Ok(total)
+    core_frame::seal(kind.core(), buf, len).map_err(FormicaStatus::from)
 }
 
 #[cfg(test)]

@@ -43,9 +43,20 @@ fn step(c: u32) -> u32 {
 /// assert_eq!(formica_core::crc::crc32(b""), 0);
 /// ```
 pub fn crc32(bytes: &[u8]) -> u32 {
-    !bytes
+    !crc32_update(!0, bytes)
+}
+
+/// The CRC-32 register after `bytes`, from `state` (`!0` to start; the CRC is `!state` at
+/// the end): [`crc32`] in pieces, for data that is never in one buffer.
+///
+/// ```
+/// use formica_core::crc::{crc32, crc32_update};
+/// assert_eq!(!crc32_update(crc32_update(!0, b"1234"), b"56789"), crc32(b"123456789"));
+/// ```
+pub fn crc32_update(state: u32, bytes: &[u8]) -> u32 {
+    bytes
         .iter()
-        .fold(!0u32, |c, &b| step(step(c ^ u32::from(b))))
+        .fold(state, |c, &b| step(step(c ^ u32::from(b))))
 }
 
 #[cfg(test)]

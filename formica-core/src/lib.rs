@@ -43,6 +43,7 @@ pub mod density;
 pub mod error;
 pub mod fixed;
 pub mod float;
+pub mod frame;
 pub mod grid;
 pub mod id_deal;
 pub mod knapsack;
