@@ -45,12 +45,15 @@ fi
 "$bin/fw-input" set-reward inputs/small-r0.bin inputs/bad-reward.bin 7 -1
 "$bin/fw-input" flip-byte inputs/small-r0.bin inputs/bad-crc.bin 100
 mkdir -p expected
-grep -v '^#' inputs/cases.txt | while read -r case profile model input weights status measure; do
+wfile() {
+  if [ -f "inputs/$1.fmw" ]; then echo "inputs/$1.fmw"; else echo "../firmware-c/inputs/$1.fmw"; fi
+}
+grep -v '^#' inputs/cases.txt | while read -r case profile model input weights status measure image; do
   [ -n "$case" ] || continue
   cap=4096; [ "$profile" = small ] && cap=64
   got=0
   if [ "$model" = int8 ]; then
-    "$fsim" report --weights "inputs/$weights.fmw" --act-bits 8 --capacity "$cap" \
+    "$fsim" report --weights "$(wfile "$weights")" --act-bits 8 --capacity "$cap" \
       "inputs/$input.bin" >"expected/$case.report" || got=$?
   else
     "$bin/fw-input" report --model "$model" --capacity "$cap" "inputs/$input.bin" \

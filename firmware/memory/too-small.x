@@ -2,7 +2,8 @@
    fit. ci.sh links the big profile against it (FW_MEMORY) and expects the linker to refuse. */
 MEMORY
 {
-  FLASH : ORIGIN = 0x00000000, LENGTH = 1024K
-  RAM   : ORIGIN = 0x20000000, LENGTH = 48K
+  FLASH   : ORIGIN = 0x00000000, LENGTH = 896K
+  WEIGHTS : ORIGIN = 0x000E0000, LENGTH = 128K
+  RAM     : ORIGIN = 0x20000000, LENGTH = 48K
 }
 FW_MIN_STACK = 8K;

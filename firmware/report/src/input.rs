@@ -1,5 +1,5 @@
 //! The firmware input, format version 1: one robot's view of one scenario (SPEC.md §1–2: the
-//! task list, N, the workspace and ε, its own position and capacity), as a build embeds it.
+//! task list, N, the workspace and ε, its own position and capacity), as a robot receives it.
 //!
 //! All fields little-endian, no padding; `T` tasks make `48 + 12·T` bytes:
 //!

@@ -95,7 +95,7 @@ pub fn host_report(
     host_report_weights(bytes, model, capacity, &[])
 }
 
-/// As [`host_report`] for an image that embeds the weight blob `weights` (read by
+/// As [`host_report`] for an image whose weights region holds the blob `weights` (read by
 /// [`ModelName::Int8`] only, which validates it with the core's blob check).
 ///
 /// # Errors

@@ -24,7 +24,7 @@ fn cases() -> Vec<Case> {
         .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
         .map(|l| {
             let f: Vec<&str> = l.split_whitespace().collect();
-            assert_eq!(f.len(), 7, "cases.txt line {l:?}");
+            assert_eq!(f.len(), 8, "cases.txt line {l:?}");
             Case {
                 name: f[0].into(),
                 capacity: match f[1] {
@@ -36,7 +36,11 @@ fn cases() -> Vec<Case> {
                 input: root().join("inputs").join(format!("{}.bin", f[3])),
                 weights: match f[4] {
                     "-" => Vec::new(),
-                    w => std::fs::read(root().join("inputs").join(format!("{w}.fmw"))).unwrap(),
+                    w => {
+                        let here = root().join("inputs").join(format!("{w}.fmw"));
+                        let c = root().join("../firmware-c/inputs").join(format!("{w}.fmw"));
+                        std::fs::read(if here.exists() { here } else { c }).unwrap()
+                    }
                 },
                 status: f[5].parse().unwrap(),
             }
