@@ -221,11 +221,10 @@ pub fn seal(kind: Kind, buf: &mut [u8], len: usize) -> Result<usize, FrameError>
 /// bytes (nothing sent).
 ///
 /// ```
-/// use core::fmt::Write as _;
 /// use formica_core::frame::{check, send_text, Kind};
 /// let mut out = [0u8; 32];
 /// let mut n = 0;
-/// send_text(Kind::Info, |w| write!(w, "# x {}\n", 7), |b| {
+/// send_text(Kind::Info, |w| writeln!(w, "# x {}", 7), |b| {
 ///     out[n..n + b.len()].copy_from_slice(b);
 ///     n += b.len();
 /// })
@@ -298,14 +297,13 @@ mod tests {
 
     #[test]
     fn send_text_equals_write() {
-        use core::fmt::Write as _;
         let mut a = [0u8; 64];
         let n = write(Kind::Report, b"chosen 2: 3 4\n", &mut a).unwrap();
         let mut b = [0u8; 64];
         let mut m = 0;
         send_text(
             Kind::Report,
-            |w| write!(w, "chosen {}: {} {}\n", 2, 3, 4),
+            |w| writeln!(w, "chosen {}: {} {}", 2, 3, 4),
             |s| {
                 b[m..m + s.len()].copy_from_slice(s);
                 m += s.len();
