@@ -761,10 +761,25 @@ impl<'a> Blob<'a> {
     /// The first [`BlobError`] that applies.
     ///
     /// # Examples
+    /// A blob `formica-host export` wrote (the repository's golden one), then bytes that are
+    /// not one:
     /// ```
     /// use formica_core::blob::{Blob, BlobError};
+    /// use formica_core::model::ROBOT_SHAPE;
+    ///
+    /// static BYTES: &[u8] =
+    ///     include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/golden/robot-w8a8.fmw"));
+    /// let blob = Blob::parse(BYTES)?;
+    /// assert_eq!((blob.shape(), blob.act_bits()), (ROBOT_SHAPE, 8));
+    /// assert!(blob.rule().is_valid()); // the deployment rule the robot runs
+    ///
+    /// // One flipped bit in the payload: refused by the CRC-32.
+    /// let mut bad = BYTES.to_vec();
+    /// bad[100] ^= 0x10;
+    /// assert!(matches!(Blob::parse(&bad), Err(BlobError::CrcMismatch { .. })));
     /// assert_eq!(Blob::parse(b"FMW"), Err(BlobError::Truncated { offset: 0 }));
     /// assert_eq!(Blob::parse(b"PNG\x89...."), Err(BlobError::BadMagic));
+    /// # Ok::<(), BlobError>(())
     /// ```
     #[inline(never)]
     pub fn parse(bytes: &'a [u8]) -> Result<Self, BlobError> {

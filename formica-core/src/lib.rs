@@ -22,6 +22,49 @@
 //! field and what is read off a density), [`knapsack`], and [`mod@decide`] on top. Tests: unit
 //! tests beside each module, properties against references in `tests/` (knapsack vs a plain
 //! greedy and brute force, AMF vs Monte Carlo, quantile and CDF sweeps, every typed error).
+//!
+//! # On a robot
+//! Load the int8 weight blob once ([`quant::RobotQuantModel::from_bytes`] checks it with
+//! [`blob::Blob::parse`]), take the rule the blob carries ([`quant::QuantModel::deployed`]),
+//! then call [`decide()`] every round. A blob that does not check leaves the robot deciding
+//! with an analytic model instead (here the mean field, [`DensityCompetition::amf_paper`]).
+//!
+//! ```
+//! use formica_core::quant::RobotQuantModel;
+//! use formica_core::{decide, Choice, DensityCompetition, Robot, Scenario, Scratch, Task, World};
+//!
+//! // The blob `formica-host export` writes (here the repository's golden one; on a robot a
+//! // flash section, or `include_bytes!("weights.fmw")`).
+//! static BLOB: &[u8] =
+//!     include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/golden/robot-w8a8.fmw"));
+//!
+//! // What every robot knows (the task list, the workspace, the swarm size) and what only
+//! // this robot knows (its position and capacity): the small preset's 300 × 200, N = 16.
+//! let tasks: [Task; 16] = core::array::from_fn(|j| Task {
+//!     x: 10.0 + 18.0 * j as f32,
+//!     y: if j % 2 == 0 { 50.0 } else { 150.0 },
+//!     reward: 6.0 + 4.0 * (j % 5) as f32,
+//! });
+//! let world = World { width: 300.0, height: 200.0, robots: 16, eps: 0.5 };
+//! let scn = Scenario::new(&tasks, world)?;
+//! let me = Robot { x: 100.0, y: 100.0, capacity: 0.5 };
+//!
+//! // Fixed-size working memory for up to 64 tasks: no allocation.
+//! let (mut scratch, mut choice) = (Scratch::<64>::new(), Choice::<64>::new());
+//! match RobotQuantModel::<i8>::from_bytes(BLOB) {
+//!     Ok(model) => decide(&scn, &me, &mut model.deployed(), &mut scratch, &mut choice)?,
+//!     Err(_) => {
+//!         let mut amf = DensityCompetition::amf_paper();
+//!         decide(&scn, &me, &mut amf, &mut scratch, &mut choice)?
+//!     }
+//! }
+//!
+//! // The tasks taken, in the order the knapsack took them, fit the robot's capacity.
+//! let load: f32 = choice.iter().map(|&j| scratch.bids()[usize::from(j)]).sum();
+//! assert!(!choice.is_empty() && load <= me.capacity);
+//! # assert!(RobotQuantModel::<i8>::from_bytes(BLOB).is_ok());
+//! # Ok::<(), formica_core::Error>(())
+//! ```
 #![no_std]
 #![deny(missing_docs)]
 #![cfg_attr(

@@ -67,7 +67,7 @@ pub enum Action {
 
 /// The update table (Choi, Brunet and How 2009, Table 1) for receiver `i` and sender `k` on
 /// one task: the sender believes `(yk, zk)`, the receiver `(yi, zi)`; `sk(m)` and `si(m)` are
-/// their timestamps of robot m. Bids are compared with [`beats`] (ties: lower robot index).
+/// their timestamps of robot m. Bids are compared with `beats` (ties: lower robot index).
 #[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn decide(

@@ -1225,6 +1225,44 @@ impl<
 /// A per-core quantised model: validated weights plus this core's own [`QState`]. It is a
 /// [`DensitySource`]; under the blob's rule ([`QuantModel::deployed`], a
 /// [`rule::Deployed`]) it is the robot's `CompetitionModel`.
+///
+/// # Examples
+/// Load a blob, run the model under the rule it carries, read one task's ĥ and density:
+/// ```
+/// use formica_core::blob::BlobError;
+/// use formica_core::bids::robot_bid;
+/// use formica_core::quant::RobotQuantModel;
+/// use formica_core::{CompetitionModel, Robot, Scenario, Task, World};
+///
+/// // int8 weights and 8-bit activations (the repository's golden blob).
+/// static BLOB: &[u8] =
+///     include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/golden/robot-w8a8.fmw"));
+/// let model = RobotQuantModel::<i8>::from_bytes(BLOB)?;
+/// assert!(model.rule().is_valid());
+/// // The same bytes are refused for a model with 16-bit activations.
+/// assert!(matches!(
+///     RobotQuantModel::<i16>::from_bytes(BLOB),
+///     Err(BlobError::ActivationMismatch { .. })
+/// ));
+///
+/// let tasks = [
+///     Task { x: 50.0, y: 50.0, reward: 12.0 },
+///     Task { x: 250.0, y: 150.0, reward: 6.0 },
+/// ];
+/// let world = World { width: 300.0, height: 200.0, robots: 16, eps: 0.5 };
+/// let scn = Scenario::new(&tasks, world)?;
+/// let me = Robot { x: 60.0, y: 40.0, capacity: 0.5 };
+///
+/// let mut robot = model.deployed();
+/// robot.prepare(&scn)?; // the passes over the task set, once per round
+/// let bid = robot_bid(&scn, &me, &tasks[0]);
+/// let h = robot.competing_bid(&scn, 0, &me, bid); // ĥ of task 0, in bid units
+/// assert!(h.is_finite() && h >= 0.0);
+/// // Task 0's predicted density: Q0.16 masses over the 64-bin log grid, summing to 1.
+/// let total: u32 = robot.source().masses(&scn, 0).iter().sum();
+/// assert!(total.abs_diff(1 << 16) <= 64);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct QuantModel<
     'a,

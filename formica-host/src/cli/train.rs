@@ -419,7 +419,7 @@ impl TrainOptions {
     }
 }
 
-/// Parses `N:T:W:H:POOL:STEPS2` (see [`TrainArgs::family`]).
+/// Parses `N:T:W:H:POOL:STEPS2` (see [`TrainOptions::family`]).
 ///
 /// # Errors
 /// A field that is missing, does not parse, or is out of range.
