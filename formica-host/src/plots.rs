@@ -4,9 +4,11 @@
 //! Ratio histograms ([`RatioPanel`], [`ratio_histograms`]): for a numerator method A and a
 //! reference B, the per-scenario ratio `J_A / J_B` over the scenarios where both have an
 //! objective and `J_B > 0` (SPEC.md §6; the same pairing as the harness, [`crate::eval`]).
-//! Each panel is a count histogram with a vertical line at 1 and a title with the mean ± sample
-//! std (n − 1) of the ratios and the win rate (strictly greater, ties counted apart, as in
-//! the harness's tables). Panels are read from the harness's JSON ([`EvalReport::to_json`]'s
+//! Each panel is a count histogram (whole counts on the y axis, no minor grid) with a
+//! vertical line at 1, a headline saying what to see ([`RatioPanel::verdict`]: in how many
+//! scenarios A does better, right of the line) and under it the mean ± sample std (n − 1) of
+//! the ratios and the win rate (strictly greater, ties counted apart, as in the harness's
+//! tables). Panels are read from the harness's JSON ([`EvalReport::to_json`]'s
 //! per-method `objective` arrays), so a saved `eval.json` can be drawn again later.
 //!
 //! Allocation maps ([`allocation_map`]): the workspace Ω = [0, W] × [0, H], every task as one
@@ -15,7 +17,9 @@
 //! the robot's colour). Task colours: grey for untaken, green for taken once, red for taken by
 //! two or more robots (a conflict, SPEC.md §6). One panel per method, side by side; the panel
 //! title gives the objective, the coverage and the number of conflicts from
-//! [`crate::metrics::evaluate`], which also rejects allocations with out-of-range indices.
+//! [`crate::metrics::evaluate`], which also rejects allocations with out-of-range indices;
+//! under the figure's heading a line says what to see (which panel scores highest, and where
+//! tasks were taken twice).
 //!
 //! Element counts (used by the tests): a map panel draws exactly T `<circle>` and N
 //! `<polygon>` elements and one line per (robot, task) pair taken; a ratio panel draws one
@@ -162,6 +166,22 @@ impl RatioPanel {
         self.wins as f64 / self.ratios.len().max(1) as f64
     }
 
+    /// What a reader should see in the panel: in how many of the paired scenarios the
+    /// numerator method (the label's part before ` / `) does better, i.e. how many ratios lie
+    /// right of the line at 1, and in how many worse.
+    pub fn verdict(&self) -> String {
+        let n = self.ratios.len();
+        let worse = n.saturating_sub(self.wins + self.ties);
+        let (num, den) = self
+            .label
+            .split_once(" / ")
+            .unwrap_or((self.label.as_str(), "the reference"));
+        format!(
+            "{num} beats {den} in {} of {n} scenarios, loses in {worse} (red line: equal)",
+            self.wins
+        )
+    }
+
     /// The panel's title: label, mean ± std, win rate (and ties when there are any), n.
     pub fn title(&self) -> String {
         let s = self.summary();
@@ -213,7 +233,7 @@ pub fn ratio_histograms(
         return Err(PlotError::Empty);
     }
     let err = draw_err(path);
-    let width = 480 * panels.len() as u32;
+    let width = 520 * panels.len() as u32;
     let out = crate::atomic::Pending::new(path);
     let tmp = out.path().to_path_buf();
     let root = SVGBackend::new(&tmp, (width, 420)).into_drawing_area();
@@ -225,17 +245,28 @@ pub fn ratio_histograms(
     for (area, panel) in areas.iter().zip(panels) {
         let (lo, hi, counts) = bins(&panel.ratios);
         let w = (hi - lo) / counts.len() as f64;
-        let top = counts.iter().copied().max().unwrap_or(0) as f64;
-        let mut chart = ChartBuilder::on(area)
-            .caption(panel.title(), ("sans-serif", 14))
+        let top = counts.iter().copied().max().unwrap_or(0);
+        // whole counts on the y axis: an integer range, so every tick is an integer
+        let y_top = u32::try_from(top + top.div_ceil(8))
+            .unwrap_or(u32::MAX)
+            .max(1);
+        let area = area
+            .titled(&panel.verdict(), ("sans-serif", 15))
+            .map_err(|e| err(&e))?;
+        let mut chart = ChartBuilder::on(&area)
+            .caption(panel.title(), ("sans-serif", 13))
             .margin(10)
             .x_label_area_size(35)
             .y_label_area_size(45)
-            .build_cartesian_2d(lo..hi, 0.0..(top * 1.12).max(1.0))
+            .build_cartesian_2d(lo..hi, 0u32..y_top)
             .map_err(|e| err(&e))?;
         chart
             .configure_mesh()
             .disable_x_mesh()
+            .light_line_style(TRANSPARENT)
+            .bold_line_style(BLACK.mix(0.12))
+            .y_labels(usize::try_from(y_top).unwrap_or(10).clamp(2, 11))
+            .x_label_formatter(&|v| format!("{v:.2}"))
             .x_desc(format!("per-scenario objective ratio ({})", panel.label))
             .y_desc("scenarios")
             .draw()
@@ -247,14 +278,17 @@ pub fn ratio_histograms(
             .map(|(i, c)| {
                 let x0 = lo + w * i as f64;
                 Rectangle::new(
-                    [(x0 + 0.04 * w, 0.0), (x0 + 0.96 * w, *c as f64)],
+                    [
+                        (x0 + 0.04 * w, 0),
+                        (x0 + 0.96 * w, u32::try_from(*c).unwrap_or(u32::MAX)),
+                    ],
                     RGBColor(90, 130, 200).filled(),
                 )
             });
         chart.draw_series(bars).map_err(|e| err(&e))?;
         chart
             .draw_series(LineSeries::new(
-                [(1.0, 0.0), (1.0, (top * 1.12).max(1.0))],
+                [(1.0, 0), (1.0, y_top)],
                 RED.stroke_width(2),
             ))
             .map_err(|e| err(&e))?;
@@ -271,6 +305,47 @@ pub struct MapPanel<'a> {
     pub label: &'a str,
     /// What the method allocated.
     pub allocation: &'a Allocation,
+}
+
+/// What a reader should see in an allocation map: the highest-scoring panel (when there are
+/// several) and which panels took a task twice (red circles).
+fn map_verdict(panels: &[MapPanel<'_>], metrics: &[ScenarioMetrics]) -> String {
+    let conflicts = |m: &ScenarioMetrics| match m.conflicts {
+        0 => "no task taken twice".to_string(),
+        1 => "1 task taken twice (red)".to_string(),
+        k => format!("{k} tasks taken twice (red)"),
+    };
+    let best = panels
+        .iter()
+        .zip(metrics)
+        .max_by(|a, b| a.1.objective.total_cmp(&b.1.objective));
+    match (panels, best) {
+        ([p], Some((_, m))) => format!(
+            "{} covers {:.0}% of the tasks, {}",
+            p.label,
+            100.0 * m.coverage,
+            conflicts(m)
+        ),
+        (_, Some((p, m))) => {
+            let twice: Vec<String> = panels
+                .iter()
+                .zip(metrics)
+                .filter(|(_, m)| m.conflicts > 0)
+                .map(|(p, m)| format!("{} {}", p.label, m.conflicts))
+                .collect();
+            format!(
+                "{} scores highest ({:.3}); tasks taken twice (red): {}",
+                p.label,
+                m.objective,
+                if twice.is_empty() {
+                    "none".to_string()
+                } else {
+                    twice.join(", ")
+                }
+            )
+        }
+        _ => String::new(),
+    }
 }
 
 /// Draws one panel per method of scenario `scn` side by side into an SVG at `path`, and
@@ -314,6 +389,8 @@ pub fn allocation_map(
     let (body, foot) = full.split_vertically(panel_h + 14);
     let root = body
         .titled(heading, ("sans-serif", 20))
+        .map_err(|e| err(&e))?
+        .titled(&map_verdict(panels, &metrics), ("sans-serif", 15))
         .map_err(|e| err(&e))?;
     let (rmin, rmax) = scn
         .tasks
@@ -355,7 +432,10 @@ pub fn allocation_map(
             .map_err(|e| err(&e))?;
         chart
             .configure_mesh()
-            .light_line_style(WHITE)
+            .light_line_style(TRANSPARENT)
+            .bold_line_style(BLACK.mix(0.12))
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .x_desc("x")
             .y_desc("y")
             .draw()
@@ -458,6 +538,17 @@ mod tests {
         counts
     }
 
+    /// The text content of every `<text>` element.
+    fn texts(svg: &str) -> Vec<String> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                let body = &t[t.find('>')? + 1..];
+                Some(body[..body.find("</text>")?].trim().to_string())
+            })
+            .collect()
+    }
+
     fn tmp(name: &str) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("formica-plots-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");
@@ -520,6 +611,10 @@ mod tests {
         assert!(svg.contains("FORMICA / AMF: 1.267 ± "), "title with mean");
         assert!(svg.contains("wins 83%"), "5 of 6 wins against AMF");
         assert!(svg.contains("ties 17%"), "1 of 6 ties against greedy");
+        assert!(
+            svg.contains("FORMICA beats AMF in 5 of 6 scenarios, loses in 1"),
+            "the headline says what to see"
+        );
         assert!(matches!(
             ratio_histograms(&path, "x", &[]),
             Err(PlotError::Empty)
@@ -529,6 +624,34 @@ mod tests {
             ratio_histograms(bad, "x", &panels),
             Err(PlotError::Draw { .. })
         ));
+    }
+
+    #[test]
+    fn histogram_y_ticks_are_whole_counts() {
+        // 200 scenarios, most of them in a few bins: counts in the tens
+        let num: Vec<f64> = (0..200).map(|i| 1.0 + f64::from(i % 7) * 0.01).collect();
+        let eval = json!({"a": {"objective": num}, "b": {"objective": vec![1.0; 200]}});
+        let panel = RatioPanel::from_json(&eval, "a", "b", "A / B").expect("pairs");
+        let path = tmp("counts.svg");
+        ratio_histograms(&path, "counts", &[panel]).expect("drawn");
+        let svg = std::fs::read_to_string(&path).expect("written");
+        check_svg(&svg);
+        let numbers: Vec<String> = texts(&svg)
+            .into_iter()
+            .filter(|t| !t.is_empty() && t.chars().all(|c| c.is_ascii_digit() || c == '.'))
+            .collect();
+        let whole: Vec<&String> = numbers.iter().filter(|t| !t.contains('.')).collect();
+        assert!(whole.len() >= 3, "integer y ticks: {numbers:?}");
+        assert!(
+            numbers.iter().all(|t| !t.ends_with(".0")),
+            "no `.0` tick labels: {numbers:?}"
+        );
+        // x ticks: ratios with two decimals
+        assert!(
+            numbers.iter().any(|t| t.len() == 4 && t.contains('.')),
+            "{numbers:?}"
+        );
+        assert!(svg.contains("A beats B in "), "verdict");
     }
 
     #[test]
@@ -585,6 +708,15 @@ mod tests {
             svg.contains("rgb(220,30,30)") || svg.contains("#DC1E1E"),
             "red duplicate"
         );
+        let verdict = format!(
+            "greedy scores highest ({:.3}); tasks taken twice (red): ",
+            m[0].objective
+        );
+        assert!(
+            svg.contains(&verdict),
+            "the heading's second line: {verdict}"
+        );
+        assert!(svg.contains(" dup 1"), "and where the conflict is");
 
         let mut bad = greedy.clone();
         bad.per_robot[0].push(u16::MAX);
