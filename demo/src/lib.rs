@@ -14,9 +14,11 @@
 //!    allocation maps of small scenario 0 for FORMICA, greedy and the MILP
 //!    (`formica_host::plots`);
 //! 5. **export** the headline model (best, else paper) to `weights.fmw`
-//!    (`formica_host::export`: int8 weights, activations of [`DemoConfig::act_bits`] bits);
-//!    the blob holds a quantile rule only, so a model deploying another rule (the `best`
-//!    preset's marginal value) goes in with [`DemoConfig::fallback_rule`], said in the summary;
+//!    (`formica_host::export`: int8 weights, activations of [`DemoConfig::act_bits`] bits)
+//!    with the model's own deployment rule: the blob carries the quantile rule, the marginal
+//!    value, the randomised marginal value, or the randomised marginal value whose β follows
+//!    the swarm size (rule tags 0–3, docs/weights-format.md). Only a model whose rule the
+//!    blob cannot hold goes in with [`DemoConfig::fallback_rule`], said in the summary;
 //! 6. **simulate** the swarm of independent quantised cores against the float model at both
 //!    scales (`firmware_sim::sim::simulate`): decision agreement, objective float vs int8;
 //! 7. **summary.md**: the Table 1 / Table 2 shaped tables of every method, the parity table,
@@ -80,7 +82,7 @@ pub struct DemoConfig {
     /// Activation width of the exported blob (8 or 16; weights are int8 either way).
     pub act_bits: u8,
     /// The quantile rule written into the blob when it cannot hold the exported model's own
-    /// deployment rule (the `best` preset's marginal-value rule): q_h = 0.70, Δb' = 0 by
+    /// deployment rule (every rule the presets train fits in it): q_h = 0.70, Δb' = 0 by
     /// default, the paper's level without its shift, because with Δb' = 1.6 every ĥ clamps to
     /// 0 (as for AMF, SPEC.md §3) and the parity check would compare greedy with greedy.
     pub fallback_rule: QuantileRule,
@@ -783,8 +785,8 @@ fn run_in(ctx: &mut Ctx<'_>) -> Result<DemoOutcome, DemoError> {
     })?;
 
     // 5. export: the headline model with its own deployment rule; if the blob cannot hold
-    // that rule (an `ExportError::Config`: the blob holds a quantile rule only), the same
-    // network with `DemoConfig::fallback_rule`, named under "Left out"
+    // that rule (an `ExportError::Config`), the same network with
+    // `DemoConfig::fallback_rule`, named under "Left out"
     let exported = best.as_ref().unwrap_or(&paper);
     let weights = ctx.path("weights.fmw");
     let (export, export_rule) = ctx.stage("export", |c| {

@@ -67,7 +67,7 @@ struct Args {
     #[arg(long, value_parser = formica_host::cli::parse::act_bits)]
     act_bits: Option<u8>,
     /// Quantile rule `LEVEL,SHIFT` for the blob when it cannot hold the model's own rule
-    /// (the best preset's marginal-value rule) [0.7,0].
+    /// (every rule the presets train fits in it) [0.7,0].
     #[arg(long, value_parser = parse_rule, value_name = "LEVEL,SHIFT")]
     export_rule: Option<(f32, f32)>,
     /// Simulated small scenarios, 0 for none [10; quick 3].
