@@ -8,9 +8,10 @@
 //!   calibrated by the exporter. Accumulators: i32 for weight × activation sums (bounded by
 //!   the blob check) and for probability-weighted sums, i64 for activation × activation dot
 //!   products and the running sums of the set-level softmax.
-//! - Every narrowing step is one requantisation with a 24-bit multiplier and a shift, rounded
-//!   once, half up ([`crate::fixed`]); residual connections add both terms before that
-//!   rounding.
+//! - Every narrowing step is one requantisation with a multiplier and a shift, rounded once,
+//!   half up ([`crate::fixed`]): a linear row's multiplier is below 2^31 with a shift of at
+//!   most 32 ([`crate::fixed::RowRequant`], blob format 2), a block's scalar one 24-bit
+//!   ([`crate::fixed::Requant`]); residual connections add both terms before that rounding.
 //! - Scores and logits are Q.12 in log2 units (the exporter folds log2 e and 1/√(D/H) into
 //!   the multipliers); `MAB_a`'s key projection is folded into per-(inducing point, head)
 //!   score rows ([`layout`]); softmax weights `2^(s − max)` come from the table-driven

@@ -81,7 +81,7 @@ pub struct TrainOptions {
     #[arg(long)]
     pub lr2: Option<f32>,
     /// Steepness β of the Phase 2 loss: TAR's soft knapsack (paper: 3.5, b' units) or the
-    /// swarm loss's soft policy (best: 30, units of v/b).
+    /// swarm loss's soft policy (best: 100, units of v/b).
     #[arg(long)]
     pub beta: Option<f32>,
     /// Quantile level q_h, in training and at deployment (paper: 0.70).
@@ -127,10 +127,10 @@ pub struct TrainOptions {
     /// Teacher targets: scenarios in the pool, computed once (best: 64).
     #[arg(long)]
     pub pool: Option<u32>,
-    /// Teacher targets: Frank–Wolfe iterations (best: 20).
+    /// Teacher targets: Frank–Wolfe iterations (best: 40).
     #[arg(long)]
     pub mfe_iterations: Option<usize>,
-    /// Teacher targets: virtual robots, 0 = max(256, 2N) (best: 0).
+    /// Teacher targets: virtual robots, 0 = max(512, 2N) (best: 256).
     #[arg(long)]
     pub mfe_virtual: Option<usize>,
     /// Deploy the marginal-value rule with the robot's own logistic noise on v/b of scale
@@ -174,7 +174,7 @@ pub struct TrainOptions {
     #[arg(long, value_name = "BASE:FAMILY")]
     pub select_scenarios: Option<String>,
     /// Candidate deployment β, comma-separated, fitted per family as β(N) (best:
-    /// 100,200,300,600,1000,2000,4000); `none` deploys the configured rule as it is.
+    /// 100,200,400,1000,3000); `none` deploys the configured rule as it is.
     #[arg(long, value_name = "B1,B2,..|none")]
     pub fit_betas: Option<String>,
     /// Train on the base family only (no further families).
