@@ -32,8 +32,17 @@
 //! 256 × 4096: 419 packets).
 //!
 //! # Cost
-//! Per round O(T·|bundle|) per robot to build, O(T + N) per message received; receivers are
-//! updated in parallel (rayon) above 2^16 state entries.
+//! Bundle building scans each robot's positive bids in descending order (sorted once per
+//! run) from the first that fits, so it stops at the first free task. A receiver reads a
+//! message only where it matters ([`Reading::Sparse`]): each round has a reference view, the
+//! per-task majority of the round's messages; a task on which both sender and receiver hold
+//! the reference is equal on both, and the update table leaves an equal task alone, so only
+//! the tasks where either differs from it are read, and off the sender's own differences its
+//! view is read from the (small, cached) reference. That is exact (tested against the dense
+//! reading, bit for bit, on lossy, bursty, range-limited and failing radios), and it is what
+//! brings a 256 × 4096 scenario from about a minute to seconds (docs/network.md, Cost).
+//! Timestamps cost O(N) per message received. Receivers are updated in parallel (rayon)
+//! above 2^16 state entries.
 
 use crate::network::{NetCounts, NetError, Network};
 use crate::policy::{Allocation, Policy, PolicyError, RunInfo};
@@ -150,6 +159,8 @@ pub fn decide(
 struct Row<'a> {
     i: u16,
     bids: &'a [f32],
+    /// The positive bids `(bid, task)` by bid, descending (ties: lower task).
+    order: &'a [(f32, u16)],
     cap: f64,
     y: &'a mut [f32],
     z: &'a mut [u16],
@@ -164,21 +175,19 @@ impl Row<'_> {
     /// task). Tasks of the bundle from position `from` on count as available (the robot's own
     /// claim on them is no obstacle); tasks before it are taken.
     fn next_task(&self, load: f64, from: usize) -> Option<(f32, usize)> {
-        let mut best: Option<(f32, usize)> = None;
-        for (j, &c) in self.bids.iter().enumerate() {
-            if c.is_nan() || c <= 0.0 || load + f64::from(c) > self.cap {
-                continue;
-            }
-            let free = if self.z[j] == self.i {
-                !self.bundle[..from].contains(&(j as u16))
+        // `order` holds the positive bids by bid, descending (ties: lower task): the tasks
+        // that fit are a suffix of it, and the first free one there is the answer
+        let fits = self
+            .order
+            .partition_point(|&(c, _)| load + f64::from(c) > self.cap);
+        self.order.get(fits..)?.iter().find_map(|&(c, j)| {
+            let free = if self.z[usize::from(j)] == self.i {
+                !self.bundle[..from].contains(&j)
             } else {
-                beats(c, self.i, self.y[j], self.z[j])
+                beats(c, self.i, self.y[usize::from(j)], self.z[usize::from(j)])
             };
-            if free && best.is_none_or(|(b, _)| c > b) {
-                best = Some((c, j));
-            }
-        }
-        best
+            free.then_some((c, usize::from(j)))
+        })
     }
 
     /// Bundle building (module header): with `revalidate`, first the check that every bundle
@@ -269,6 +278,107 @@ impl Row<'_> {
         changed | self.release()
     }
 
+    /// [`Row::consensus`], reading only the tasks where the sender or the receiver differs
+    /// from the round's reference view `reference` (`diffs[k]`: the tasks where sender k's
+    /// snapshot differs from it). Exact: a task on which both agree with the reference has
+    /// equal `(y, z)` at sender and receiver, which [`Row::consensus`] skips, and the tasks
+    /// of one message are independent (the timestamps change after the whole message).
+    #[allow(clippy::too_many_arguments)]
+    fn consensus_sparse(
+        &mut self,
+        round: u32,
+        senders: &[u32],
+        prev: &Snapshot<'_>,
+        reference: &Reference,
+        diffs: &[Vec<u32>],
+        robots: usize,
+        tasks: usize,
+    ) -> bool {
+        let mut changed = false;
+        // the receiver's own differences from the reference (a superset as it changes)
+        let mut mine: Vec<u32> = Vec::new();
+        let marked_at = |j: usize| !reference.agrees(j, self.y[j], self.z[j]);
+        let mut marked: Vec<bool> = (0..tasks).map(marked_at).collect();
+        mine.extend((0..tasks).filter(|&j| marked[j]).map(|j| j as u32));
+        // the tasks of the current message where the sender differs from the reference
+        let mut theirs_mark = vec![false; tasks];
+        for &k in senders {
+            let ku = k as usize;
+            let k = k as u16;
+            let yk = &prev.y[ku * tasks..(ku + 1) * tasks];
+            let zk = &prev.z[ku * tasks..(ku + 1) * tasks];
+            let sk = &prev.s[ku * robots..(ku + 1) * robots];
+            let theirs = &diffs[ku];
+            for &j in theirs {
+                theirs_mark[j as usize] = true;
+            }
+            let own = mine.len();
+            // off the sender's differences its view is the reference's (bit for bit), read
+            // from the small reference instead of the sender's row
+            let candidates = mine[..own]
+                .iter()
+                .map(|&j| (j, theirs_mark[j as usize]))
+                .chain(
+                    theirs
+                        .iter()
+                        .filter(|&&j| !marked[j as usize])
+                        .map(|&j| (j, true)),
+                );
+            for (j, differs) in candidates {
+                let j = j as usize;
+                let (ykj, zkj) = if differs {
+                    (yk[j], zk[j])
+                } else {
+                    (reference.y[j], reference.z[j])
+                };
+                let (yij, zij) = (self.y[j], self.z[j]);
+                if zkj == zij && ykj == yij {
+                    continue;
+                }
+                let s_i = &*self.s;
+                let act = decide(
+                    self.i,
+                    k,
+                    (ykj, zkj),
+                    (yij, zij),
+                    |m| sk.get(usize::from(m)).copied().unwrap_or(0),
+                    |m| s_i.get(usize::from(m)).copied().unwrap_or(0),
+                );
+                match act {
+                    Action::Leave => {}
+                    Action::Update => {
+                        self.y[j] = ykj;
+                        self.z[j] = zkj;
+                        changed = true;
+                    }
+                    Action::Reset => {
+                        self.y[j] = 0.0;
+                        self.z[j] = NONE;
+                        changed = true;
+                    }
+                }
+            }
+            for &j in theirs {
+                theirs_mark[j as usize] = false;
+            }
+            for &j in theirs {
+                let ju = j as usize;
+                if !marked[ju] && !reference.agrees(ju, self.y[ju], self.z[ju]) {
+                    marked[ju] = true;
+                    mine.push(j);
+                }
+            }
+            for (m, (own, &theirs)) in self.s.iter_mut().zip(sk).enumerate() {
+                if m == ku {
+                    *own = round;
+                } else if m != usize::from(self.i) {
+                    *own = (*own).max(theirs);
+                }
+            }
+        }
+        changed | self.release()
+    }
+
     /// Release (module header); whether the bundle shrank.
     fn release(&mut self) -> bool {
         let Some(cut) = self
@@ -302,6 +412,63 @@ struct Snapshot<'a> {
     s: &'a [u32],
 }
 
+/// A reference view of every task for one round's consensus: per task the `(y, z)` most
+/// robots hold in the snapshot (a Boyer–Moore majority vote; any view is exact, a common one
+/// makes the sender and receiver differences short).
+struct Reference {
+    y: Vec<f32>,
+    z: Vec<u16>,
+}
+
+impl Reference {
+    /// The majority view of the snapshot's `robots` rows of `tasks` tasks.
+    fn majority(prev: &Snapshot<'_>, robots: usize, tasks: usize) -> Self {
+        let mut y = vec![0.0f32; tasks];
+        let mut z = vec![NONE; tasks];
+        let mut votes = vec![0u32; tasks];
+        for k in 0..robots {
+            let yk = &prev.y[k * tasks..(k + 1) * tasks];
+            let zk = &prev.z[k * tasks..(k + 1) * tasks];
+            for j in 0..tasks {
+                if votes[j] == 0 {
+                    (y[j], z[j], votes[j]) = (yk[j], zk[j], 1);
+                } else if z[j] == zk[j] && y[j].to_bits() == yk[j].to_bits() {
+                    votes[j] += 1;
+                } else {
+                    votes[j] -= 1;
+                }
+            }
+        }
+        Self { y, z }
+    }
+
+    /// Whether `(y, z)` equals the reference on task `j`, bit for bit (so two views that
+    /// agree with it are equal in the sense [`Row::consensus`] skips on).
+    #[inline]
+    fn agrees(&self, j: usize, y: f32, z: u16) -> bool {
+        self.z[j] == z && self.y[j].to_bits() == y.to_bits()
+    }
+
+    /// The tasks where row `k` of the snapshot differs from the reference.
+    fn differences(&self, prev: &Snapshot<'_>, k: usize, tasks: usize) -> Vec<u32> {
+        let yk = &prev.y[k * tasks..(k + 1) * tasks];
+        let zk = &prev.z[k * tasks..(k + 1) * tasks];
+        (0..tasks)
+            .filter(|&j| !self.agrees(j, yk[j], zk[j]))
+            .map(|j| j as u32)
+            .collect()
+    }
+}
+
+/// How a receiver reads its messages (the same result either way; tested).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reading {
+    /// Every task of every message.
+    Dense,
+    /// Only the tasks where sender or receiver differs from the round's majority view.
+    Sparse,
+}
+
 /// What one CBBA run gives.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CbbaOutcome {
@@ -333,6 +500,19 @@ pub fn run_with(
     rounds: Option<u32>,
     revalidate: bool,
 ) -> CbbaOutcome {
+    run_reading(bids, tasks, caps, net, rounds, revalidate, Reading::Sparse)
+}
+
+/// [`run_with`], with the receivers reading their messages as `reading` says.
+pub fn run_reading(
+    bids: &[f32],
+    tasks: usize,
+    caps: &[f32],
+    net: &mut Network,
+    rounds: Option<u32>,
+    revalidate: bool,
+    reading: Reading,
+) -> CbbaOutcome {
     let n = caps.len();
     let mut y = vec![0.0f32; n * tasks];
     let mut z = vec![NONE; n * tasks];
@@ -345,6 +525,20 @@ pub fn run_with(
         None => (crate::network::NET_ROUND_CAP, net.settle_window(bytes)),
     };
     let parallel = n * tasks >= 1 << 16;
+    let orders: Vec<Vec<(f32, u16)>> = bids
+        .chunks(tasks.max(1))
+        .take(n)
+        .map(|row| {
+            let mut o: Vec<(f32, u16)> = row
+                .iter()
+                .enumerate()
+                .filter(|&(_, &c)| c > 0.0)
+                .map(|(j, &c)| (c, j as u16))
+                .collect();
+            o.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+            o
+        })
+        .collect();
     let mut inbox: Vec<Vec<u32>> = vec![Vec::new(); n];
     let mut out = Vec::new();
     let mut quiet = 0u32;
@@ -362,6 +556,7 @@ pub fn run_with(
             &mut bundles,
             &mut loads,
             bids,
+            &orders,
             caps,
             tasks,
             n,
@@ -383,6 +578,21 @@ pub fn run_with(
             z: &pz,
             s: &ps,
         };
+        let (reference, diffs) = match reading {
+            Reading::Dense => (None, Vec::new()),
+            Reading::Sparse => {
+                let r = Reference::majority(&prev, n, tasks);
+                let d: Vec<Vec<u32>> = if parallel {
+                    (0..n)
+                        .into_par_iter()
+                        .map(|k| r.differences(&prev, k, tasks))
+                        .collect()
+                } else {
+                    (0..n).map(|k| r.differences(&prev, k, tasks)).collect()
+                };
+                (Some(r), d)
+            }
+        };
         // 3. consensus and release
         let agreed = for_rows(
             parallel,
@@ -392,10 +602,14 @@ pub fn run_with(
             &mut bundles,
             &mut loads,
             bids,
+            &orders,
             caps,
             tasks,
             n,
-            |i, row| row.consensus(round, &inbox[i], &prev, n, tasks),
+            |i, row| match &reference {
+                None => row.consensus(round, &inbox[i], &prev, n, tasks),
+                Some(r) => row.consensus_sparse(round, &inbox[i], &prev, r, &diffs, n, tasks),
+            },
         );
         if built || agreed {
             quiet = 0;
@@ -419,6 +633,7 @@ pub fn run_with(
         &mut bundles,
         &mut loads,
         bids,
+        &orders,
         caps,
         tasks,
         n,
@@ -454,6 +669,7 @@ fn for_rows(
     bundles: &mut [Vec<u16>],
     loads: &mut [f64],
     bids: &[f32],
+    orders: &[Vec<(f32, u16)>],
     caps: &[f32],
     tasks: usize,
     robots: usize,
@@ -463,6 +679,7 @@ fn for_rows(
         let mut row = Row {
             i: i as u16,
             bids: &bids[i * tasks..(i + 1) * tasks],
+            order: &orders[i],
             cap: f64::from(caps[i]),
             y,
             z,
@@ -620,6 +837,64 @@ mod tests {
             }
         }
         println!("plain CBBA differs from the auction on {differ} of {n} small scenarios (seed 1), objective lower by {:.4} on average over those", lower / f64::from(differ.max(1)));
+    }
+
+    /// The sparse reading gives the dense reading's run, bit for bit (allocation and radio
+    /// counts), on seeded lossy, bursty, range-limited and failing radios.
+    #[test]
+    fn sparse_reading_equals_dense_reading() {
+        let base = ScenarioParams::preset(Preset::Small);
+        // 64 × 1024 = 2^16 state entries: the parallel path
+        let wide = ScenarioParams {
+            robots: 64,
+            tasks: 1024,
+            width: 600.0,
+            height: 400.0,
+            capacity: 2.0,
+            ..base
+        };
+        let radios = [
+            NetConfig::default(),
+            NetConfig {
+                loss: 0.3,
+                seed: 3,
+                ..NetConfig::default()
+            },
+            NetConfig {
+                loss: 0.1,
+                burst: Some(4.0),
+                rounds: Some(4),
+                seed: 4,
+                ..NetConfig::default()
+            },
+            NetConfig {
+                range: Range::Times(1.0),
+                loss: 0.2,
+                fail: 0.25,
+                seed: 5,
+                ..NetConfig::default()
+            },
+        ];
+        for (p, count) in [(base, 6), (wide, 1)] {
+            for cfg in &radios {
+                for s in 0..count {
+                    let scn = generate(&p, Domain::Eval, 77, s);
+                    let bids = scn.bid_matrix();
+                    let caps: Vec<f32> = scn.robots.iter().map(|r| r.capacity).collect();
+                    let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
+                    let key = crate::network::scenario_key(&scn);
+                    let go = |reading| {
+                        let mut net = Network::new(cfg, &pos, key).unwrap();
+                        run_reading(&bids, p.tasks, &caps, &mut net, cfg.rounds, true, reading)
+                    };
+                    assert_eq!(
+                        go(Reading::Dense),
+                        go(Reading::Sparse),
+                        "{cfg:?}, scenario {s}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -120,6 +120,51 @@ fn bad_eval_and_bench_options_are_refused_by_name() {
 }
 
 #[test]
+fn bad_radio_options_are_refused_by_name() {
+    let dir = tmp("radio");
+    let rows: &[(&str, &str)] = &[
+        ("--net-loss 1", "--net-loss"),
+        ("--net-loss 1.5", "--net-loss"),
+        ("--net-loss=-0.1", "--net-loss"),
+        ("--net-loss nan", "--net-loss"),
+        ("--net-range=-5", "--net-range"),
+        ("--net-range=-1x", "--net-range"),
+        ("--net-range nanx", "--net-range"),
+        ("--net-range far", "--net-range"),
+        ("--net-packet-bytes 8", "--net-packet-bytes"),
+        ("--net-packet-bytes 0", "--net-packet-bytes"),
+        ("--net-rounds 0", "--net-rounds"),
+        ("--net-rounds=-1", "--net-rounds"),
+        ("--net-burst 0.5", "--net-burst"),
+        ("--net-burst 1 --net-loss 0.9", "--net-burst"),
+        ("--net-fail 1.5", "--net-fail"),
+        ("--net-fail=-0.5", "--net-fail"),
+    ];
+    check_table(
+        EXE,
+        &table(&dir, "eval --scenarios 1 --methods cbba --quiet", rows),
+    );
+    let rows: &[(&str, &str)] = &[
+        ("--net-packet-bytes 8", "--net-packet-bytes"),
+        ("--net-range=-2", "--net-range"),
+        ("--budgets 0", "--net-rounds"),
+        ("--budgets none", "--budgets"),
+        ("--losses 1", "--net-loss"),
+        ("--losses=-0.2", "--net-loss"),
+        ("--ranges=-1", "--net-range"),
+    ];
+    check_table(
+        EXE,
+        &table(
+            &dir,
+            "network --scale small --scenarios 1 --methods cbba,greedy --out-dir {DIR}/out",
+            rows,
+        ),
+    );
+    assert!(!dir.join("out").exists(), "a refused sweep wrote output");
+}
+
+#[test]
 fn bad_export_train_and_golden_options_are_refused_by_name() {
     let dir = tmp("export");
     fixtures(&dir);
