@@ -19,6 +19,10 @@
 //!    preset's marginal value) goes in with [`DemoConfig::fallback_rule`], said in the summary;
 //! 6. **simulate** the swarm of independent quantised cores against the float model at both
 //!    scales (`firmware_sim::sim::simulate`): decision agreement, objective float vs int8;
+//!    then the **radio**: a small network sweep ([`DemoConfig::network_scenarios`] small
+//!    scenarios; `cbba`, `formica-claims`, `greedy-claims` over losses [`DEMO_NET_LOSSES`],
+//!    range [`DEMO_NET_RANGES`] and budgets [`DEMO_NET_BUDGETS`], beside `formica`, `greedy`
+//!    and `auction`) into `network/`, with one table in the summary (docs/network.md);
 //! 7. **summary.md**: the Table 1 / Table 2 shaped tables of every method, the parity table,
 //!    links to the figures, the equivalent commands and the wall time of every stage.
 //!
@@ -26,6 +30,9 @@
 //! replaced by a stand-in. Everything is seeded: the same config gives the same checkpoints,
 //! blob, scenario draws and objectives, except the wall times and the time-limited MILP
 //! (whose incumbent depends on how fast HiGHS runs within its limit).
+
+mod network;
+pub use network::{NetworkSection, DEMO_NET_BUDGETS, DEMO_NET_LOSSES, DEMO_NET_RANGES};
 
 use clap::ValueEnum;
 use firmware_sim::sim::{simulate, SimConfig, SimError, SimReport};
@@ -90,6 +97,9 @@ pub struct DemoConfig {
     pub sim_large: u32,
     /// Evaluation worker threads (None: one per core).
     pub jobs: Option<usize>,
+    /// Small scenarios of the radio stage's network sweep (0: no radio stage; see
+    /// [`DEMO_NET_LOSSES`], [`DEMO_NET_RANGES`], [`DEMO_NET_BUDGETS`]).
+    pub network_scenarios: usize,
     /// The command line that started the demo (quoted in the summary).
     pub command_line: String,
 }
@@ -120,6 +130,7 @@ impl DemoConfig {
             sim_small: 10,
             sim_large: 2,
             jobs: None,
+            network_scenarios: 20,
             command_line: String::new(),
         }
     }
@@ -185,6 +196,7 @@ impl DemoConfig {
             calib_scenarios: 2,
             sim_small: 3,
             sim_large: 1,
+            network_scenarios: 2,
             ..Self::full(out)
         }
     }
@@ -240,6 +252,9 @@ pub enum DemoError {
     /// The export failed.
     #[error("export: {0}")]
     Export(#[from] ExportError),
+    /// The radio stage's network sweep failed.
+    #[error("network sweep: {0}")]
+    Network(#[from] formica_host::network_sweep::SweepError),
     /// The simulation failed.
     #[error("firmware-sim ({scale}): {source}")]
     Sim {
@@ -304,6 +319,8 @@ pub struct DemoOutcome {
     pub export_rule: Option<QuantileRule>,
     /// Simulation reports (small, then large), as run.
     pub sims: Vec<SimReport>,
+    /// The radio stage, if run.
+    pub network: Option<NetworkSection>,
     /// Everything that was left out, in words.
     pub omitted: Vec<String>,
     /// Every file written, relative to the report folder.
@@ -845,6 +862,17 @@ fn run_in(ctx: &mut Ctx<'_>) -> Result<DemoOutcome, DemoError> {
         })?);
     }
 
+    // 6b. the radio: a small network sweep with the headline model
+    let network = if cfg.network_scenarios > 0 {
+        let model = best.as_ref().unwrap_or(&paper).path.clone();
+        Some(ctx.stage("network sweep", |c| {
+            network::network_stage(c, cfg.network_scenarios, &model)
+        })?)
+    } else {
+        ctx.omit("the radio stage (`--network-scenarios 0`)".into());
+        None
+    };
+
     // 7. summary
     let total = start.elapsed().as_secs_f64();
     let mut models = vec![paper];
@@ -860,6 +888,7 @@ fn run_in(ctx: &mut Ctx<'_>) -> Result<DemoOutcome, DemoError> {
         exported: exported_preset,
         export_rule,
         sims,
+        network,
         omitted: std::mem::take(&mut ctx.omitted),
         files: ctx.files.clone(),
     };
@@ -943,6 +972,9 @@ fn commands(cfg: &DemoConfig, o: &DemoOutcome) -> String {
             r.level, r.shift
         ))
     );
+    if let Some(n) = &o.network {
+        let _ = writeln!(s, "{}", network::network_command(n, &out.to_string()));
+    }
     for r in &o.sims {
         let _ = writeln!(
             s,
@@ -1133,6 +1165,10 @@ fn summary(
         let _ = writeln!(s, "- [{label}]({file})");
     }
     let _ = writeln!(s, "\n![allocation maps](alloc-small-0.svg)\n");
+
+    if let Some(n) = &o.network {
+        s.push_str(&network::network_summary(n));
+    }
 
     if !o.omitted.is_empty() {
         let _ = writeln!(s, "## Left out\n");

@@ -7,6 +7,7 @@
 //!              [--large-mfe | --no-large-mfe]
 //!              [--steps1 N --steps2 N] [--calib-scenarios N] [--act-bits 8|16]
 //!              [--export-rule LEVEL,SHIFT] [--sim-small N] [--sim-large N]
+//!              [--network-scenarios N]
 //!              [--extra-methods LIST] [--jobs N]
 //! ```
 
@@ -79,6 +80,9 @@ struct Args {
     /// Evaluation worker threads [one per core].
     #[arg(long)]
     jobs: Option<usize>,
+    /// Small scenarios of the radio stage's network sweep, 0 for none [20; quick 2].
+    #[arg(long)]
+    network_scenarios: Option<usize>,
 }
 
 /// `LEVEL,SHIFT` with a level in [0, 1] and a finite shift.
@@ -125,6 +129,7 @@ fn run_demo(a: Args) -> anyhow::Result<()> {
     cfg.sim_small = a.sim_small.unwrap_or(cfg.sim_small);
     cfg.sim_large = a.sim_large.unwrap_or(cfg.sim_large);
     cfg.jobs = a.jobs.or(cfg.jobs);
+    cfg.network_scenarios = a.network_scenarios.unwrap_or(cfg.network_scenarios);
     cfg.command_line = std::iter::once("formica-demo".to_string())
         .chain(std::env::args().skip(1))
         .collect::<Vec<_>>()

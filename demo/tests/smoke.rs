@@ -238,3 +238,50 @@ fn a_failed_run_leaves_none_of_its_files() {
     assert!(left.is_empty(), "files left by a failed run: {left:?}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn the_report_includes_the_network_sweep() {
+    let out = tmp("network");
+    let o = run(
+        &DemoConfig {
+            network_scenarios: 2,
+            ..tiny(out.clone())
+        },
+        &mut |_| {},
+    )
+    .expect("demo runs");
+    let summary = read(&o.summary);
+    assert!(summary.contains("## Allocation over a radio (network sweep)"));
+    let n = o.network.as_ref().expect("radio stage ran");
+    assert_eq!(n.report.scenarios.len(), 2);
+    assert_eq!(
+        n.report.net_methods,
+        ["cbba", "formica-claims", "greedy-claims"]
+    );
+    // every point and budget is a row: 3 losses + 1 range, 3 budgets each
+    assert_eq!(summary.matches("| loss ").count(), 9);
+    assert_eq!(summary.matches("| range 1x |").count(), 3);
+    for f in [
+        "network/objective_vs_loss.svg",
+        "network/objective_vs_range.svg",
+        "network/objective_vs_packets.svg",
+    ] {
+        assert_svg(&out.join(f));
+        assert!(summary.contains(&format!("({f})")), "summary links {f}");
+    }
+    let j = json(&out.join("network/network.json"));
+    assert!(j["points"].as_array().is_some_and(|p| p.len() == 12));
+    assert!(summary.contains("formica-host network --scale small --scenarios 2"));
+    let off = run(
+        &DemoConfig {
+            network_scenarios: 0,
+            ..tiny(tmp("network-off"))
+        },
+        &mut |_| {},
+    )
+    .expect("demo runs");
+    assert!(off.network.is_none());
+    assert!(read(&off.summary).contains("the radio stage (`--network-scenarios 0`)"));
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(off.summary.parent().unwrap());
+}
