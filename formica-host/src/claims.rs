@@ -276,9 +276,8 @@ impl<M: CompetitionModel + Clone + Send + Sync> Policy for ClaimsPolicy<M> {
         let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
         let mut net = Network::new(&self.net, &pos, crate::network::scenario_key(scn))
             .map_err(|e| PolicyError::Other(e.to_string()))?;
-        let out = run(
-            scn,
-            &self.model,
+        let out = rounds_from(
+            &Start::new(scn, &self.model, self.refill)?,
             &mut net,
             self.net.rounds,
             self.net.packet_bytes,
@@ -455,6 +454,56 @@ mod tests {
             // one packet per robot per round, at most
             assert!(c3.packets <= 3 * 16 && c3.packets == c3.messages);
         }
+    }
+
+    /// A competition model whose ĥ is a task-dependent share of the bid, so that the
+    /// rule's value/weight order differs from the bid order.
+    #[derive(Debug, Clone, Copy)]
+    struct Share;
+    impl CompetitionModel for Share {
+        fn prepare(&mut self, _scn: &formica_core::Scenario<'_>) -> formica_core::Result<()> {
+            Ok(())
+        }
+        fn competing_bid(
+            &self,
+            _scn: &formica_core::Scenario<'_>,
+            j: usize,
+            _robot: &formica_core::Robot,
+            bid: f32,
+        ) -> f32 {
+            bid * 0.2 * (j % 5) as f32
+        }
+    }
+
+    /// The `Policy` path (what `eval` runs) refills as the method says: through `allocate`,
+    /// each refill gives the sweep's path with that refill, and the two differ somewhere.
+    #[test]
+    fn the_policy_path_keeps_the_refill() {
+        let cfg = NetConfig {
+            rounds: Some(2),
+            ..NetConfig::default()
+        };
+        let p = ScenarioParams::preset(Preset::Small);
+        let (mut differ, n) = (0, 10);
+        for s in 0..n {
+            let scn = generate(&p, Domain::Eval, 6, s);
+            let mut got = Vec::new();
+            for refill in [Refill::Bid, Refill::Rule] {
+                let m = ClaimsPolicy::new("m", Share, cfg, refill).unwrap();
+                let (a, _) = m.allocate(&scn).unwrap();
+                let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
+                let mut net = Network::new(&cfg, &pos, crate::network::scenario_key(&scn)).unwrap();
+                let start = Start::new(&scn, &Share, refill).unwrap();
+                let b = rounds_from(&start, &mut net, cfg.rounds, 60).unwrap();
+                assert_eq!(a, b.allocation, "{refill:?}, scenario {s}");
+                got.push(a);
+            }
+            differ += usize::from(got[0] != got[1]);
+        }
+        assert!(
+            differ > 0,
+            "the two refills never differed on {n} scenarios"
+        );
     }
 
     #[test]
