@@ -110,16 +110,23 @@ fn families() -> Vec<(&'static str, Vec<Point>)> {
         .into_iter()
         .flat_map(|preset| {
             let base = ScenarioParams::preset(preset);
+            // `mfe` takes about 30 s per small scenario once capacities differ
+            let n = if preset == Preset::Small { 12 } else { 2 };
             [
-                point(format!("{preset:?}, C = 0.5 (the preset)"), base),
-                point(
-                    format!("{preset:?}, C_i ∈ [0.25, 1.0]"),
-                    ScenarioParams {
+                Point {
+                    label: format!("{preset:?}, C = 0.5 (the preset)"),
+                    params: base,
+                    scenarios: n,
+                },
+                Point {
+                    label: format!("{preset:?}, C_i ∈ [0.25, 1.0]"),
+                    params: ScenarioParams {
                         capacity: 0.25,
                         capacity_max: Some(1.0),
                         ..base
                     },
-                ),
+                    scenarios: n,
+                },
             ]
         })
         .collect();
@@ -163,7 +170,10 @@ fn main() -> anyhow::Result<()> {
         ckpts.join(" ")
     );
     let only = std::env::var("GENERALISE_ONLY").unwrap_or_default();
-    for (name, points) in families().into_iter().filter(|(n, _)| n.contains(only.as_str())) {
+    for (name, points) in families()
+        .into_iter()
+        .filter(|(n, _)| n.contains(only.as_str()))
+    {
         println!("\n#### {name}\n");
         println!("| point | scenarios | greedy | mfe | formica, mean ± std over seeds (worst) | / greedy | / mfe | wins vs greedy (worst seed) |");
         println!("|---|---|---|---|---|---|---|---|");

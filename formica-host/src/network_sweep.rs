@@ -680,6 +680,15 @@ impl SweepReport {
         let rows = budgets.len().div_ceil(cols).max(1);
         let root = SVGBackend::new(path, (1200, 380 * rows as u32)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let root = root
+            .titled(
+                &format!(
+                    "Objective against {label}, one panel per round budget: where each talking \
+                     method falls below the dashed lines of the methods that send nothing"
+                ),
+                ("sans-serif", 17),
+            )
+            .map_err(|e| e.to_string())?;
         let panels = root.split_evenly((rows, cols));
         let xval = |p: &Point| match p.range {
             Range::Times(x) if axis == "range" => x,
@@ -712,6 +721,8 @@ impl SweepReport {
                 .map_err(|e| e.to_string())?;
             chart
                 .configure_mesh()
+                .light_line_style(TRANSPARENT)
+                .bold_line_style(BLACK.mix(0.12))
                 .x_desc(label)
                 .y_desc("objective")
                 .draw()
@@ -782,8 +793,9 @@ impl SweepReport {
         let (y0, y1) = self.y_range();
         let mut chart = ChartBuilder::on(&root)
             .caption(
-                "objective vs packets sent (loss axis, every budget)",
-                ("sans-serif", 20),
+                "Objective against packets sent (loss axis, every budget): up and to the left is \
+                 better; the claims protocols reach most of it with a packet per robot and round",
+                ("sans-serif", 15),
             )
             .margin(10)
             .x_label_area_size(40)
@@ -792,6 +804,8 @@ impl SweepReport {
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
+            .light_line_style(TRANSPARENT)
+            .bold_line_style(BLACK.mix(0.12))
             .x_desc("packets sent per scenario (log)")
             .y_desc("objective")
             .draw()

@@ -1306,8 +1306,11 @@ pub fn write_svg(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
                 (a.min(x), b.max(x))
             });
         let pad = ((hi - lo) * 0.05).max(1e-9);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(title, ("sans-serif", 18))
+        let panel = panel
+            .titled(&loss_verdict(title, &v), ("sans-serif", 16))
+            .map_err(|e| err(&e))?;
+        let mut chart = ChartBuilder::on(&panel)
+            .caption(title, ("sans-serif", 13))
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(55)
@@ -1315,6 +1318,9 @@ pub fn write_svg(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
             .map_err(|e| err(&e))?;
         chart
             .configure_mesh()
+            .light_line_style(TRANSPARENT)
+            .bold_line_style(BLACK.mix(0.12))
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .x_desc("step")
             .y_desc("loss")
             .draw()
@@ -1348,6 +1354,21 @@ pub fn write_svg(path: &Path, steps: &[StepRecord]) -> Result<(), TrainError> {
     root.present().map_err(|e| err(&e))?;
     out.commit().map_err(|e| err(&e))?;
     Ok(())
+}
+
+/// What a reader should see in a loss panel: where the 25-step mean of the first and of the
+/// last 25 steps lies, and whether that is a fall or a rise.
+fn loss_verdict(title: &str, v: &[f64]) -> String {
+    let w = v.len().clamp(1, 25);
+    let head = v.iter().take(w).sum::<f64>() / w as f64;
+    let tail = v.iter().rev().take(w).sum::<f64>() / w as f64;
+    let phase = title.split(':').next().unwrap_or(title);
+    let how = if tail < head {
+        "falls"
+    } else {
+        "does not fall"
+    };
+    format!("{phase}: the loss {how}, {head:.3} → {tail:.3} (mean of the first and last {w} steps)")
 }
 
 /// CPU time of the calling thread in seconds (Linux `/proc/thread-self/schedstat`, whose
