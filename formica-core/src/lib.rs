@@ -45,6 +45,7 @@ pub mod fixed;
 pub mod float;
 pub mod grid;
 pub mod id_deal;
+pub mod id_rule;
 pub mod knapsack;
 pub mod marginal;
 pub mod model;

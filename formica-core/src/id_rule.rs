@@ -1,0 +1,385 @@
+//! `formica-id`: the learned anonymous rule corrected by the deal's ownership, for robots that
+//! know their IDs (docs/ids.md §3b).
+//!
+//! # Method
+//! An anonymous competition model (for the learned model: the density network under its
+//! deployed rule) gives every task a knapsack ratio `r_j = (b_j − ĥ_j)/b_j ∈ [0, 1]`: the
+//! share of the robot's bid it expects to add over the rest of the swarm. The deal of
+//! [`crate::id_deal`] says which tasks are the robot's own. [`IdOwned`] ranks by the corrected
+//! score
+//!
+//! ```text
+//! s_j = r_j + floor + own · [task j is this robot's own in the deal]
+//! ```
+//!
+//! and hands the core's knapsack `ĥ'_j = b_j · (1 − s_j / (1 + floor + own))`, so the greedy
+//! fill's ratio order is the order of `s_j` and its capacity guarantee is unchanged. `own`
+//! lifts the robot's own tasks over the others' (`own ≥ 1`: own tasks first, as in `id-deal`),
+//! `floor > 0` lets spare capacity go to tasks the anonymous model would leave (`id-deal`'s
+//! fill of the others' tasks). The two scalars are fitted per swarm size on validation
+//! scenarios by formica-host's `train --ids` and follow N between two fitted sizes
+//! ([`IdCorrection`]: linear in ln N, constant outside).
+//!
+//! # Cost
+//! [`IdOwned::prepare`] adds the deal ([`crate::id_deal::deal_order`]: O(T log T) integer
+//! comparisons in a [`DealScratch`], about 22 bytes per task) to the inner model's prepare;
+//! [`CompetitionModel::competing_bid`] adds a handful of f32 operations per task. No
+//! allocation, no panic. The correction is f32 arithmetic on the inner model's ĥ, so an int8
+//! and a float inner model that agree bit for bit give `formica-id` decisions that agree bit
+//! for bit.
+//!
+//! # Bad input
+//! A roster the core refuses ([`Roster::check`] with [`Roster::MIN_ROBOTS`]: ID ≥ N, N < 2, a
+//! roster N that differs from the world's) is [`IdError::Roster`] from [`IdOwned::begin`] and
+//! [`IdOwned::set_roster`] ([`Error::InvalidParameter`] through
+//! [`CompetitionModel::prepare`]); a correction out of range is [`Error::InvalidParameter`].
+
+use crate::decide::CompetitionModel;
+use crate::error::{Error, Result};
+use crate::id_deal::{deal_order, owner, DealScratch, IdError};
+use crate::problem::{Robot, Scenario, World};
+use crate::roster::Roster;
+
+/// The correction at one swarm size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Anchor {
+    /// The swarm size N ≥ 2 it was fitted at.
+    pub robots: u32,
+    /// Bonus of the robot's own tasks, in `[0, IdCorrection::MAX]`.
+    pub own: f32,
+    /// Score every task gets, in `[0, IdCorrection::MAX]`.
+    pub floor: f32,
+}
+
+/// The two scalars of `formica-id` as a function of the swarm size N: fitted at two sizes
+/// `small.robots ≤ large.robots`, linear in ln N between them, constant outside.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct IdCorrection {
+    /// The anchor at the smaller swarm size.
+    pub small: Anchor,
+    /// The anchor at the larger swarm size.
+    pub large: Anchor,
+}
+
+impl IdCorrection {
+    /// Largest `own` or `floor` accepted.
+    pub const MAX: f32 = 16.0;
+
+    /// The same correction at every N.
+    pub const fn constant(own: f32, floor: f32) -> Self {
+        let a = Anchor {
+            robots: 2,
+            own,
+            floor,
+        };
+        Self { small: a, large: a }
+    }
+
+    /// Whether both anchors have N ≥ 2 in order and scalars in `[0, MAX]`.
+    pub fn is_valid(&self) -> bool {
+        let ok = |a: &Anchor| {
+            a.robots >= Roster::MIN_ROBOTS
+                && (0.0..=Self::MAX).contains(&a.own)
+                && (0.0..=Self::MAX).contains(&a.floor)
+        };
+        ok(&self.small) && ok(&self.large) && self.small.robots <= self.large.robots
+    }
+
+    /// `(own, floor)` at swarm size `n`.
+    ///
+    /// ```
+    /// use formica_core::id_rule::{Anchor, IdCorrection};
+    /// let c = IdCorrection {
+    ///     small: Anchor { robots: 16, own: 2.0, floor: 0.2 },
+    ///     large: Anchor { robots: 64, own: 0.0, floor: 0.0 },
+    /// };
+    /// assert_eq!(c.at(16), (2.0, 0.2));
+    /// assert_eq!(c.at(8), (2.0, 0.2));
+    /// assert_eq!(c.at(256), (0.0, 0.0));
+    /// let (own, _) = c.at(32);
+    /// assert!((own - 1.0).abs() < 1e-5);
+    /// ```
+    pub fn at(&self, n: u32) -> (f32, f32) {
+        let (a, b) = (&self.small, &self.large);
+        if n <= a.robots || a.robots >= b.robots {
+            return (a.own, a.floor);
+        }
+        if n >= b.robots {
+            return (b.own, b.floor);
+        }
+        let la = libm::logf(a.robots as f32);
+        let t = (libm::logf(n as f32) - la) / (libm::logf(b.robots as f32) - la);
+        let t = crate::float::min(crate::float::max(t, 0.0), 1.0);
+        (
+            a.own + t * (b.own - a.own),
+            a.floor + t * (b.floor - a.floor),
+        )
+    }
+}
+
+/// An anonymous competition model corrected by the deal's ownership (module header), over at
+/// most `T` tasks.
+#[derive(Debug, Clone)]
+pub struct IdOwned<M, const T: usize> {
+    /// The anonymous model.
+    pub inner: M,
+    /// The fitted correction.
+    pub correction: IdCorrection,
+    roster: Roster,
+    world: Option<World>,
+    own: f32,
+    floor: f32,
+    deal: DealScratch<T>,
+}
+
+impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
+    /// The rule for the robot with roster entry `roster` (checked in [`Self::begin`]).
+    pub const fn new(inner: M, correction: IdCorrection, roster: Roster) -> Self {
+        Self {
+            inner,
+            correction,
+            roster,
+            world: None,
+            own: 0.0,
+            floor: 0.0,
+            deal: DealScratch::new(),
+        }
+    }
+
+    /// The roster entry in use.
+    pub fn roster(&self) -> Roster {
+        self.roster
+    }
+
+    /// Prepares the inner model and the deal for `scn` and checks the roster against it.
+    ///
+    /// # Errors
+    /// [`IdError::Core`]: [`Error::InvalidParameter`] for a correction out of range, the
+    /// inner model's error, [`Error::TooManyTasks`] for more than `T` tasks;
+    /// [`IdError::Roster`] for a roster the core refuses. After an error the rule must not
+    /// be used for `scn` (the robot falls back).
+    pub fn begin(&mut self, scn: &Scenario<'_>) -> core::result::Result<(), IdError> {
+        self.world = None;
+        if !self.correction.is_valid() {
+            return Err(IdError::Core(Error::InvalidParameter));
+        }
+        deal_order(scn, &mut self.deal)?;
+        self.inner.prepare(scn)?;
+        let (own, floor) = self.correction.at(scn.world().robots);
+        self.own = own;
+        self.floor = floor;
+        self.world = Some(*scn.world());
+        self.set_roster(self.roster)
+    }
+
+    /// Switches to another robot's roster entry on the prepared scenario (the deal and the
+    /// inner model's prepare are shared by every robot).
+    ///
+    /// # Errors
+    /// [`IdError::Roster`] for a roster the core refuses (the previous one is kept), and
+    /// [`IdError::Core`] ([`Error::InvalidParameter`]) before a successful [`Self::begin`].
+    pub fn set_roster(&mut self, roster: Roster) -> core::result::Result<(), IdError> {
+        let world = self.world.ok_or(IdError::Core(Error::InvalidParameter))?;
+        roster.check(&world, Roster::MIN_ROBOTS)?;
+        self.roster = roster;
+        Ok(())
+    }
+
+    /// Whether task `j` is this robot's own in the prepared deal.
+    pub fn is_own(&self, j: usize) -> bool {
+        self.deal
+            .rank()
+            .get(j)
+            .is_some_and(|&r| owner(r, self.roster.robots) == self.roster.id)
+    }
+}
+
+impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
+    /// [`IdOwned::begin`], with every refusal as a core [`Error`] (a refused roster is
+    /// [`Error::InvalidParameter`]).
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        self.begin(scn).map_err(|e| match e {
+            IdError::Core(c) => c,
+            IdError::Roster(_) => Error::InvalidParameter,
+        })
+    }
+
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        let h = self.inner.competing_bid(scn, j, robot, bid);
+        if bid.is_nan() || bid <= 0.0 {
+            return h;
+        }
+        let r = if h.is_nan() {
+            0.0
+        } else {
+            crate::float::min(crate::float::max(1.0 - h / bid, 0.0), 1.0)
+        };
+        let bonus = if self.is_own(j) { self.own } else { 0.0 };
+        let s = r + self.floor + bonus;
+        bid * (1.0 - s / (1.0 + self.floor + self.own))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decide::{decide_prepared, Choice, Greedy, Scratch};
+    use crate::id_deal::{id_deal, DealConfig};
+    use crate::problem::Task;
+    use crate::roster::RosterError;
+
+    fn world(robots: u32) -> World {
+        World {
+            width: 10.0,
+            height: 10.0,
+            robots,
+            eps: 0.5,
+        }
+    }
+
+    fn tasks() -> [Task; 16] {
+        let mut t = [Task {
+            x: 0.0,
+            y: 0.0,
+            reward: 1.0,
+        }; 16];
+        let mut s = 12345u32;
+        for task in t.iter_mut() {
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            task.x = (s >> 16) as f32 % 10.0;
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            task.y = (s >> 16) as f32 % 10.0;
+            task.reward = 0.5 + ((s >> 8) % 100) as f32 / 100.0;
+        }
+        t
+    }
+
+    #[test]
+    fn own_tasks_are_the_deals() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let mut m = IdOwned::<_, 16>::new(
+            Greedy,
+            IdCorrection::constant(1.0, 0.0),
+            Roster { id: 1, robots: 4 },
+        );
+        m.begin(&scn).unwrap();
+        let mut count = [0usize; 4];
+        for id in 0..4 {
+            m.set_roster(Roster { id, robots: 4 }).unwrap();
+            for j in 0..t.len() {
+                if m.is_own(j) {
+                    count[id as usize] += 1;
+                }
+            }
+        }
+        assert_eq!(count, [4, 4, 4, 4]);
+    }
+
+    #[test]
+    fn large_own_bonus_puts_own_tasks_first() {
+        // greedy inner (r = 1 everywhere) and own ≥ 1: the robot's own tasks come first, the
+        // same own tasks as id-deal's, then (floor > 0) the others' tasks while they fit
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let robot = Robot {
+            x: 3.0,
+            y: 7.0,
+            capacity: 2.5,
+        };
+        for id in 0..4 {
+            let roster = Roster { id, robots: 4 };
+            let mut m = IdOwned::<_, 16>::new(Greedy, IdCorrection::constant(2.0, 0.5), roster);
+            m.prepare(&scn).unwrap();
+            let mut scratch = Scratch::<16>::new();
+            let mut out = Choice::<16>::new();
+            decide_prepared(&scn, &robot, &m, &mut scratch, &mut out).unwrap();
+            let mut ds = DealScratch::<16>::new();
+            let mut deal = heapless::Vec::<u16, 16>::new();
+            id_deal(&scn, &robot, &roster, &DealConfig::default(), &mut ds, &mut deal).unwrap();
+            let own_in_deal: heapless::Vec<u16, 16> =
+                deal.iter().copied().filter(|&j| m.is_own(usize::from(j))).collect();
+            let first: heapless::Vec<u16, 16> = out.iter().copied().take(own_in_deal.len()).collect();
+            let (mut a, mut b) = (first.clone(), own_in_deal.clone());
+            a.sort_unstable();
+            b.sort_unstable();
+            assert_eq!(a, b, "robot {id}");
+            assert!(out.len() > own_in_deal.len(), "robot {id} fills with others' tasks");
+            let load: f32 = out
+                .iter()
+                .map(|&j| crate::bids::bid(robot.x, robot.y, &t[usize::from(j)], 0.5))
+                .sum();
+            assert!(load <= robot.capacity * (1.0 + 1e-6));
+        }
+    }
+
+    #[test]
+    fn zero_correction_is_the_inner_order() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let robot = Robot {
+            x: 5.0,
+            y: 1.0,
+            capacity: 1.5,
+        };
+        let mut m = IdOwned::<_, 16>::new(
+            Greedy,
+            IdCorrection::constant(0.0, 0.0),
+            Roster { id: 0, robots: 4 },
+        );
+        m.prepare(&scn).unwrap();
+        let (mut s1, mut s2) = (Scratch::<16>::new(), Scratch::<16>::new());
+        let (mut o1, mut o2) = (Choice::<16>::new(), Choice::<16>::new());
+        decide_prepared(&scn, &robot, &m, &mut s1, &mut o1).unwrap();
+        decide_prepared(&scn, &robot, &Greedy, &mut s2, &mut o2).unwrap();
+        assert_eq!(o1.as_slice(), o2.as_slice());
+    }
+
+    #[test]
+    fn bad_rosters_and_corrections_are_typed_errors() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let c = IdCorrection::constant(1.0, 0.1);
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 4, robots: 4 });
+        assert_eq!(
+            m.begin(&scn),
+            Err(IdError::Roster(RosterError::IdOutOfRange { id: 4, robots: 4 }))
+        );
+        assert_eq!(m.prepare(&scn), Err(Error::InvalidParameter));
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 5 });
+        assert!(matches!(
+            m.begin(&scn),
+            Err(IdError::Roster(RosterError::SwarmSizeMismatch { .. }))
+        ));
+        let one = Scenario::new(&t, world(1)).unwrap();
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 1 });
+        assert!(matches!(
+            m.begin(&one),
+            Err(IdError::Roster(RosterError::TooFewRobots { .. }))
+        ));
+        // set_roster before begin, and a refused switch keeps the previous entry
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 4 });
+        assert_eq!(
+            m.set_roster(Roster { id: 1, robots: 4 }),
+            Err(IdError::Core(Error::InvalidParameter))
+        );
+        m.begin(&scn).unwrap();
+        assert!(m.set_roster(Roster { id: 9, robots: 4 }).is_err());
+        assert_eq!(m.roster(), Roster { id: 0, robots: 4 });
+        for bad in [
+            IdCorrection::constant(-1.0, 0.0),
+            IdCorrection::constant(0.0, f32::NAN),
+            IdCorrection::constant(17.0, 0.0),
+        ] {
+            let mut m = IdOwned::<_, 16>::new(Greedy, bad, Roster { id: 0, robots: 4 });
+            assert_eq!(m.begin(&scn), Err(IdError::Core(Error::InvalidParameter)));
+        }
+        let mut few = IdOwned::<_, 8>::new(Greedy, c, Roster { id: 0, robots: 4 });
+        assert!(matches!(
+            few.begin(&scn),
+            Err(IdError::Core(Error::TooManyTasks { .. }))
+        ));
+    }
+}
