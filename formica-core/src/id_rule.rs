@@ -9,16 +9,20 @@
 //! score
 //!
 //! ```text
-//! s_j = r_j + floor + own · [task j is this robot's own in the deal]
+//! s_j = own · [task j is this robot's own in the deal] + floor + anon · r_j + bid · x_j/(1 + x_j)
 //! ```
 //!
-//! and hands the core's knapsack `ĥ'_j = b_j · (1 − s_j / (1 + floor + own))`, so the greedy
-//! fill's ratio order is the order of `s_j` and its capacity guarantee is unchanged. `own`
-//! lifts the robot's own tasks over the others' (`own ≥ 1`: own tasks first, as in `id-deal`),
+//! (`x_j = b_j·ℓ/R̄`, the normalised bid) and hands the core's knapsack
+//! `ĥ'_j = b_j · (1 − s_j / S)`, `S = own + floor + anon + bid > 0`, so the greedy fill's ratio
+//! order is the order of `s_j` and its capacity guarantee is unchanged. `own` lifts the
+//! robot's own tasks over the others' (`own > anon + bid`: own tasks first, as in `id-deal`),
 //! `floor > 0` lets spare capacity go to tasks the anonymous model would leave (`id-deal`'s
-//! fill of the others' tasks). The two scalars are fitted per swarm size on validation
-//! scenarios by formica-host's `train --ids` and follow N between two fitted sizes
-//! ([`IdCorrection`]: linear in ln N, constant outside).
+//! fill of the others' tasks), `anon` weighs the anonymous model's view of the competition and
+//! `bid` the robot's own bid (largest first, as in `id-deal`). The four scalars are fitted per
+//! swarm size on validation scenarios by formica-host's `train --ids` and follow N between two
+//! fitted sizes ([`IdCorrection`]: linear in ln N, constant outside). With `own` large,
+//! `anon = 0` and `floor, bid > 0` the rule is `id-deal` (own tasks, then the others' tasks,
+//! each by bid); with `anon` alone it is the anonymous rule.
 //!
 //! # Cost
 //! [`IdOwned::prepare`] adds the deal ([`crate::id_deal::deal_order`]: O(T log T) integer
@@ -50,6 +54,17 @@ pub struct Anchor {
     pub own: f32,
     /// Score every task gets, in `[0, IdCorrection::MAX]`.
     pub floor: f32,
+    /// Weight of the anonymous model's ratio, in `[0, IdCorrection::MAX]`.
+    pub anon: f32,
+    /// Weight of the normalised bid `x/(1 + x)`, in `[0, IdCorrection::MAX]`.
+    pub bid: f32,
+}
+
+impl Anchor {
+    /// The largest score, `own + floor + anon + bid`.
+    pub fn total(&self) -> f32 {
+        self.own + self.floor + self.anon + self.bid
+    }
 }
 
 /// The two scalars of `formica-id` as a function of the swarm size N: fitted at two sizes
@@ -68,54 +83,63 @@ impl IdCorrection {
     pub const MAX: f32 = 16.0;
 
     /// The same correction at every N.
-    pub const fn constant(own: f32, floor: f32) -> Self {
+    pub const fn constant(own: f32, floor: f32, anon: f32, bid: f32) -> Self {
         let a = Anchor {
             robots: 2,
             own,
             floor,
+            anon,
+            bid,
         };
         Self { small: a, large: a }
     }
 
-    /// Whether both anchors have N ≥ 2 in order and scalars in `[0, MAX]`.
+    /// Whether both anchors have N ≥ 2 in order, scalars in `[0, MAX]` and a positive total.
     pub fn is_valid(&self) -> bool {
         let ok = |a: &Anchor| {
+            let range = |v: f32| (0.0..=Self::MAX).contains(&v);
             a.robots >= Roster::MIN_ROBOTS
-                && (0.0..=Self::MAX).contains(&a.own)
-                && (0.0..=Self::MAX).contains(&a.floor)
+                && range(a.own)
+                && range(a.floor)
+                && range(a.anon)
+                && range(a.bid)
+                && a.total() > 0.0
         };
         ok(&self.small) && ok(&self.large) && self.small.robots <= self.large.robots
     }
 
-    /// `(own, floor)` at swarm size `n`.
+    /// The scalars at swarm size `n` (`robots` is `n`).
     ///
     /// ```
     /// use formica_core::id_rule::{Anchor, IdCorrection};
     /// let c = IdCorrection {
-    ///     small: Anchor { robots: 16, own: 2.0, floor: 0.2 },
-    ///     large: Anchor { robots: 64, own: 0.0, floor: 0.0 },
+    ///     small: Anchor { robots: 16, own: 2.0, floor: 0.2, anon: 0.0, bid: 1.0 },
+    ///     large: Anchor { robots: 64, own: 0.0, floor: 0.0, anon: 1.0, bid: 0.0 },
     /// };
-    /// assert_eq!(c.at(16), (2.0, 0.2));
-    /// assert_eq!(c.at(8), (2.0, 0.2));
-    /// assert_eq!(c.at(256), (0.0, 0.0));
-    /// let (own, _) = c.at(32);
-    /// assert!((own - 1.0).abs() < 1e-5);
+    /// assert_eq!(c.at(16).own, 2.0);
+    /// assert_eq!(c.at(8).floor, 0.2);
+    /// assert_eq!(c.at(256).anon, 1.0);
+    /// assert!((c.at(32).own - 1.0).abs() < 1e-5);
     /// ```
-    pub fn at(&self, n: u32) -> (f32, f32) {
+    pub fn at(&self, n: u32) -> Anchor {
         let (a, b) = (&self.small, &self.large);
         if n <= a.robots || a.robots >= b.robots {
-            return (a.own, a.floor);
+            return Anchor { robots: n, ..*a };
         }
         if n >= b.robots {
-            return (b.own, b.floor);
+            return Anchor { robots: n, ..*b };
         }
         let la = libm::logf(a.robots as f32);
         let t = (libm::logf(n as f32) - la) / (libm::logf(b.robots as f32) - la);
         let t = crate::float::min(crate::float::max(t, 0.0), 1.0);
-        (
-            a.own + t * (b.own - a.own),
-            a.floor + t * (b.floor - a.floor),
-        )
+        let mix = |x: f32, y: f32| x + t * (y - x);
+        Anchor {
+            robots: n,
+            own: mix(a.own, b.own),
+            floor: mix(a.floor, b.floor),
+            anon: mix(a.anon, b.anon),
+            bid: mix(a.bid, b.bid),
+        }
     }
 }
 
@@ -129,8 +153,7 @@ pub struct IdOwned<M, const T: usize> {
     pub correction: IdCorrection,
     roster: Roster,
     world: Option<World>,
-    own: f32,
-    floor: f32,
+    now: Anchor,
     deal: DealScratch<T>,
 }
 
@@ -142,8 +165,13 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
             correction,
             roster,
             world: None,
-            own: 0.0,
-            floor: 0.0,
+            now: Anchor {
+                robots: 0,
+                own: 0.0,
+                floor: 0.0,
+                anon: 0.0,
+                bid: 0.0,
+            },
             deal: DealScratch::new(),
         }
     }
@@ -167,9 +195,11 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         }
         deal_order(scn, &mut self.deal)?;
         self.inner.prepare(scn)?;
-        let (own, floor) = self.correction.at(scn.world().robots);
-        self.own = own;
-        self.floor = floor;
+        let now = self.correction.at(scn.world().robots);
+        if !(now.total() > 0.0) {
+            return Err(IdError::Core(Error::InvalidParameter));
+        }
+        self.now = now;
         self.world = Some(*scn.world());
         self.set_roster(self.roster)
     }
@@ -216,9 +246,16 @@ impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
         } else {
             crate::float::min(crate::float::max(1.0 - h / bid, 0.0), 1.0)
         };
-        let bonus = if self.is_own(j) { self.own } else { 0.0 };
-        let s = r + self.floor + bonus;
-        bid * (1.0 - s / (1.0 + self.floor + self.own))
+        let a = &self.now;
+        let x = bid * scn.to_normalised();
+        let x = if x.is_nan() {
+            0.0
+        } else {
+            crate::float::min(x, f32::MAX)
+        };
+        let bonus = if self.is_own(j) { a.own } else { 0.0 };
+        let s = bonus + a.floor + a.anon * r + a.bid * (x / (1.0 + x));
+        bid * (1.0 - s / a.total())
     }
 }
 
@@ -262,7 +299,7 @@ mod tests {
         let scn = Scenario::new(&t, world(4)).unwrap();
         let mut m = IdOwned::<_, 16>::new(
             Greedy,
-            IdCorrection::constant(1.0, 0.0),
+            IdCorrection::constant(1.0, 0.0, 1.0, 0.0),
             Roster { id: 1, robots: 4 },
         );
         m.begin(&scn).unwrap();
@@ -291,22 +328,38 @@ mod tests {
         };
         for id in 0..4 {
             let roster = Roster { id, robots: 4 };
-            let mut m = IdOwned::<_, 16>::new(Greedy, IdCorrection::constant(2.0, 0.5), roster);
+            let mut m =
+                IdOwned::<_, 16>::new(Greedy, IdCorrection::constant(2.0, 0.5, 0.0, 0.1), roster);
             m.prepare(&scn).unwrap();
             let mut scratch = Scratch::<16>::new();
             let mut out = Choice::<16>::new();
             decide_prepared(&scn, &robot, &m, &mut scratch, &mut out).unwrap();
             let mut ds = DealScratch::<16>::new();
             let mut deal = heapless::Vec::<u16, 16>::new();
-            id_deal(&scn, &robot, &roster, &DealConfig::default(), &mut ds, &mut deal).unwrap();
-            let own_in_deal: heapless::Vec<u16, 16> =
-                deal.iter().copied().filter(|&j| m.is_own(usize::from(j))).collect();
-            let first: heapless::Vec<u16, 16> = out.iter().copied().take(own_in_deal.len()).collect();
+            id_deal(
+                &scn,
+                &robot,
+                &roster,
+                &DealConfig::default(),
+                &mut ds,
+                &mut deal,
+            )
+            .unwrap();
+            let own_in_deal: heapless::Vec<u16, 16> = deal
+                .iter()
+                .copied()
+                .filter(|&j| m.is_own(usize::from(j)))
+                .collect();
+            let first: heapless::Vec<u16, 16> =
+                out.iter().copied().take(own_in_deal.len()).collect();
             let (mut a, mut b) = (first.clone(), own_in_deal.clone());
             a.sort_unstable();
             b.sort_unstable();
             assert_eq!(a, b, "robot {id}");
-            assert!(out.len() > own_in_deal.len(), "robot {id} fills with others' tasks");
+            assert!(
+                out.len() > own_in_deal.len(),
+                "robot {id} fills with others' tasks"
+            );
             let load: f32 = out
                 .iter()
                 .map(|&j| crate::bids::bid(robot.x, robot.y, &t[usize::from(j)], 0.5))
@@ -326,7 +379,7 @@ mod tests {
         };
         let mut m = IdOwned::<_, 16>::new(
             Greedy,
-            IdCorrection::constant(0.0, 0.0),
+            IdCorrection::constant(0.0, 0.0, 1.0, 0.0),
             Roster { id: 0, robots: 4 },
         );
         m.prepare(&scn).unwrap();
@@ -341,11 +394,14 @@ mod tests {
     fn bad_rosters_and_corrections_are_typed_errors() {
         let t = tasks();
         let scn = Scenario::new(&t, world(4)).unwrap();
-        let c = IdCorrection::constant(1.0, 0.1);
+        let c = IdCorrection::constant(1.0, 0.1, 1.0, 0.0);
         let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 4, robots: 4 });
         assert_eq!(
             m.begin(&scn),
-            Err(IdError::Roster(RosterError::IdOutOfRange { id: 4, robots: 4 }))
+            Err(IdError::Roster(RosterError::IdOutOfRange {
+                id: 4,
+                robots: 4
+            }))
         );
         assert_eq!(m.prepare(&scn), Err(Error::InvalidParameter));
         let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 5 });
@@ -369,9 +425,10 @@ mod tests {
         assert!(m.set_roster(Roster { id: 9, robots: 4 }).is_err());
         assert_eq!(m.roster(), Roster { id: 0, robots: 4 });
         for bad in [
-            IdCorrection::constant(-1.0, 0.0),
-            IdCorrection::constant(0.0, f32::NAN),
-            IdCorrection::constant(17.0, 0.0),
+            IdCorrection::constant(-1.0, 0.0, 1.0, 0.0),
+            IdCorrection::constant(0.0, f32::NAN, 1.0, 0.0),
+            IdCorrection::constant(17.0, 0.0, 1.0, 0.0),
+            IdCorrection::constant(0.0, 0.0, 0.0, 0.0),
         ] {
             let mut m = IdOwned::<_, 16>::new(Greedy, bad, Roster { id: 0, robots: 4 });
             assert_eq!(m.begin(&scn), Err(IdError::Core(Error::InvalidParameter)));

@@ -12,6 +12,7 @@
 //! | `auction` | centralised sequential greedy auction ([`crate::auction`])         | central|
 //! | `mfe`     | mean-field equilibrium: each robot computes it from the task list and plays its own mixed best response ([`crate::mfe`]) | no |
 //! | `id-deal` | robots know their IDs: the tasks dealt round-robin by angle, own tasks first ([`crate::ids`]) | no |
+//! | `formica-id` | robots know their IDs: the learned anonymous rule corrected by the deal's ownership, `--model PATH` from `train --ids` ([`crate::ids::learn`]) | no |
 //! | `id-br`   | robots know their IDs: per-ID best-response equilibrium on a shared virtual swarm ([`crate::ids::br`]) | no |
 //! | `cbba`    | CBBA (Choi, Brunet, How 2009) over the `--net-*` radio ([`crate::cbba`]) | radio |
 //! | `formica-claims` | `formica`'s decision, then rounds of one claims packet per robot (`--model PATH`, [`crate::claims`]) | radio |
@@ -49,6 +50,7 @@ pub const METHODS: &[&str] = &[
     "mfe",
     "id-deal",
     "id-br",
+    "formica-id",
     "cbba",
     "formica-claims",
     "formica-claims-rule",
@@ -162,6 +164,13 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "mfe" => Ok(Box::new(crate::mfe::MfePolicy::default())),
         "id-deal" => Ok(Box::new(crate::ids::IdDealPolicy::default())),
         "id-br" => Ok(Box::new(crate::ids::br::IdBrPolicy::default())),
+        "formica-id" => {
+            let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
+            match crate::ids::learn::FormicaIdPolicy::load(path) {
+                Ok(p) => Ok(Box::new(p)),
+                Err(e) => Err(model_error(path, e)),
+            }
+        }
         "milp" => milp(opts),
         "milp-cbc" => milp_cbc(opts, false),
         "milp-cbc-cpu" => milp_cbc(opts, true),

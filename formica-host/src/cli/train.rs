@@ -60,6 +60,13 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Train `formica-id` (docs/ids.md §3b): the anonymous model of these options (or
+    /// `--ids-base`), then the ID correction fitted on validation scenarios of the seed.
+    #[arg(long)]
+    pub ids: bool,
+    /// With `--ids`: correct this anonymous checkpoint instead of training one.
+    #[arg(long, value_name = "PATH", requires = "ids")]
+    pub ids_base: Option<PathBuf>,
 }
 
 /// The preset and hyper-parameters of a training run (shared by `train` and `seeds`).
@@ -497,6 +504,9 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .context("--out PATH is required unless --bench")?;
+    if args.ids {
+        return run_train_ids(&args, &cfg, &out);
+    }
     let csv = args
         .csv
         .clone()
@@ -680,4 +690,54 @@ impl TrainArgs {
         }
         Ok(())
     }
+}
+
+/// `train --ids`: the anonymous checkpoint (trained here, written beside `out` as
+/// `<out>.anon.ckpt`, or `--ids-base`), then the fitted correction (`crate::ids::learn::fit`).
+fn run_train_ids(args: &TrainArgs, cfg: &TrainConfig, out: &std::path::Path) -> anyhow::Result<()> {
+    use crate::ids::learn::{fit, FitConfig, IdModel};
+    let base = match &args.ids_base {
+        Some(path) => {
+            Checkpoint::load(path).with_context(|| format!("--ids-base {}", path.display()))?
+        }
+        None => {
+            let bar = progress_bar(
+                u64::from(cfg.phase1.steps + cfg.phase2_steps()),
+                !args.quiet,
+            );
+            let outcome = train(cfg, &mut |p| match p {
+                Progress::Phase { phase, .. } => bar.set_message(format!("phase {phase}")),
+                Progress::Step(_) => bar.inc(1),
+            })?;
+            bar.finish_and_clear();
+            let anon = out.with_extension("anon.ckpt");
+            outcome.checkpoint.save(&anon)?;
+            println!("wrote the anonymous model {}", anon.display());
+            outcome.checkpoint
+        }
+    };
+    let start = std::time::Instant::now();
+    let report = fit(&base, args.seed, &FitConfig::default())?;
+    let c = report.correction;
+    println!(
+        "formica-id correction (validation seed of training seed {}): {:?} \
+         (validation objective {:.4}); {:?} ({:.4}); fit {:.1} s",
+        args.seed,
+        c.small,
+        report.validation[0],
+        c.large,
+        report.validation[1],
+        start.elapsed().as_secs_f64()
+    );
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    IdModel {
+        base,
+        correction: c,
+        validation: report.validation,
+    }
+    .save(out)?;
+    println!("wrote {}", out.display());
+    Ok(())
 }

@@ -16,6 +16,7 @@
 
 pub mod br;
 pub mod faults;
+pub mod learn;
 
 use crate::policy::{Allocation, Policy, PolicyError, RunInfo, HOST_MAX_TASKS};
 use crate::scenario::ScenarioData;
