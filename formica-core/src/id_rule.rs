@@ -9,16 +9,20 @@
 //! score
 //!
 //! ```text
-//! s_j = own · [task j is this robot's own in the deal] + floor + anon · r_j + bid · x_j/(1 + x_j)
+//! s_j = own · [j is this robot's own in the deal] + floor + anon · r_j + bid · x_j/(1 + x_j)
+//!       + free · [j is another robot's] · (1 − p_j)
 //! ```
 //!
-//! (`x_j = b_j·ℓ/R̄`, the normalised bid) and hands the core's knapsack
-//! `ĥ'_j = b_j · (1 − s_j / S)`, `S = own + floor + anon + bid > 0`, so the greedy fill's ratio
+//! (`x_j = b_j·ℓ/R̄`, the normalised bid; `p_j` the share of [`VIRTUAL`] fixed virtual
+//! positions from which task j's owner, playing the deal's own part — its own tasks by bid,
+//! each if it still fits a capacity equal to this robot's — takes task j) and hands the core's
+//! knapsack `ĥ'_j = b_j · (1 − s_j / S)`, `S = own + floor + anon + bid + free > 0`, so the greedy fill's ratio
 //! order is the order of `s_j` and its capacity guarantee is unchanged. `own` lifts the
 //! robot's own tasks over the others' (`own > anon + bid`: own tasks first, as in `id-deal`),
 //! `floor > 0` lets spare capacity go to tasks the anonymous model would leave (`id-deal`'s
 //! fill of the others' tasks), `anon` weighs the anonymous model's view of the competition and
-//! `bid` the robot's own bid (largest first, as in `id-deal`). The four scalars are fitted per
+//! `bid` the robot's own bid (largest first, as in `id-deal`), `free` how likely the owner is
+//! to leave the task. The five scalars are fitted per
 //! swarm size on validation scenarios by formica-host's `train --ids` and follow N between two
 //! fitted sizes ([`IdCorrection`]: linear in ln N, constant outside). With `own` large,
 //! `anon = 0` and `floor, bid > 0` the rule is `id-deal` (own tasks, then the others' tasks,
@@ -26,7 +30,9 @@
 //!
 //! # Cost
 //! [`IdOwned::prepare`] adds the deal ([`crate::id_deal::deal_order`]: O(T log T) integer
-//! comparisons in a [`DealScratch`], about 22 bytes per task) to the inner model's prepare;
+//! comparisons in a [`DealScratch`], about 22 bytes per task) and the owners' shares `p_j`
+//! (`VIRTUAL · T` bids and, per virtual point and owner, an insertion sort of its about T/N
+//! tasks; 8 more bytes per task) to the inner model's prepare;
 //! [`CompetitionModel::competing_bid`] adds a handful of f32 operations per task. No
 //! allocation, no panic. The correction is f32 arithmetic on the inner model's ĥ, so an int8
 //! and a float inner model that agree bit for bit give `formica-id` decisions that agree bit
@@ -58,12 +64,15 @@ pub struct Anchor {
     pub anon: f32,
     /// Weight of the normalised bid `x/(1 + x)`, in `[0, IdCorrection::MAX]`.
     pub bid: f32,
+    /// Weight of the share of virtual positions from which another robot's task is left by its
+    /// owner, in `[0, IdCorrection::MAX]`.
+    pub free: f32,
 }
 
 impl Anchor {
     /// The largest score, `own + floor + anon + bid`.
     pub fn total(&self) -> f32 {
-        self.own + self.floor + self.anon + self.bid
+        self.own + self.floor + self.anon + self.bid + self.free
     }
 }
 
@@ -83,13 +92,14 @@ impl IdCorrection {
     pub const MAX: f32 = 16.0;
 
     /// The same correction at every N.
-    pub const fn constant(own: f32, floor: f32, anon: f32, bid: f32) -> Self {
+    pub const fn constant(own: f32, floor: f32, anon: f32, bid: f32, free: f32) -> Self {
         let a = Anchor {
             robots: 2,
             own,
             floor,
             anon,
             bid,
+            free,
         };
         Self { small: a, large: a }
     }
@@ -103,6 +113,7 @@ impl IdCorrection {
                 && range(a.floor)
                 && range(a.anon)
                 && range(a.bid)
+                && range(a.free)
                 && a.total() > 0.0
         };
         ok(&self.small) && ok(&self.large) && self.small.robots <= self.large.robots
@@ -113,8 +124,8 @@ impl IdCorrection {
     /// ```
     /// use formica_core::id_rule::{Anchor, IdCorrection};
     /// let c = IdCorrection {
-    ///     small: Anchor { robots: 16, own: 2.0, floor: 0.2, anon: 0.0, bid: 1.0 },
-    ///     large: Anchor { robots: 64, own: 0.0, floor: 0.0, anon: 1.0, bid: 0.0 },
+    ///     small: Anchor { robots: 16, own: 2.0, floor: 0.2, anon: 0.0, bid: 1.0, free: 0.5 },
+    ///     large: Anchor { robots: 64, own: 0.0, floor: 0.0, anon: 1.0, bid: 0.0, free: 0.0 },
     /// };
     /// assert_eq!(c.at(16).own, 2.0);
     /// assert_eq!(c.at(8).floor, 0.2);
@@ -139,6 +150,7 @@ impl IdCorrection {
             floor: mix(a.floor, b.floor),
             anon: mix(a.anon, b.anon),
             bid: mix(a.bid, b.bid),
+            free: mix(a.free, b.free),
         }
     }
 }
@@ -155,6 +167,35 @@ pub struct IdOwned<M, const T: usize> {
     world: Option<World>,
     now: Anchor,
     deal: DealScratch<T>,
+    /// The capacity this robot assumes of every other robot (its own, by default 0: set it
+    /// with [`IdOwned::assume_capacity`] before [`IdOwned::begin`]).
+    capacity: f32,
+    order: [u16; T],
+    left: [u16; T],
+    vbids: [f32; T],
+}
+
+/// Virtual positions of the owners' shares `p_j` (module header).
+pub const VIRTUAL: usize = 16;
+
+/// Most tasks per owner the shares look at (the owner's first, by rank).
+pub const OWNER_MAX: usize = 64;
+
+/// Virtual position `m` of [`VIRTUAL`] in a `w × h` workspace: `x = (m + ½)/M · w`, `y` the
+/// base-2 radical inverse of `m` (shifted by 1/(2M)) times `h`.
+fn virtual_point(m: usize, w: f32, h: f32) -> (f32, f32) {
+    let mut r = 0.0f32;
+    let mut f = 0.5f32;
+    let mut k = m;
+    while k > 0 {
+        if k & 1 == 1 {
+            r += f;
+        }
+        f *= 0.5;
+        k >>= 1;
+    }
+    let inv = 1.0 / VIRTUAL as f32;
+    ((m as f32 + 0.5) * inv * w, (r + 0.5 * inv) * h)
 }
 
 impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
@@ -171,8 +212,84 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
                 floor: 0.0,
                 anon: 0.0,
                 bid: 0.0,
+                free: 0.0,
             },
             deal: DealScratch::new(),
+            capacity: 0.0,
+            order: [0; T],
+            left: [0; T],
+            vbids: [0.0; T],
+        }
+    }
+
+    /// The capacity this robot assumes of the other robots for the shares `p_j` (its own
+    /// capacity: the presets give every robot the same). Not finite or negative: 0.
+    pub fn assume_capacity(&mut self, capacity: f32) {
+        self.capacity = if capacity.is_finite() && capacity > 0.0 {
+            capacity
+        } else {
+            0.0
+        };
+    }
+
+    /// The owners' shares `p_j` as counts out of [`VIRTUAL`] in `self.left` (module header).
+    fn owner_shares(&mut self, scn: &Scenario<'_>) {
+        let n = scn.len();
+        let w = scn.world();
+        let robots = w.robots.max(1) as usize;
+        // task index by rank
+        let rank = *self.deal.rank();
+        for (j, &r) in rank.iter().enumerate().take(n) {
+            if let Some(slot) = self.order.get_mut(usize::from(r)) {
+                *slot = j as u16;
+            }
+        }
+        for c in self.left.iter_mut() {
+            *c = 0;
+        }
+        // an owner's first OWNER_MAX tasks by rank (T/N: 4 at the small preset, 16 at the large)
+        let mut own = [0u16; OWNER_MAX];
+        for m in 0..VIRTUAL {
+            let (px, py) = virtual_point(m, w.width, w.height);
+            for (b, t) in self.vbids.iter_mut().zip(scn.tasks().iter()) {
+                *b = crate::bids::bid(px, py, t, w.eps);
+            }
+            for o in 0..robots.min(n) {
+                // the owner's tasks (ranks o, o + N, …), by bid (insertion sort, ties by index)
+                let mut k = 0usize;
+                let mut r = o;
+                while r < n && k < own.len() {
+                    let j = self.order.get(r).copied().unwrap_or(0);
+                    let bj = self.vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                    let mut i = k;
+                    while i > 0 {
+                        let prev = own.get(i - 1).copied().unwrap_or(0);
+                        let bp = self.vbids.get(usize::from(prev)).copied().unwrap_or(0.0);
+                        if bp > bj || (bp == bj && prev < j) {
+                            break;
+                        }
+                        if let Some(slot) = own.get_mut(i) {
+                            *slot = prev;
+                        }
+                        i -= 1;
+                    }
+                    if let Some(slot) = own.get_mut(i) {
+                        *slot = j;
+                    }
+                    k += 1;
+                    r += robots;
+                }
+                let mut load = 0.0f32;
+                for &j in own.iter().take(k) {
+                    let bj = self.vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                    if load + bj <= self.capacity {
+                        load += bj;
+                        if let Some(c) = self.left.get_mut(usize::from(j)) {
+                            *c += 1;
+                        }
+                    }
+                }
+            }
         }
     }
 
@@ -200,6 +317,9 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
             return Err(IdError::Core(Error::InvalidParameter));
         }
         self.now = now;
+        if now.free > 0.0 {
+            self.owner_shares(scn);
+        }
         self.world = Some(*scn.world());
         self.set_roster(self.roster)
     }
@@ -254,7 +374,13 @@ impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
             crate::float::min(x, f32::MAX)
         };
         let bonus = if self.is_own(j) { a.own } else { 0.0 };
-        let s = bonus + a.floor + a.anon * r + a.bid * (x / (1.0 + x));
+        let left = if bonus == 0.0 && a.free > 0.0 {
+            let taken = self.left.get(j).copied().unwrap_or(0);
+            a.free * (1.0 - f32::from(taken) * (1.0 / VIRTUAL as f32))
+        } else {
+            0.0
+        };
+        let s = bonus + a.floor + a.anon * r + a.bid * (x / (1.0 + x)) + left;
         bid * (1.0 - s / a.total())
     }
 }
@@ -299,7 +425,7 @@ mod tests {
         let scn = Scenario::new(&t, world(4)).unwrap();
         let mut m = IdOwned::<_, 16>::new(
             Greedy,
-            IdCorrection::constant(1.0, 0.0, 1.0, 0.0),
+            IdCorrection::constant(1.0, 0.0, 1.0, 0.0, 0.0),
             Roster { id: 1, robots: 4 },
         );
         m.begin(&scn).unwrap();
@@ -328,8 +454,11 @@ mod tests {
         };
         for id in 0..4 {
             let roster = Roster { id, robots: 4 };
-            let mut m =
-                IdOwned::<_, 16>::new(Greedy, IdCorrection::constant(2.0, 0.5, 0.0, 0.1), roster);
+            let mut m = IdOwned::<_, 16>::new(
+                Greedy,
+                IdCorrection::constant(2.0, 0.5, 0.0, 0.1, 0.0),
+                roster,
+            );
             m.prepare(&scn).unwrap();
             let mut scratch = Scratch::<16>::new();
             let mut out = Choice::<16>::new();
@@ -369,6 +498,33 @@ mod tests {
     }
 
     #[test]
+    fn owner_shares_follow_the_capacity() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let c = IdCorrection::constant(1.0, 0.0, 0.0, 0.1, 1.0);
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 4 });
+        m.assume_capacity(1e9);
+        m.begin(&scn).unwrap();
+        assert!(m.left.iter().all(|&c| usize::from(c) == VIRTUAL));
+        m.assume_capacity(0.0);
+        m.begin(&scn).unwrap();
+        assert!(m.left.iter().all(|&c| c == 0));
+        m.assume_capacity(1.0);
+        m.begin(&scn).unwrap();
+        let total: usize = m.left.iter().map(|&c| usize::from(c)).sum();
+        assert!(total > 0 && total < VIRTUAL * t.len());
+        // the same shares from another robot's roster entry: they depend on the tasks only
+        let before = m.left;
+        m.set_roster(Roster { id: 3, robots: 4 }).unwrap();
+        m.begin(&scn).unwrap();
+        assert_eq!(m.left, before);
+        for k in 0..VIRTUAL {
+            let (x, y) = virtual_point(k, 10.0, 10.0);
+            assert!((0.0..10.0).contains(&x) && (0.0..10.0).contains(&y));
+        }
+    }
+
+    #[test]
     fn zero_correction_is_the_inner_order() {
         let t = tasks();
         let scn = Scenario::new(&t, world(4)).unwrap();
@@ -379,7 +535,7 @@ mod tests {
         };
         let mut m = IdOwned::<_, 16>::new(
             Greedy,
-            IdCorrection::constant(0.0, 0.0, 1.0, 0.0),
+            IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0),
             Roster { id: 0, robots: 4 },
         );
         m.prepare(&scn).unwrap();
@@ -394,7 +550,7 @@ mod tests {
     fn bad_rosters_and_corrections_are_typed_errors() {
         let t = tasks();
         let scn = Scenario::new(&t, world(4)).unwrap();
-        let c = IdCorrection::constant(1.0, 0.1, 1.0, 0.0);
+        let c = IdCorrection::constant(1.0, 0.1, 1.0, 0.0, 0.0);
         let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 4, robots: 4 });
         assert_eq!(
             m.begin(&scn),
@@ -425,10 +581,10 @@ mod tests {
         assert!(m.set_roster(Roster { id: 9, robots: 4 }).is_err());
         assert_eq!(m.roster(), Roster { id: 0, robots: 4 });
         for bad in [
-            IdCorrection::constant(-1.0, 0.0, 1.0, 0.0),
-            IdCorrection::constant(0.0, f32::NAN, 1.0, 0.0),
-            IdCorrection::constant(17.0, 0.0, 1.0, 0.0),
-            IdCorrection::constant(0.0, 0.0, 0.0, 0.0),
+            IdCorrection::constant(-1.0, 0.0, 1.0, 0.0, 0.0),
+            IdCorrection::constant(0.0, f32::NAN, 1.0, 0.0, 0.0),
+            IdCorrection::constant(17.0, 0.0, 1.0, 0.0, 0.0),
+            IdCorrection::constant(0.0, 0.0, 0.0, 0.0, 0.0),
         ] {
             let mut m = IdOwned::<_, 16>::new(Greedy, bad, Roster { id: 0, robots: 4 });
             assert_eq!(m.begin(&scn), Err(IdError::Core(Error::InvalidParameter)));

@@ -29,8 +29,8 @@ fn main() -> anyhow::Result<()> {
     let r = fit(&base, seed, &cfg)?;
     for (a, s, l) in &r.grid {
         println!(
-            "own {:5} floor {:5} anon {:5} bid {:5}: small {s:.4} mid {l:.4}",
-            a.own, a.floor, a.anon, a.bid
+            "own {:5} floor {:5} anon {:5} bid {:5} free {:5}: small {s:.4} mid {l:.4}",
+            a.own, a.floor, a.anon, a.bid, a.free
         );
     }
     println!("picked {:?} {:?}", r.correction, r.validation);

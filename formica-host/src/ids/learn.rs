@@ -80,6 +80,7 @@ fn anchor_bytes(a: &Anchor, out: &mut Vec<u8>) {
     out.extend_from_slice(&a.floor.to_le_bytes());
     out.extend_from_slice(&a.anon.to_le_bytes());
     out.extend_from_slice(&a.bid.to_le_bytes());
+    out.extend_from_slice(&a.free.to_le_bytes());
 }
 
 fn read_anchor(b: &[u8]) -> Anchor {
@@ -90,11 +91,12 @@ fn read_anchor(b: &[u8]) -> Anchor {
         floor: f32::from_le_bytes(w(8)),
         anon: f32::from_le_bytes(w(12)),
         bid: f32::from_le_bytes(w(16)),
+        free: f32::from_le_bytes(w(20)),
     }
 }
 
 /// Bytes of the fixed part after the header: two anchors and two validation figures.
-const FIXED: usize = 20 + 20 + 16;
+const FIXED: usize = 24 + 24 + 16;
 const HEADER: usize = MAGIC.len() + 2;
 
 impl IdModel {
@@ -135,8 +137,8 @@ impl IdModel {
         }
         let f = &body[HEADER..];
         let correction = IdCorrection {
-            small: read_anchor(&f[0..20]),
-            large: read_anchor(&f[20..40]),
+            small: read_anchor(&f[0..24]),
+            large: read_anchor(&f[24..48]),
         };
         if !correction.is_valid() {
             return Err(IdModelError::Correction(correction));
@@ -146,7 +148,7 @@ impl IdModel {
             a.copy_from_slice(&f[i..i + 8]);
             f64::from_le_bytes(a)
         };
-        let validation = [v(40), v(48)];
+        let validation = [v(48), v(56)];
         let base = Checkpoint::from_bytes(&f[FIXED..])?;
         Ok(Self {
             base,
@@ -261,6 +263,7 @@ impl FormicaIdPolicy {
                 .entry(0)
                 .unwrap_or(formica_core::roster::Roster { id: 0, robots: 0 }),
         ));
+        rule.assume_capacity(scn.robots.first().map_or(0.0, |r| r.capacity));
         let begun = rule.begin(core);
         let mut scratch = Box::new(Scratch::<HOST_MAX_TASKS>::new());
         let mut out = Box::new(Choice::<HOST_MAX_TASKS>::new());
@@ -335,6 +338,8 @@ pub struct FitConfig {
     pub anon: Vec<f32>,
     /// Candidate weights of the normalised bid.
     pub bid: Vec<f32>,
+    /// Candidate weights of the owner's share of leaving a task.
+    pub free: Vec<f32>,
     /// Validation scenarios at the small anchor (the small preset).
     pub small: (ScenarioParams, u64),
     /// Validation scenarios at the large anchor (the trainer's mid-size family).
@@ -348,10 +353,11 @@ impl Default for FitConfig {
             .map(|s| s.params.clone())
             .unwrap_or_else(|| ScenarioParams::preset(Preset::Small));
         Self {
-            own: vec![0.0, 0.25, 0.5, 1.0, 2.0],
-            floor: vec![0.0, 0.2],
+            own: vec![0.25, 0.5, 1.0, 4.0],
+            floor: vec![0.0],
             anon: vec![0.0, 0.1, 0.3, 1.0],
-            bid: vec![0.0, 0.01, 0.1, 0.5],
+            bid: vec![0.01, 0.1, 0.5],
+            free: vec![0.0, 0.1],
             small: (ScenarioParams::preset(Preset::Small), 64),
             large: (mid, 8),
         }
@@ -381,21 +387,24 @@ pub fn validation_seed(seed: u64) -> u64 {
 /// [`IdModelError`] for a checkpoint that does not deploy; a scenario the core refuses is
 /// reported as [`IdModelError::Corrupt`].
 pub fn fit(base: &Checkpoint, seed: u64, cfg: &FitConfig) -> Result<FitReport, IdModelError> {
-    let policy = FormicaIdPolicy::new(base, IdCorrection::constant(0.0, 0.0, 1.0, 0.0))?;
+    let policy = FormicaIdPolicy::new(base, IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0))?;
     let mut grid: Vec<Anchor> = Vec::new();
     for &own in &cfg.own {
         for &floor in &cfg.floor {
             for &anon in &cfg.anon {
                 for &bid in &cfg.bid {
-                    let a = Anchor {
-                        robots: 0,
-                        own,
-                        floor,
-                        anon,
-                        bid,
-                    };
-                    if a.total() > 0.0 {
-                        grid.push(a);
+                    for &free in &cfg.free {
+                        let a = Anchor {
+                            robots: 0,
+                            own,
+                            floor,
+                            anon,
+                            bid,
+                            free,
+                        };
+                        if a.total() > 0.0 {
+                            grid.push(a);
+                        }
                     }
                 }
             }
@@ -412,7 +421,7 @@ pub fn fit(base: &Checkpoint, seed: u64, cfg: &FitConfig) -> Result<FitReport, I
                 let inner = policy.inner(&core)?;
                 grid.iter()
                     .map(|a| {
-                        let c = IdCorrection::constant(a.own, a.floor, a.anon, a.bid);
+                        let c = IdCorrection::constant(a.own, a.floor, a.anon, a.bid, a.free);
                         let (alloc, _) =
                             FormicaIdPolicy::decide_all(&scn, &core, &inner, c, &roster)?;
                         Ok(crate::formica::objective(&scn, &alloc).0)
@@ -492,6 +501,7 @@ mod tests {
                     floor: 0.05,
                     anon: 0.3,
                     bid: 0.1,
+                    free: 0.5,
                 },
                 large: Anchor {
                     robots: 64,
@@ -499,6 +509,7 @@ mod tests {
                     floor: 0.0,
                     anon: 1.0,
                     bid: 0.0,
+                    free: 0.0,
                 },
             },
             validation: [7.0, 30.0],
@@ -535,7 +546,8 @@ mod tests {
     #[test]
     fn policy_runs_falls_back_and_fit_is_deterministic() {
         let base = untrained();
-        let p = FormicaIdPolicy::new(&base, IdCorrection::constant(1.0, 0.05, 0.3, 0.1)).unwrap();
+        let p =
+            FormicaIdPolicy::new(&base, IdCorrection::constant(1.0, 0.05, 0.3, 0.1, 1.0)).unwrap();
         let scn = generate(&ScenarioParams::preset(Preset::Small), Domain::Eval, 1, 0);
         let (a, info) = p.allocate(&scn).unwrap();
         assert_eq!(a.per_robot.len(), 16);
@@ -562,6 +574,7 @@ mod tests {
             floor: vec![0.0, 0.1],
             anon: vec![1.0],
             bid: vec![0.0],
+            free: vec![0.0],
             small: (ScenarioParams::preset(Preset::Small), 2),
             large: (ScenarioParams::preset(Preset::Small), 1),
         };
