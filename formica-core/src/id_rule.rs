@@ -313,7 +313,7 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         deal_order(scn, &mut self.deal)?;
         self.inner.prepare(scn)?;
         let now = self.correction.at(scn.world().robots);
-        if !(now.total() > 0.0) {
+        if now.total().partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {
             return Err(IdError::Core(Error::InvalidParameter));
         }
         self.now = now;

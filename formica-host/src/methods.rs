@@ -176,6 +176,15 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "milp-cbc-cpu" => milp_cbc(opts, true),
         "formica" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
+            if crate::ids::learn::is_id_model(path) {
+                // a formica-id model carries its anonymous checkpoint: `formica` plays that
+                return crate::ids::learn::IdModel::load(path)
+                    .map_err(|e| model_error(path, e))
+                    .and_then(|m| {
+                        crate::formica::policy_from_checkpoint(&m.base)
+                            .map_err(|e| model_error(path, e))
+                    });
+            }
             crate::formica::load_policy(path).map_err(|e| model_error(path, e))
         }
         "formica-paper" => {

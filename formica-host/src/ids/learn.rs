@@ -181,6 +181,17 @@ impl IdModel {
     }
 }
 
+/// Whether the file at `path` starts with the [`IdModel`] magic (`formica` then plays the
+/// anonymous checkpoint inside it).
+pub fn is_id_model(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; MAGIC.len()];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && head == MAGIC
+}
+
 /// The anonymous part of a `formica-id` robot: the checkpoint's density network (densities
 /// cached per task, as `formica` does) under the checkpoint's deployed rule.
 pub type Inner = Deployed<PerTaskDensity<FormicaModel>>;
@@ -350,7 +361,7 @@ impl Default for FitConfig {
     fn default() -> Self {
         let mid = crate::train::best_scales()
             .first()
-            .map(|s| s.params.clone())
+            .map(|s| s.params)
             .unwrap_or_else(|| ScenarioParams::preset(Preset::Small));
         Self {
             own: vec![0.25, 0.5, 1.0, 4.0],
@@ -541,6 +552,49 @@ mod tests {
             IdModel::from_bytes(&bad.to_bytes()),
             Err(IdModelError::Correction(_))
         ));
+    }
+
+    #[test]
+    fn the_registry_loads_both_methods_from_an_id_model() {
+        use crate::methods::{policy_by_name, MethodError, MethodOptions};
+        let dir = std::env::temp_dir().join(format!("formica-id-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (id_path, anon_path) = (dir.join("m.ckpt"), dir.join("anon.ckpt"));
+        let m = IdModel {
+            base: untrained(),
+            correction: IdCorrection::constant(1.0, 0.0, 0.1, 0.5, 0.0),
+            validation: [0.0, 0.0],
+        };
+        m.save(&id_path).unwrap();
+        m.base.save(&anon_path).unwrap();
+        let opts = |p: &std::path::Path| MethodOptions {
+            model: Some(p.to_path_buf()),
+            ..MethodOptions::default()
+        };
+        assert!(is_id_model(&id_path) && !is_id_model(&anon_path));
+        assert_eq!(
+            policy_by_name("formica-id", &opts(&id_path))
+                .unwrap()
+                .name(),
+            "formica-id"
+        );
+        assert_eq!(
+            policy_by_name("formica", &opts(&id_path)).unwrap().name(),
+            "formica"
+        );
+        // an anonymous checkpoint has no correction: a clear error, not a guess
+        match policy_by_name("formica-id", &opts(&anon_path)) {
+            Err(MethodError::Model(why)) => assert!(why.contains("train --ids"), "{why}"),
+            other => panic!(
+                "expected a model error, got {:?}",
+                other.map(|p| p.name().to_string())
+            ),
+        }
+        assert!(matches!(
+            policy_by_name("formica-id", &MethodOptions::default()),
+            Err(MethodError::ModelRequired)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
