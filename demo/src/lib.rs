@@ -6,10 +6,12 @@
 //! 2. **evaluate small**: [`DemoConfig::small_scenarios`] `Domain::Eval` scenarios of the
 //!    small preset (SPEC.md §1, §6) with `formica` (best), `formica-paper`, `amf`, `greedy`,
 //!    `mfe` (when the registry has it), `milp` (HiGHS, [`DEMO_MILP_TIME_LIMIT`] s per
-//!    scenario by default) and `auction`;
+//!    scenario by default) and `auction`, and the ID rules (docs/ids.md) `id-deal`, `id-br`
+//!    and `formica-id` (the best checkpoint with the correction of `train --ids`, fitted in a
+//!    stage of its own and written as `formica-id.ckpt`);
 //! 3. **evaluate large**: [`DemoConfig::large_scenarios`] scenarios of the large preset with
-//!    the same methods except the MILP (on with [`DemoConfig::large_milp`]); `mfe` runs there
-//!    unless [`DemoConfig::large_mfe`] is off (about 5 s per 256 × 4096 scenario);
+//!    the same methods except the MILP (on with [`DemoConfig::large_milp`]) and `id-br`; `mfe`
+//!    runs there unless [`DemoConfig::large_mfe`] is off (about 5 s per 256 × 4096 scenario);
 //! 4. **figures**: paired per-scenario ratio histograms (paper Fig. 1) for small and large,
 //!    allocation maps of small scenario 0 for FORMICA, greedy and the MILP
 //!    (`formica_host::plots`);
@@ -226,6 +228,9 @@ pub enum DemoError {
     /// A method could not be built for the allocation map.
     #[error(transparent)]
     Method(#[from] MethodError),
+    /// Fitting `formica-id`'s correction failed (docs/ids.md §3b).
+    #[error("formica-id: {0}")]
+    IdFit(#[from] formica_host::ids::learn::IdModelError),
     /// A method failed on the mapped scenario.
     #[error("allocation map, method `{method}`: {source}")]
     Policy {
@@ -437,6 +442,14 @@ fn methods(ctx: &mut Ctx<'_>, large: bool, has_best: bool) -> Vec<String> {
         m.push("milp");
     }
     m.push("auction");
+    // the ID rules (docs/ids.md): id-br's equilibrium costs minutes per large scenario
+    m.push("id-deal");
+    if !large {
+        m.push("id-br");
+    }
+    if has_best {
+        m.push("formica-id");
+    }
     if !large {
         for e in &cfg.extra_methods {
             if !m.contains(&e.as_str()) {
@@ -453,6 +466,13 @@ fn methods(ctx: &mut Ctx<'_>, large: bool, has_best: bool) -> Vec<String> {
     } else if large && !cfg.large_mfe {
         ctx.omit(
             "`mfe` (large): off (`--quick` or `--no-large-mfe`; `--large-mfe` turns it on)".into(),
+        );
+    }
+    if large {
+        ctx.omit(
+            "`id-br` (large): off (its per-ID equilibrium needs minutes per 256 × 4096 \
+             scenario, docs/ids.md §3)"
+                .into(),
         );
     }
     if large && !cfg.large_milp {
@@ -723,6 +743,18 @@ fn run_in(ctx: &mut Ctx<'_>) -> Result<DemoOutcome, DemoError> {
         ("formica-paper", "FORMICA (paper)")
     };
     let opts = options(cfg, best.as_ref(), &paper);
+    // formica-id: the best checkpoint with the ID correction fitted on validation scenarios
+    // of the training seed; `formica` plays the anonymous checkpoint inside the same file
+    let opts = match &best {
+        Some(b) => {
+            let path = ctx.stage("fit formica-id", |c| fit_formica_id(c, b))?;
+            MethodOptions {
+                model: Some(path),
+                ..opts
+            }
+        }
+        None => opts,
+    };
 
     // 2.–3. evaluation
     let small_methods = methods(ctx, false, best.is_some());
@@ -1154,4 +1186,33 @@ fn summary(
         let _ = writeln!(s, "- [{f}]({f})");
     }
     s
+}
+
+/// Fits `formica-id` on the best checkpoint (`formica-host train --ids`; a reduced grid and
+/// fewer validation scenarios when the training steps are shortened) and writes
+/// `formica-id.ckpt`.
+fn fit_formica_id(ctx: &mut Ctx<'_>, best: &Trained) -> Result<PathBuf, DemoError> {
+    use formica_host::ids::learn::{fit, FitConfig, IdModel};
+    let mut fc = FitConfig::default();
+    if ctx.cfg.steps.is_some() {
+        fc.own = vec![0.25, 1.0];
+        fc.anon = vec![0.0, 0.1];
+        fc.bid = vec![0.5];
+        fc.free = vec![0.0];
+        fc.small.1 = fc.small.1.min(4);
+        fc.large.1 = fc.large.1.min(1);
+    }
+    let report = fit(&best.checkpoint, ctx.cfg.seed, &fc)?;
+    let path = ctx.path("formica-id.ckpt");
+    IdModel {
+        base: best.checkpoint.clone(),
+        correction: report.correction,
+        validation: report.validation,
+    }
+    .save(&path)?;
+    ctx.say(&format!(
+        "   formica-id: {:?} and {:?}",
+        report.correction.small, report.correction.large
+    ));
+    Ok(path)
 }

@@ -73,6 +73,14 @@ fn quick_run_writes_a_complete_report() {
             "{row}: 2 tables × 2 scales"
         );
     }
+    // the ID rules (docs/ids.md): id-deal at both scales, id-br at the small one, formica-id
+    // with the best preset
+    assert_eq!(summary.matches("| id-deal |").count(), 4, "id-deal");
+    assert_eq!(summary.matches("| id-br |").count(), 2, "id-br");
+    if has_best {
+        assert_eq!(summary.matches("| formica-id |").count(), 4, "formica-id");
+        assert!(out.join("formica-id.ckpt").exists());
+    }
     assert_eq!(
         summary.matches("| milp |").count(),
         2,
