@@ -622,6 +622,23 @@ mod tests {
         let (b, fallbacks) = p.allocate_with(&scn, &roster).unwrap();
         assert_eq!(fallbacks, 1);
         assert_eq!(b.per_robot[1..], a.per_robot[1..]);
+        // a swarm of one has nobody to share with: its robot plays greedy
+        let one = crate::scenario::on_a_line(10.0, &[1.0, 2.0], &[(1.0, 1.0)]);
+        let (c, info) = p.allocate(&one).unwrap();
+        assert_eq!(
+            info.status.as_deref(),
+            Some("formica-id: 1 robots fell back to greedy")
+        );
+        assert_eq!(c.per_robot.len(), 1);
+        // two robots with the same ID: nobody can see it, both play the same owner's part
+        let mut dup = RosterAssignment::by_index(&scn);
+        dup.ids[1] = 0;
+        assert!(matches!(
+            dup.validate(&scn),
+            Err(super::super::IdsError::DuplicateId { id: 0, .. })
+        ));
+        let (_, fallbacks) = p.allocate_with(&scn, &dup).unwrap();
+        assert_eq!(fallbacks, 0);
         // the fit on a tiny grid: same seed, same pick
         let cfg = FitConfig {
             own: vec![0.0, 1.0],
