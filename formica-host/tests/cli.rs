@@ -231,6 +231,8 @@ fn edge_cases_work() {
         .copied()
         .filter(|m| cfg!(feature = "milp") || *m != "milp")
         .filter(|m| cfg!(feature = "cbc") || !m.starts_with("milp-cbc"))
+        // formica-id needs a `train --ids` model (formica_host::ids::learn tests)
+        .filter(|m| *m != "formica-id")
         .collect();
     let methods = built.join(",");
     // one robot and one task, with every method
