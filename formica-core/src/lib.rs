@@ -89,6 +89,7 @@ pub mod float;
 pub mod frame;
 pub mod grid;
 pub mod id_deal;
+pub mod id_rule;
 pub mod knapsack;
 pub mod marginal;
 pub mod model;

@@ -1,0 +1,598 @@
+//! `formica-id`: the learned anonymous rule corrected by the deal's ownership, for robots that
+//! know their IDs (docs/ids.md §3b).
+//!
+//! # Method
+//! An anonymous competition model (for the learned model: the density network under its
+//! deployed rule) gives every task a knapsack ratio `r_j = (b_j − ĥ_j)/b_j ∈ [0, 1]`: the
+//! share of the robot's bid it expects to add over the rest of the swarm. The deal of
+//! [`crate::id_deal`] says which tasks are the robot's own. [`IdOwned`] ranks by the corrected
+//! score
+//!
+//! ```text
+//! s_j = own · [j is this robot's own in the deal] + floor + anon · r_j + bid · x_j/(1 + x_j)
+//!       + free · [j is another robot's] · (1 − p_j)
+//! ```
+//!
+//! (`x_j = b_j·ℓ/R̄`, the normalised bid; `p_j` the share of [`VIRTUAL`] fixed virtual
+//! positions from which task j's owner, playing the deal's own part — its own tasks by bid,
+//! each if it still fits a capacity equal to this robot's — takes task j) and hands the core's
+//! knapsack `ĥ'_j = b_j · (1 − s_j / S)`, `S = own + floor + anon + bid + free > 0`, so the greedy fill's ratio
+//! order is the order of `s_j` and its capacity guarantee is unchanged. `own` lifts the
+//! robot's own tasks over the others' (`own > anon + bid`: own tasks first, as in `id-deal`),
+//! `floor > 0` lets spare capacity go to tasks the anonymous model would leave (`id-deal`'s
+//! fill of the others' tasks), `anon` weighs the anonymous model's view of the competition and
+//! `bid` the robot's own bid (largest first, as in `id-deal`), `free` how likely the owner is
+//! to leave the task. The five scalars are fitted per
+//! swarm size on validation scenarios by formica-host's `train --ids` and follow N between two
+//! fitted sizes ([`IdCorrection`]: linear in ln N, constant outside). With `own` large,
+//! `anon = 0` and `floor, bid > 0` the rule is `id-deal` (own tasks, then the others' tasks,
+//! each by bid); with `anon` alone it is the anonymous rule.
+//!
+//! # Cost
+//! [`IdOwned::prepare`] adds the deal ([`crate::id_deal::deal_order`]: O(T log T) integer
+//! comparisons in a [`DealScratch`], about 22 bytes per task) and the owners' shares `p_j`
+//! (`VIRTUAL · T` bids and, per virtual point and owner, an insertion sort of its about T/N
+//! tasks; 8 more bytes per task) to the inner model's prepare;
+//! [`CompetitionModel::competing_bid`] adds a handful of f32 operations per task. No
+//! allocation, no panic. The correction is f32 arithmetic on the inner model's ĥ, so an int8
+//! and a float inner model that agree bit for bit give `formica-id` decisions that agree bit
+//! for bit.
+//!
+//! # Bad input
+//! A roster the core refuses ([`Roster::check`] with [`Roster::MIN_ROBOTS`]: ID ≥ N, N < 2, a
+//! roster N that differs from the world's) is [`IdError::Roster`] from [`IdOwned::begin`] and
+//! [`IdOwned::set_roster`] ([`Error::InvalidParameter`] through
+//! [`CompetitionModel::prepare`]); a correction out of range is [`Error::InvalidParameter`].
+
+use crate::decide::CompetitionModel;
+use crate::error::{Error, Result};
+use crate::id_deal::{deal_order, owner, DealScratch, IdError};
+use crate::problem::{Robot, Scenario, World};
+use crate::roster::Roster;
+
+/// The correction at one swarm size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Anchor {
+    /// The swarm size N ≥ 2 it was fitted at.
+    pub robots: u32,
+    /// Bonus of the robot's own tasks, in `[0, IdCorrection::MAX]`.
+    pub own: f32,
+    /// Score every task gets, in `[0, IdCorrection::MAX]`.
+    pub floor: f32,
+    /// Weight of the anonymous model's ratio, in `[0, IdCorrection::MAX]`.
+    pub anon: f32,
+    /// Weight of the normalised bid `x/(1 + x)`, in `[0, IdCorrection::MAX]`.
+    pub bid: f32,
+    /// Weight of the share of virtual positions from which another robot's task is left by its
+    /// owner, in `[0, IdCorrection::MAX]`.
+    pub free: f32,
+}
+
+impl Anchor {
+    /// The largest score, `own + floor + anon + bid`.
+    pub fn total(&self) -> f32 {
+        self.own + self.floor + self.anon + self.bid + self.free
+    }
+}
+
+/// The two scalars of `formica-id` as a function of the swarm size N: fitted at two sizes
+/// `small.robots ≤ large.robots`, linear in ln N between them, constant outside.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct IdCorrection {
+    /// The anchor at the smaller swarm size.
+    pub small: Anchor,
+    /// The anchor at the larger swarm size.
+    pub large: Anchor,
+}
+
+impl IdCorrection {
+    /// Largest `own` or `floor` accepted.
+    pub const MAX: f32 = 16.0;
+
+    /// The same correction at every N.
+    pub const fn constant(own: f32, floor: f32, anon: f32, bid: f32, free: f32) -> Self {
+        let a = Anchor {
+            robots: 2,
+            own,
+            floor,
+            anon,
+            bid,
+            free,
+        };
+        Self { small: a, large: a }
+    }
+
+    /// Whether both anchors have N ≥ 2 in order, scalars in `[0, MAX]` and a positive total.
+    pub fn is_valid(&self) -> bool {
+        let ok = |a: &Anchor| {
+            let range = |v: f32| (0.0..=Self::MAX).contains(&v);
+            a.robots >= Roster::MIN_ROBOTS
+                && range(a.own)
+                && range(a.floor)
+                && range(a.anon)
+                && range(a.bid)
+                && range(a.free)
+                && a.total() > 0.0
+        };
+        ok(&self.small) && ok(&self.large) && self.small.robots <= self.large.robots
+    }
+
+    /// The scalars at swarm size `n` (`robots` is `n`).
+    ///
+    /// ```
+    /// use formica_core::id_rule::{Anchor, IdCorrection};
+    /// let c = IdCorrection {
+    ///     small: Anchor { robots: 16, own: 2.0, floor: 0.2, anon: 0.0, bid: 1.0, free: 0.5 },
+    ///     large: Anchor { robots: 64, own: 0.0, floor: 0.0, anon: 1.0, bid: 0.0, free: 0.0 },
+    /// };
+    /// assert_eq!(c.at(16).own, 2.0);
+    /// assert_eq!(c.at(8).floor, 0.2);
+    /// assert_eq!(c.at(256).anon, 1.0);
+    /// assert!((c.at(32).own - 1.0).abs() < 1e-5);
+    /// ```
+    pub fn at(&self, n: u32) -> Anchor {
+        let (a, b) = (&self.small, &self.large);
+        if n <= a.robots || a.robots >= b.robots {
+            return Anchor { robots: n, ..*a };
+        }
+        if n >= b.robots {
+            return Anchor { robots: n, ..*b };
+        }
+        let la = libm::logf(a.robots as f32);
+        let t = (libm::logf(n as f32) - la) / (libm::logf(b.robots as f32) - la);
+        let t = crate::float::min(crate::float::max(t, 0.0), 1.0);
+        let mix = |x: f32, y: f32| x + t * (y - x);
+        Anchor {
+            robots: n,
+            own: mix(a.own, b.own),
+            floor: mix(a.floor, b.floor),
+            anon: mix(a.anon, b.anon),
+            bid: mix(a.bid, b.bid),
+            free: mix(a.free, b.free),
+        }
+    }
+}
+
+/// An anonymous competition model corrected by the deal's ownership (module header), over at
+/// most `T` tasks.
+#[derive(Debug, Clone)]
+pub struct IdOwned<M, const T: usize> {
+    /// The anonymous model.
+    pub inner: M,
+    /// The fitted correction.
+    pub correction: IdCorrection,
+    roster: Roster,
+    world: Option<World>,
+    now: Anchor,
+    deal: DealScratch<T>,
+    /// The capacity this robot assumes of every other robot (its own, by default 0: set it
+    /// with [`IdOwned::assume_capacity`] before [`IdOwned::begin`]).
+    capacity: f32,
+    order: [u16; T],
+    left: [u16; T],
+    vbids: [f32; T],
+}
+
+/// Virtual positions of the owners' shares `p_j` (module header).
+pub const VIRTUAL: usize = 16;
+
+/// Most tasks per owner the shares look at (the owner's first, by rank).
+pub const OWNER_MAX: usize = 64;
+
+/// Virtual position `m` of [`VIRTUAL`] in a `w × h` workspace: `x = (m + ½)/M · w`, `y` the
+/// base-2 radical inverse of `m` (shifted by 1/(2M)) times `h`.
+fn virtual_point(m: usize, w: f32, h: f32) -> (f32, f32) {
+    let mut r = 0.0f32;
+    let mut f = 0.5f32;
+    let mut k = m;
+    while k > 0 {
+        if k & 1 == 1 {
+            r += f;
+        }
+        f *= 0.5;
+        k >>= 1;
+    }
+    let inv = 1.0 / VIRTUAL as f32;
+    ((m as f32 + 0.5) * inv * w, (r + 0.5 * inv) * h)
+}
+
+impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
+    /// The rule for the robot with roster entry `roster` (checked in [`Self::begin`]).
+    pub const fn new(inner: M, correction: IdCorrection, roster: Roster) -> Self {
+        Self {
+            inner,
+            correction,
+            roster,
+            world: None,
+            now: Anchor {
+                robots: 0,
+                own: 0.0,
+                floor: 0.0,
+                anon: 0.0,
+                bid: 0.0,
+                free: 0.0,
+            },
+            deal: DealScratch::new(),
+            capacity: 0.0,
+            order: [0; T],
+            left: [0; T],
+            vbids: [0.0; T],
+        }
+    }
+
+    /// The capacity this robot assumes of the other robots for the shares `p_j` (its own
+    /// capacity: the presets give every robot the same). Not finite or negative: 0.
+    pub fn assume_capacity(&mut self, capacity: f32) {
+        self.capacity = if capacity.is_finite() && capacity > 0.0 {
+            capacity
+        } else {
+            0.0
+        };
+    }
+
+    /// The owners' shares `p_j` as counts out of [`VIRTUAL`] in `self.left` (module header).
+    fn owner_shares(&mut self, scn: &Scenario<'_>) {
+        let n = scn.len();
+        let w = scn.world();
+        let robots = w.robots.max(1) as usize;
+        // task index by rank
+        let rank = *self.deal.rank();
+        for (j, &r) in rank.iter().enumerate().take(n) {
+            if let Some(slot) = self.order.get_mut(usize::from(r)) {
+                *slot = j as u16;
+            }
+        }
+        for c in self.left.iter_mut() {
+            *c = 0;
+        }
+        // an owner's first OWNER_MAX tasks by rank (T/N: 4 at the small preset, 16 at the large)
+        let mut own = [0u16; OWNER_MAX];
+        for m in 0..VIRTUAL {
+            let (px, py) = virtual_point(m, w.width, w.height);
+            for (b, t) in self.vbids.iter_mut().zip(scn.tasks().iter()) {
+                *b = crate::bids::bid(px, py, t, w.eps);
+            }
+            for o in 0..robots.min(n) {
+                // the owner's tasks (ranks o, o + N, …), by bid (insertion sort, ties by index)
+                let mut k = 0usize;
+                let mut r = o;
+                while r < n && k < own.len() {
+                    let j = self.order.get(r).copied().unwrap_or(0);
+                    let bj = self.vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                    let mut i = k;
+                    while i > 0 {
+                        let prev = own.get(i - 1).copied().unwrap_or(0);
+                        let bp = self.vbids.get(usize::from(prev)).copied().unwrap_or(0.0);
+                        if bp > bj || (bp == bj && prev < j) {
+                            break;
+                        }
+                        if let Some(slot) = own.get_mut(i) {
+                            *slot = prev;
+                        }
+                        i -= 1;
+                    }
+                    if let Some(slot) = own.get_mut(i) {
+                        *slot = j;
+                    }
+                    k += 1;
+                    r += robots;
+                }
+                let mut load = 0.0f32;
+                for &j in own.iter().take(k) {
+                    let bj = self.vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                    if load + bj <= self.capacity {
+                        load += bj;
+                        if let Some(c) = self.left.get_mut(usize::from(j)) {
+                            *c += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The roster entry in use.
+    pub fn roster(&self) -> Roster {
+        self.roster
+    }
+
+    /// Prepares the inner model and the deal for `scn` and checks the roster against it.
+    ///
+    /// # Errors
+    /// [`IdError::Core`]: [`Error::InvalidParameter`] for a correction out of range, the
+    /// inner model's error, [`Error::TooManyTasks`] for more than `T` tasks;
+    /// [`IdError::Roster`] for a roster the core refuses. After an error the rule must not
+    /// be used for `scn` (the robot falls back).
+    pub fn begin(&mut self, scn: &Scenario<'_>) -> core::result::Result<(), IdError> {
+        self.world = None;
+        if !self.correction.is_valid() {
+            return Err(IdError::Core(Error::InvalidParameter));
+        }
+        deal_order(scn, &mut self.deal)?;
+        self.inner.prepare(scn)?;
+        let now = self.correction.at(scn.world().robots);
+        if now.total().partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {
+            return Err(IdError::Core(Error::InvalidParameter));
+        }
+        self.now = now;
+        if now.free > 0.0 {
+            self.owner_shares(scn);
+        }
+        self.world = Some(*scn.world());
+        self.set_roster(self.roster)
+    }
+
+    /// Switches to another robot's roster entry on the prepared scenario (the deal and the
+    /// inner model's prepare are shared by every robot).
+    ///
+    /// # Errors
+    /// [`IdError::Roster`] for a roster the core refuses (the previous one is kept), and
+    /// [`IdError::Core`] ([`Error::InvalidParameter`]) before a successful [`Self::begin`].
+    pub fn set_roster(&mut self, roster: Roster) -> core::result::Result<(), IdError> {
+        let world = self.world.ok_or(IdError::Core(Error::InvalidParameter))?;
+        roster.check(&world, Roster::MIN_ROBOTS)?;
+        self.roster = roster;
+        Ok(())
+    }
+
+    /// Whether task `j` is this robot's own in the prepared deal.
+    pub fn is_own(&self, j: usize) -> bool {
+        self.deal
+            .rank()
+            .get(j)
+            .is_some_and(|&r| owner(r, self.roster.robots) == self.roster.id)
+    }
+}
+
+impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
+    /// [`IdOwned::begin`], with every refusal as a core [`Error`] (a refused roster is
+    /// [`Error::InvalidParameter`]).
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        self.begin(scn).map_err(|e| match e {
+            IdError::Core(c) => c,
+            IdError::Roster(_) => Error::InvalidParameter,
+        })
+    }
+
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        let h = self.inner.competing_bid(scn, j, robot, bid);
+        if bid.is_nan() || bid <= 0.0 {
+            return h;
+        }
+        let r = if h.is_nan() {
+            0.0
+        } else {
+            crate::float::min(crate::float::max(1.0 - h / bid, 0.0), 1.0)
+        };
+        let a = &self.now;
+        let x = bid * scn.to_normalised();
+        let x = if x.is_nan() {
+            0.0
+        } else {
+            crate::float::min(x, f32::MAX)
+        };
+        let bonus = if self.is_own(j) { a.own } else { 0.0 };
+        let left = if bonus == 0.0 && a.free > 0.0 {
+            let taken = self.left.get(j).copied().unwrap_or(0);
+            a.free * (1.0 - f32::from(taken) * (1.0 / VIRTUAL as f32))
+        } else {
+            0.0
+        };
+        let s = bonus + a.floor + a.anon * r + a.bid * (x / (1.0 + x)) + left;
+        bid * (1.0 - s / a.total())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decide::{decide_prepared, Choice, Greedy, Scratch};
+    use crate::id_deal::{id_deal, DealConfig};
+    use crate::problem::Task;
+    use crate::roster::RosterError;
+
+    fn world(robots: u32) -> World {
+        World {
+            width: 10.0,
+            height: 10.0,
+            robots,
+            eps: 0.5,
+        }
+    }
+
+    fn tasks() -> [Task; 16] {
+        let mut t = [Task {
+            x: 0.0,
+            y: 0.0,
+            reward: 1.0,
+        }; 16];
+        let mut s = 12345u32;
+        for task in t.iter_mut() {
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            task.x = (s >> 16) as f32 % 10.0;
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            task.y = (s >> 16) as f32 % 10.0;
+            task.reward = 0.5 + ((s >> 8) % 100) as f32 / 100.0;
+        }
+        t
+    }
+
+    #[test]
+    fn own_tasks_are_the_deals() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let mut m = IdOwned::<_, 16>::new(
+            Greedy,
+            IdCorrection::constant(1.0, 0.0, 1.0, 0.0, 0.0),
+            Roster { id: 1, robots: 4 },
+        );
+        m.begin(&scn).unwrap();
+        let mut count = [0usize; 4];
+        for id in 0..4 {
+            m.set_roster(Roster { id, robots: 4 }).unwrap();
+            for j in 0..t.len() {
+                if m.is_own(j) {
+                    count[id as usize] += 1;
+                }
+            }
+        }
+        assert_eq!(count, [4, 4, 4, 4]);
+    }
+
+    #[test]
+    fn large_own_bonus_puts_own_tasks_first() {
+        // greedy inner (r = 1 everywhere) and own ≥ 1: the robot's own tasks come first, the
+        // same own tasks as id-deal's, then (floor > 0) the others' tasks while they fit
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let robot = Robot {
+            x: 3.0,
+            y: 7.0,
+            capacity: 2.5,
+        };
+        for id in 0..4 {
+            let roster = Roster { id, robots: 4 };
+            let mut m = IdOwned::<_, 16>::new(
+                Greedy,
+                IdCorrection::constant(2.0, 0.5, 0.0, 0.1, 0.0),
+                roster,
+            );
+            m.prepare(&scn).unwrap();
+            let mut scratch = Scratch::<16>::new();
+            let mut out = Choice::<16>::new();
+            decide_prepared(&scn, &robot, &m, &mut scratch, &mut out).unwrap();
+            let mut ds = DealScratch::<16>::new();
+            let mut deal = heapless::Vec::<u16, 16>::new();
+            id_deal(
+                &scn,
+                &robot,
+                &roster,
+                &DealConfig::default(),
+                &mut ds,
+                &mut deal,
+            )
+            .unwrap();
+            let own_in_deal: heapless::Vec<u16, 16> = deal
+                .iter()
+                .copied()
+                .filter(|&j| m.is_own(usize::from(j)))
+                .collect();
+            let first: heapless::Vec<u16, 16> =
+                out.iter().copied().take(own_in_deal.len()).collect();
+            let (mut a, mut b) = (first.clone(), own_in_deal.clone());
+            a.sort_unstable();
+            b.sort_unstable();
+            assert_eq!(a, b, "robot {id}");
+            assert!(
+                out.len() > own_in_deal.len(),
+                "robot {id} fills with others' tasks"
+            );
+            let load: f32 = out
+                .iter()
+                .map(|&j| crate::bids::bid(robot.x, robot.y, &t[usize::from(j)], 0.5))
+                .sum();
+            assert!(load <= robot.capacity * (1.0 + 1e-6));
+        }
+    }
+
+    #[test]
+    fn owner_shares_follow_the_capacity() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let c = IdCorrection::constant(1.0, 0.0, 0.0, 0.1, 1.0);
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 4 });
+        m.assume_capacity(1e9);
+        m.begin(&scn).unwrap();
+        assert!(m.left.iter().all(|&c| usize::from(c) == VIRTUAL));
+        m.assume_capacity(0.0);
+        m.begin(&scn).unwrap();
+        assert!(m.left.iter().all(|&c| c == 0));
+        m.assume_capacity(1.0);
+        m.begin(&scn).unwrap();
+        let total: usize = m.left.iter().map(|&c| usize::from(c)).sum();
+        assert!(total > 0 && total < VIRTUAL * t.len());
+        // the same shares from another robot's roster entry: they depend on the tasks only
+        let before = m.left;
+        m.set_roster(Roster { id: 3, robots: 4 }).unwrap();
+        m.begin(&scn).unwrap();
+        assert_eq!(m.left, before);
+        for k in 0..VIRTUAL {
+            let (x, y) = virtual_point(k, 10.0, 10.0);
+            assert!((0.0..10.0).contains(&x) && (0.0..10.0).contains(&y));
+        }
+    }
+
+    #[test]
+    fn zero_correction_is_the_inner_order() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let robot = Robot {
+            x: 5.0,
+            y: 1.0,
+            capacity: 1.5,
+        };
+        let mut m = IdOwned::<_, 16>::new(
+            Greedy,
+            IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0),
+            Roster { id: 0, robots: 4 },
+        );
+        m.prepare(&scn).unwrap();
+        let (mut s1, mut s2) = (Scratch::<16>::new(), Scratch::<16>::new());
+        let (mut o1, mut o2) = (Choice::<16>::new(), Choice::<16>::new());
+        decide_prepared(&scn, &robot, &m, &mut s1, &mut o1).unwrap();
+        decide_prepared(&scn, &robot, &Greedy, &mut s2, &mut o2).unwrap();
+        assert_eq!(o1.as_slice(), o2.as_slice());
+    }
+
+    #[test]
+    fn bad_rosters_and_corrections_are_typed_errors() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let c = IdCorrection::constant(1.0, 0.1, 1.0, 0.0, 0.0);
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 4, robots: 4 });
+        assert_eq!(
+            m.begin(&scn),
+            Err(IdError::Roster(RosterError::IdOutOfRange {
+                id: 4,
+                robots: 4
+            }))
+        );
+        assert_eq!(m.prepare(&scn), Err(Error::InvalidParameter));
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 5 });
+        assert!(matches!(
+            m.begin(&scn),
+            Err(IdError::Roster(RosterError::SwarmSizeMismatch { .. }))
+        ));
+        let one = Scenario::new(&t, world(1)).unwrap();
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 1 });
+        assert!(matches!(
+            m.begin(&one),
+            Err(IdError::Roster(RosterError::TooFewRobots { .. }))
+        ));
+        // set_roster before begin, and a refused switch keeps the previous entry
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 4 });
+        assert_eq!(
+            m.set_roster(Roster { id: 1, robots: 4 }),
+            Err(IdError::Core(Error::InvalidParameter))
+        );
+        m.begin(&scn).unwrap();
+        assert!(m.set_roster(Roster { id: 9, robots: 4 }).is_err());
+        assert_eq!(m.roster(), Roster { id: 0, robots: 4 });
+        for bad in [
+            IdCorrection::constant(-1.0, 0.0, 1.0, 0.0, 0.0),
+            IdCorrection::constant(0.0, f32::NAN, 1.0, 0.0, 0.0),
+            IdCorrection::constant(17.0, 0.0, 1.0, 0.0, 0.0),
+            IdCorrection::constant(0.0, 0.0, 0.0, 0.0, 0.0),
+        ] {
+            let mut m = IdOwned::<_, 16>::new(Greedy, bad, Roster { id: 0, robots: 4 });
+            assert_eq!(m.begin(&scn), Err(IdError::Core(Error::InvalidParameter)));
+        }
+        let mut few = IdOwned::<_, 8>::new(Greedy, c, Roster { id: 0, robots: 4 });
+        assert!(matches!(
+            few.begin(&scn),
+            Err(IdError::Core(Error::TooManyTasks { .. }))
+        ));
+    }
+}
