@@ -1,37 +1,35 @@
 //! # formica-host: FORMICA on the host
 //!
-//! Scenario generation ([`scenario`]), every allocation method behind one [`policy::Policy`]
-//! trait (the communication-free `amf`, `greedy` and learned `formica`; the centralised exact
-//! `milp` and sequential `auction`), metrics and statistics, the evaluation harness, the
-//! trainer, export to the robot's weight blob, figures, and the `formica-host` CLI ([`cli`]).
+//! The folders follow the pipeline: [`scenario`] draws the seeded scenarios; every allocation
+//! method is a [`policy::Policy`] (the registry by name: [`policy::methods`]); the
+//! [`baselines`] (auction, MILP, the mean-field equilibrium) and the robots' own rules of
+//! `formica_core`; [`learning`] trains the density model and builds the `formica` policy from
+//! its checkpoint; [`export`] turns a checkpoint into the robot's int8 blob; [`evaluation`]
+//! runs every method on the same scenarios, with statistics, figures and timings; [`radio`]
+//! simulates the network for the methods that talk; [`ids`] holds the rules for robots that
+//! know their IDs; [`output`] writes files whole or not at all; [`cli`] is the `formica-host`
+//! command.
+//!
+//! Every module is also reachable at the crate root under its own name
+//! (`formica_host::train`, `formica_host::eval`, …), the paths the other crates use.
 
-pub mod atomic;
-pub mod auction;
-pub mod bench;
-pub mod calibrate;
-pub mod cbba;
-pub mod checkpoint;
-pub mod claims;
+pub mod baselines;
 pub mod cli;
-pub mod eval;
+pub mod evaluation;
 pub mod export;
-pub mod formica;
-pub mod gradcheck;
 pub mod ids;
-pub mod loss;
-pub mod methods;
-pub mod metrics;
-pub mod mfe;
-#[cfg(any(feature = "milp", feature = "cbc"))]
-pub mod milp;
-pub mod network;
-pub mod network_sweep;
-pub mod nn;
-pub mod plots;
+pub mod learning;
+pub mod output;
 pub mod policy;
-pub mod progress;
+pub mod radio;
 pub mod scenario;
-pub mod seeds;
-pub mod stats;
-pub mod swarm_loss;
-pub mod train;
+
+#[cfg(any(feature = "milp", feature = "cbc"))]
+pub use baselines::milp;
+pub use baselines::{auction, mfe};
+pub use evaluation::{bench, eval, metrics, plots, stats};
+pub use export::calibrate;
+pub use learning::{checkpoint, formica, gradcheck, loss, nn, seeds, swarm_loss, train};
+pub use output::{atomic, progress};
+pub use policy::methods;
+pub use radio::{cbba, claims, network, network_sweep};

@@ -4,6 +4,8 @@
 //! Communication-free policies run `formica_core::decide` once per robot with only that
 //! robot's own knowledge ([`CorePolicy`]); centralised ones (MILP, auction) see everything.
 
+pub mod methods;
+
 use crate::scenario::ScenarioData;
 use formica_core::{decide_prepared, Choice, CompetitionModel, Scratch};
 

@@ -26,6 +26,8 @@
 //! Everything is sequential and seeded: the same checkpoint, configuration and seed give the
 //! same bytes.
 
+pub mod calibrate;
+
 use crate::calibrate::{calibrate, CalibConfig, Ranges};
 use crate::checkpoint::{crc32, Checkpoint};
 use crate::formica::DeployRule;
