@@ -220,7 +220,9 @@ fn main() -> anyhow::Result<()> {
                 &c,
                 std::path::Path::new(&format!("{stem}.svg")),
                 &format!(
-                    "{} robots × {} tasks, Eval seed {seed}, {scenarios} scenarios",
+                    "{} robots × {} tasks, Eval seed {seed}, {scenarios} scenarios: how much each \
+                     rule keeps as the roster goes wrong; where an ID rule falls below an \
+                     anonymous one, the robot should fall back",
                     p.robots, p.tasks
                 ),
             )

@@ -397,6 +397,8 @@ pub fn plot(curves: &Curves, path: &std::path::Path, heading: &str) -> Result<()
             .map_err(|x| e(&x))?;
         chart
             .configure_mesh()
+            .light_line_style(TRANSPARENT)
+            .bold_line_style(BLACK.mix(0.12))
             .x_desc(*name)
             .y_desc("mean objective")
             .draw()
