@@ -151,8 +151,10 @@ pub fn seal(kind: FormicaFrameKind, buf: &mut [u8], len: usize) -> Result<usize,
 mod tests {
     use super::*;
 
+    // The bit-flip and truncation sweep of the layout is formica_core::frame's own test; here
+    // the wrapper's part: the kinds and the statuses it maps them to.
     #[test]
-    fn round_trip_and_every_single_bit_flip_refused() {
+    fn round_trip_and_a_bad_crc_maps_to_its_status() {
         let payload = b"hello robot";
         let mut buf = [0u8; 64];
         let n = write(FormicaFrameKind::Report, payload, &mut buf).unwrap();
@@ -160,14 +162,12 @@ mod tests {
         let (h, p) = check(&buf[..n]).unwrap();
         assert_eq!(h.kind, FormicaFrameKind::Report);
         assert_eq!(p, payload);
-        for bit in 0..n * 8 {
-            let mut b = buf;
-            b[bit / 8] ^= 1 << (bit % 8);
-            assert!(check(&b[..n]).is_err(), "bit {bit}");
-        }
-        for cut in 0..n {
-            assert!(check(&buf[..cut]).is_err(), "cut {cut}");
-        }
+        let mut b = buf;
+        b[n - 1] ^= 1;
+        assert_eq!(
+            check(&b[..n]).map(|_| ()),
+            Err(FormicaStatus::FrameCrcMismatch)
+        );
     }
 
     #[test]
