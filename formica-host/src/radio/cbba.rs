@@ -240,40 +240,9 @@ impl Row<'_> {
             let zk = &prev.z[ku * tasks..(ku + 1) * tasks];
             let sk = &prev.s[ku * robots..(ku + 1) * robots];
             for j in 0..tasks {
-                let (ykj, zkj, yij, zij) = (yk[j], zk[j], self.y[j], self.z[j]);
-                if zkj == zij && ykj == yij {
-                    continue;
-                }
-                let s_i = &*self.s;
-                let act = decide(
-                    self.i,
-                    k,
-                    (ykj, zkj),
-                    (yij, zij),
-                    |m| sk.get(usize::from(m)).copied().unwrap_or(0),
-                    |m| s_i.get(usize::from(m)).copied().unwrap_or(0),
-                );
-                match act {
-                    Action::Leave => {}
-                    Action::Update => {
-                        self.y[j] = ykj;
-                        self.z[j] = zkj;
-                        changed = true;
-                    }
-                    Action::Reset => {
-                        self.y[j] = 0.0;
-                        self.z[j] = NONE;
-                        changed = true;
-                    }
-                }
+                changed |= self.update_task(k, j, (yk[j], zk[j]), sk);
             }
-            for (m, (own, &theirs)) in self.s.iter_mut().zip(sk).enumerate() {
-                if m == ku {
-                    *own = round;
-                } else if m != usize::from(self.i) {
-                    *own = (*own).max(theirs);
-                }
-            }
+            self.merge_timestamps(round, ku, sk);
         }
         changed | self.release()
     }
@@ -331,32 +300,7 @@ impl Row<'_> {
                 } else {
                     (reference.y[j], reference.z[j])
                 };
-                let (yij, zij) = (self.y[j], self.z[j]);
-                if zkj == zij && ykj == yij {
-                    continue;
-                }
-                let s_i = &*self.s;
-                let act = decide(
-                    self.i,
-                    k,
-                    (ykj, zkj),
-                    (yij, zij),
-                    |m| sk.get(usize::from(m)).copied().unwrap_or(0),
-                    |m| s_i.get(usize::from(m)).copied().unwrap_or(0),
-                );
-                match act {
-                    Action::Leave => {}
-                    Action::Update => {
-                        self.y[j] = ykj;
-                        self.z[j] = zkj;
-                        changed = true;
-                    }
-                    Action::Reset => {
-                        self.y[j] = 0.0;
-                        self.z[j] = NONE;
-                        changed = true;
-                    }
-                }
+                changed |= self.update_task(k, j, (ykj, zkj), sk);
             }
             for &j in theirs {
                 theirs_mark[j as usize] = false;
@@ -368,15 +312,53 @@ impl Row<'_> {
                     mine.push(j);
                 }
             }
-            for (m, (own, &theirs)) in self.s.iter_mut().zip(sk).enumerate() {
-                if m == ku {
-                    *own = round;
-                } else if m != usize::from(self.i) {
-                    *own = (*own).max(theirs);
-                }
-            }
+            self.merge_timestamps(round, ku, sk);
         }
         changed | self.release()
+    }
+
+    /// The update table (module header) on task `j` for sender `k`'s view `(y, z)` of it, with
+    /// the sender's timestamps `sk`; whether the receiver's view changed. Equal views are
+    /// left as they are.
+    fn update_task(&mut self, k: u16, j: usize, (ykj, zkj): (f32, u16), sk: &[u32]) -> bool {
+        let (yij, zij) = (self.y[j], self.z[j]);
+        if zkj == zij && ykj == yij {
+            return false;
+        }
+        let s_i = &*self.s;
+        let act = decide(
+            self.i,
+            k,
+            (ykj, zkj),
+            (yij, zij),
+            |m| sk.get(usize::from(m)).copied().unwrap_or(0),
+            |m| s_i.get(usize::from(m)).copied().unwrap_or(0),
+        );
+        match act {
+            Action::Leave => false,
+            Action::Update => {
+                self.y[j] = ykj;
+                self.z[j] = zkj;
+                true
+            }
+            Action::Reset => {
+                self.y[j] = 0.0;
+                self.z[j] = NONE;
+                true
+            }
+        }
+    }
+
+    /// After sender `k`'s message: its timestamp is this round, every other robot's (but the
+    /// receiver's own) the later of the two views'.
+    fn merge_timestamps(&mut self, round: u32, k: usize, sk: &[u32]) {
+        for (m, (own, &theirs)) in self.s.iter_mut().zip(sk).enumerate() {
+            if m == k {
+                *own = round;
+            } else if m != usize::from(self.i) {
+                *own = (*own).max(theirs);
+            }
+        }
     }
 
     /// Release (module header); whether the bundle shrank.
