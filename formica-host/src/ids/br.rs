@@ -622,14 +622,7 @@ impl IdEquilibrium {
         let (m, t) = (self.m, self.t);
         let st = &self.state;
         let mut seen = vec![0u32; self.n];
-        let mut vf = IdValueFn {
-            cap: self.cap,
-            base: Vec::with_capacity(t),
-            off: vec![0],
-            y: Vec::new(),
-            g: Vec::new(),
-            level: Vec::new(),
-        };
+        let mut vf = IdValueFn::empty(self.cap, t);
         for j in 0..t {
             let nk = st.counts[k * t + j];
             let mut zeros = st.zeros[j];
@@ -694,48 +687,9 @@ fn step(
     }
 }
 
-/// `v_kj(b) = ∫_0^b Π_{i≠k} F_ij(y) dy` of one ID, for any bid.
-#[derive(Debug, Clone)]
-pub struct IdValueFn {
-    cap: f32,
-    base: Vec<f64>,
-    off: Vec<usize>,
-    y: Vec<f32>,
-    g: Vec<f64>,
-    level: Vec<f64>,
-}
-
-impl IdValueFn {
-    /// `v_kj(b)` in bid units (0 for a bid that is not positive, or a task beyond the list).
-    pub fn value(&self, j: usize, b: f32) -> f64 {
-        let (Some(&lo), Some(&hi)) = (self.off.get(j), self.off.get(j + 1)) else {
-            return 0.0;
-        };
-        if b.is_nan() || b <= 0.0 {
-            return 0.0;
-        }
-        let ys = &self.y[lo..hi];
-        let q = ys.partition_point(|&y| y < b);
-        if q == 0 {
-            f64::from(b) * self.base[j]
-        } else {
-            let i = lo + q - 1;
-            self.g[i] + f64::from(b - self.y[i]) * self.level[i]
-        }
-    }
-
-    /// The knapsack values of a robot with bids `bids` (0 where a bid exceeds the capacity).
-    pub fn values_into(&self, bids: &[f32], out: &mut Vec<f32>) {
-        out.clear();
-        out.extend(bids.iter().enumerate().map(|(j, &b)| {
-            if b <= self.cap {
-                self.value(j, b) as f32
-            } else {
-                0.0
-            }
-        }));
-    }
-}
+/// `v_kj(b) = ∫_0^b Π_{i≠k} F_ij(y) dy` of one ID, for any bid: the same piecewise-linear
+/// form as the anonymous equilibrium's value functions, so the same type.
+pub type IdValueFn = crate::mfe::ValueFn;
 
 /// The method `id-br` (module header).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

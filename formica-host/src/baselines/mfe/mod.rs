@@ -270,15 +270,29 @@ struct Worker {
 pub struct ValueFn {
     cap: f32,
     /// `F_j(0)^(N−1)` per task (the "not taken" level).
-    base: Vec<f64>,
-    off: Vec<usize>,
+    pub(crate) base: Vec<f64>,
+    /// `off[j]..off[j + 1]` indexes `y`, `g` and `level` for task j.
+    pub(crate) off: Vec<usize>,
     /// Per task, ascending: the bids with positive mass, `v` there, and `F^(N−1)` just above.
-    y: Vec<f32>,
-    g: Vec<f64>,
-    level: Vec<f64>,
+    pub(crate) y: Vec<f32>,
+    pub(crate) g: Vec<f64>,
+    pub(crate) level: Vec<f64>,
 }
 
 impl ValueFn {
+    /// No task yet, for a robot of capacity `cap` (room for `tasks` tasks); a builder pushes
+    /// each task's `base`, its atoms' `y`, `g` and `level`, then the end of its run to `off`.
+    pub(crate) fn empty(cap: f32, tasks: usize) -> Self {
+        Self {
+            cap,
+            base: Vec::with_capacity(tasks),
+            off: vec![0],
+            y: Vec::new(),
+            g: Vec::new(),
+            level: Vec::new(),
+        }
+    }
+
     /// `v_j(b)` in bid units: the expected gain over the best of N − 1 competitors drawn
     /// from the mixture.
     pub fn value(&self, j: usize, b: f32) -> f64 {
@@ -661,14 +675,7 @@ fn final_objective(sw: &Swarm, p: &[f64], inv_m: f64) -> f64 {
 
 fn value_fn_of(sw: &Swarm, p: &[f64]) -> ValueFn {
     let (m, inv_m) = (sw.m, 1.0 / sw.m as f64);
-    let mut vf = ValueFn {
-        cap: sw.cap,
-        base: Vec::with_capacity(sw.t),
-        off: vec![0],
-        y: Vec::new(),
-        g: Vec::new(),
-        level: Vec::new(),
-    };
+    let mut vf = ValueFn::empty(sw.cap, sw.t);
     for (pj, yj) in p.chunks(m).zip(sw.sorted_bid.chunks(m)) {
         let total: f64 = pj.iter().sum::<f64>() * inv_m;
         let mut f = (1.0 - total).clamp(0.0, 1.0);
