@@ -11,7 +11,9 @@
 //! GENERALISE_ONLY=capacities cargo run --release -p formica-host --example generalise -- 1003 models/seed-*.ckpt
 //! ```
 //!
-//! `GENERALISE_ONLY=WORD` runs only the families whose title contains WORD.
+//! `GENERALISE_ONLY=WORD` runs only the families whose title contains WORD;
+//! `GENERALISE_NO_MFE=1` leaves `mfe` out (its columns print NaN), for points where it is too
+//! slow.
 //!
 //! Scenarios come from the evaluation domain with the given seed (never used by training or
 //! by any choice). Swarm sizes follow the presets' own scaling (small 16 × 64 on 300 × 200,
@@ -170,6 +172,7 @@ fn main() -> anyhow::Result<()> {
         ckpts.join(" ")
     );
     let only = std::env::var("GENERALISE_ONLY").unwrap_or_default();
+    let skip_mfe = std::env::var_os("GENERALISE_NO_MFE").is_some();
     for (name, points) in families()
         .into_iter()
         .filter(|(n, _)| n.contains(only.as_str()))
@@ -183,7 +186,11 @@ fn main() -> anyhow::Result<()> {
                 .map(|i| generate(&p.params, Domain::Eval, seed, i))
                 .collect();
             let g = run(&*greedy, &scns)?;
-            let m = mean(&run(&*mfe, &scns)?);
+            let m = if skip_mfe {
+                f64::NAN
+            } else {
+                mean(&run(&*mfe, &scns)?)
+            };
             let mut per_seed = Vec::new();
             let mut worst_wins = usize::MAX;
             for model in &models {

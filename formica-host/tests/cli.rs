@@ -173,6 +173,8 @@ fn bad_export_train_and_golden_options_are_refused_by_name() {
         ("--calib-scenarios=-1", "--calib-scenarios"),
         ("--act-bits 12", "--act-bits"),
         ("--act-bits 0", "--act-bits"),
+        // the fixture is a paper-preset model: no selection scenarios to check parity on
+        ("--act-bits auto", "--act-bits auto"),
         ("--headroom 0", "--headroom"),
         ("--headroom nan", "--headroom"),
         ("--headroom=-2", "--headroom"),

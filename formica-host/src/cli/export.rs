@@ -23,9 +23,10 @@ pub struct ExportArgs {
     /// Seed of the calibration scenarios.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Activation width in bits: 8 (i8) or 16 (i16); weights are int8 either way.
-    #[arg(long, default_value_t = 16)]
-    pub act_bits: u8,
+    /// Activation width in bits: 8 (i8), 16 (i16), or `auto`: 8 if the 8-bit blob keeps int8
+    /// parity on the checkpoint's selection scenarios, else 16. Weights are int8 either way.
+    #[arg(long, default_value = "16", value_parser = act_width)]
+    pub act_bits: ActWidth,
     /// Factor on every calibrated activation range [16-bit: 2, 8-bit: 1].
     #[arg(long)]
     pub headroom: Option<f64>,
@@ -44,12 +45,45 @@ pub struct ExportArgs {
     pub report: Option<PathBuf>,
 }
 
+/// An activation width, or the choice by int8 parity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActWidth {
+    /// 8 or 16 bits.
+    Bits(u8),
+    /// 8 bits if they keep int8 parity on the checkpoint's selection scenarios, else 16.
+    Auto,
+}
+
+fn act_width(s: &str) -> Result<ActWidth, String> {
+    if s == "auto" {
+        return Ok(ActWidth::Auto);
+    }
+    crate::cli::parse::act_bits(s)
+        .map(ActWidth::Bits)
+        .map_err(|e| format!("{e} (or auto)"))
+}
+
 /// Runs `export`.
 ///
 /// # Errors
 /// Unreadable or invalid checkpoints, unwritable outputs, unrepresentable scales.
 pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
-    let mut cfg = ExportConfig::for_bits(args.act_bits);
+    let bytes =
+        std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
+    let ckpt = Checkpoint::from_bytes(&bytes)
+        .with_context(|| format!("checkpoint {}", args.model.display()))?;
+    let bits = match args.act_bits {
+        ActWidth::Bits(b) => b,
+        ActWidth::Auto => match crate::train::int8_parity(&ckpt, 8)? {
+            Some(p) if p.holds() => 8,
+            Some(_) => 16,
+            None => anyhow::bail!(
+                "--act-bits auto: checkpoint {} has no selection scenarios to check int8 parity on (give 8 or 16)",
+                args.model.display()
+            ),
+        },
+    };
+    let mut cfg = ExportConfig::for_bits(bits);
     cfg.calib = CalibConfig {
         scenarios: args.calib_scenarios,
         seed: args.seed,
@@ -70,10 +104,6 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         .as_ref()
         .map(|path| (path, crate::atomic::Pending::new(path)));
     cfg.validate()?;
-    let bytes =
-        std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
-    let ckpt = Checkpoint::from_bytes(&bytes)
-        .with_context(|| format!("checkpoint {}", args.model.display()))?;
     let (blob, report) = export_checkpoint(&ckpt, &bytes, &cfg)?;
     if let Some((path, p)) = &pending {
         std::fs::write(p.path(), serde_json::to_string_pretty(&report)?)
@@ -98,5 +128,19 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
             String::new()
         }
     );
+    if cfg.rule.is_none() {
+        if let Some(p) = crate::train::int8_parity(&ckpt, bits)? {
+            println!(
+                "int8 parity on the checkpoint's selection scenarios: agreement {:.3} %, objective difference {:.3} % ({})",
+                100.0 * p.agreement,
+                100.0 * p.objective,
+                if p.holds() {
+                    "holds"
+                } else {
+                    "MISSED: check this blob with firmware-sim before it ships"
+                }
+            );
+        }
+    }
     Ok(())
 }

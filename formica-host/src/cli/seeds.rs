@@ -35,6 +35,10 @@ pub struct SeedsArgs {
     /// Write each seed's checkpoint into this folder as `seed-S.ckpt`.
     #[arg(long, value_name = "DIR")]
     pub out_dir: Option<PathBuf>,
+    /// Evaluate the checkpoints `seed-S.ckpt` of this folder (a sweep's `--out-dir`) instead
+    /// of training: the same models on other evaluation seeds.
+    #[arg(long, value_name = "DIR", conflicts_with = "out_dir")]
+    pub models: Option<PathBuf>,
     /// Write the JSON results here.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
@@ -68,6 +72,7 @@ pub fn run_seeds(args: SeedsArgs) -> anyhow::Result<()> {
         scales,
         with_mfe: args.mfe,
         out_dir: args.out_dir.clone(),
+        models: args.models.clone(),
     };
     if let Some(dir) = &args.out_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -184,6 +184,10 @@ pub struct TrainOptions {
     /// 100,200,400,1000,3000); `none` deploys the configured rule as it is.
     #[arg(long, value_name = "B1,B2,..|none")]
     pub fit_betas: Option<String>,
+    /// Keep the best restart even if its 8-bit blob misses int8 parity on the selection
+    /// scenarios (best: the first restart by score that keeps it is kept).
+    #[arg(long)]
+    pub no_int8_parity: bool,
     /// Train on the base family only (no further families).
     #[arg(long, conflicts_with = "family")]
     pub single_scale: bool,
@@ -381,6 +385,9 @@ impl TrainOptions {
             }
             c.selection.restarts = r;
         }
+        if self.no_int8_parity {
+            c.selection.int8_parity = false;
+        }
         if let Some(text) = &self.select_scenarios {
             let (a, b) = text
                 .split_once(':')
@@ -558,9 +565,22 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     );
     let t = &outcome.timing;
     println!(
-        "wall time {:.3} s (teacher targets {:.3} s; restarts {:.3} s, in parallel: phase 1 {:.3} s, phase 2 {:.3} s, validation {:.3} s, selection {:.3} s summed over them)",
-        t.total, t.teacher, t.restarts, t.phase1, t.phase2, t.validation, t.selection
+        "wall time {:.3} s (teacher targets {:.3} s; restarts {:.3} s, in parallel: phase 1 {:.3} s, phase 2 {:.3} s, validation {:.3} s, selection {:.3} s summed over them; int8 parity {:.3} s)",
+        t.total, t.teacher, t.restarts, t.phase1, t.phase2, t.validation, t.selection, t.parity
     );
+    for (k, p) in &outcome.parity {
+        println!(
+            "restart {k}: 8-bit blob agreement {:.3} %, objective difference {:.3} % on the selection scenarios ({})",
+            100.0 * p.agreement,
+            100.0 * p.objective,
+            if p.holds() { "kept" } else { "misses int8 parity" }
+        );
+    }
+    if outcome.parity.last().is_some_and(|(_, p)| !p.holds()) {
+        eprintln!(
+            "warning: no restart's 8-bit blob keeps int8 parity; the best-scoring one is kept: export it with --act-bits 16 and check it with firmware-sim"
+        );
+    }
     println!(
         "wrote {} ({} parameters), {}, {}",
         out.display(),

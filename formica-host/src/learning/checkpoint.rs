@@ -25,9 +25,10 @@ use std::path::Path;
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"FORMICKP";
-/// Current format version (3: the training families of [`crate::train::TrainScale`] in the
-/// config; 2 added the Phase 1 target and the marginal rules).
-pub const VERSION: u16 = 3;
+/// Current format version (4: the int8 parity gate of [`crate::train::Selection`]; 3 added
+/// the training families of [`crate::train::TrainScale`], 2 the Phase 1 target and the
+/// marginal rules).
+pub const VERSION: u16 = 4;
 const HEADER: usize = 8 + 2 + 4;
 
 /// A trained float model with everything needed to reproduce and deploy it.

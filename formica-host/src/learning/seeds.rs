@@ -111,6 +111,9 @@ pub struct SeedsConfig {
     pub with_mfe: bool,
     /// Write each seed's checkpoint here as `seed-S.ckpt`.
     pub out_dir: Option<std::path::PathBuf>,
+    /// Read each seed's checkpoint `seed-S.ckpt` from here instead of training it (its
+    /// `train_seconds` is then 0).
+    pub models: Option<std::path::PathBuf>,
 }
 
 /// Why a sweep cannot run.
@@ -309,9 +312,25 @@ pub fn sweep(cfg: &SeedsConfig, progress: &mut dyn FnMut(&str)) -> Result<SeedsR
             ..cfg.base.clone()
         };
         let t0 = Instant::now();
-        let out = train(&tc, &mut |_| {}).map_err(|source| SeedsError::Train { seed, source })?;
-        let train_seconds = t0.elapsed().as_secs_f64();
-        let ckpt: Checkpoint = out.checkpoint;
+        let ckpt: Checkpoint = match &cfg.models {
+            Some(dir) => {
+                let path = dir.join(format!("seed-{seed}.ckpt"));
+                Checkpoint::load(&path).map_err(|e| SeedsError::Model {
+                    seed,
+                    reason: format!("{}: {e}", path.display()),
+                })?
+            }
+            None => {
+                train(&tc, &mut |_| {})
+                    .map_err(|source| SeedsError::Train { seed, source })?
+                    .checkpoint
+            }
+        };
+        let train_seconds = if cfg.models.is_some() {
+            0.0
+        } else {
+            t0.elapsed().as_secs_f64()
+        };
         if let Some(dir) = &cfg.out_dir {
             let path = dir.join(format!("seed-{seed}.ckpt"));
             ckpt.save(&path).map_err(|e| SeedsError::Model {
@@ -510,12 +529,36 @@ mod tests {
             scales: vec![EvalScale::preset(Preset::Small, 3, 777)],
             with_mfe: false,
             out_dir: None,
+            models: None,
         };
         let a = sweep(&cfg, &mut |_| {}).unwrap();
-        let b = sweep(&cfg, &mut |_| {}).unwrap();
+        let dir = std::env::temp_dir().join(format!("formica-seeds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let saved = SeedsConfig {
+            out_dir: Some(dir.clone()),
+            ..cfg.clone()
+        };
+        let b = sweep(&saved, &mut |_| {}).unwrap();
+        // the saved checkpoints evaluate to the same figures without training
+        let read = SeedsConfig {
+            models: Some(dir.clone()),
+            ..cfg.clone()
+        };
+        let c = sweep(&read, &mut |_| {}).unwrap();
+        let missing = SeedsConfig {
+            seeds: vec![3],
+            ..read
+        };
+        assert!(matches!(
+            sweep(&missing, &mut |_| {}),
+            Err(SeedsError::Model { seed: 3, .. })
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
         assert_eq!(a.seeds.len(), 2);
-        for (x, y) in a.seeds.iter().zip(&b.seeds) {
+        for ((x, y), z) in a.seeds.iter().zip(&b.seeds).zip(&c.seeds) {
             assert_eq!(x.scales, y.scales);
+            assert_eq!(x.scales, z.scales);
+            assert_eq!(z.train_seconds, 0.0);
         }
         let s = &a.summary[0];
         assert_eq!(s.objective.n, 2);

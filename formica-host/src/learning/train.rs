@@ -212,6 +212,11 @@ pub struct Selection {
     /// further families, the least-squares slope κ of ln β against ln N (clamped to
     /// [0, 2]); empty: the configured rule is deployed as it is.
     pub betas: Vec<f32>,
+    /// Keep only a restart whose 8-bit blob (`export --act-bits 8`) keeps int8 parity with
+    /// its float model on the selection scenarios of every family ([`Parity::holds`]): the
+    /// restarts are checked in the order of their scores and the first that holds is kept
+    /// (the best-scoring one if none does).
+    pub int8_parity: bool,
 }
 
 impl Selection {
@@ -221,6 +226,7 @@ impl Selection {
         base_scenarios: 0,
         family_scenarios: 0,
         betas: Vec::new(),
+        int8_parity: false,
     };
 
     /// Whether there is anything to score (restarts to choose from or a β to fit).
@@ -289,6 +295,7 @@ impl TrainConfig {
                     base_scenarios: 64,
                     family_scenarios: 8,
                     betas: vec![100.0, 200.0, 400.0, 1000.0, 3000.0],
+                    int8_parity: true,
                 },
             },
         }
@@ -511,6 +518,8 @@ pub struct Timing {
     pub validation: f64,
     /// Scoring the restarts on the selection scenarios, seconds.
     pub selection: f64,
+    /// Exporting restarts and checking their int8 parity ([`Selection::int8_parity`]), seconds.
+    pub parity: f64,
     /// The restarts (both phases, validation and selection of each; they run in parallel),
     /// wall seconds. `phase1`, `phase2`, `validation` and `selection` are summed over the
     /// restarts, so they can add up to more.
@@ -528,6 +537,34 @@ pub struct TrainOutcome {
     pub steps: Vec<StepRecord>,
     /// Wall times.
     pub timing: Timing,
+    /// The int8 parity of the restarts checked, `(restart, parity)` in the order checked
+    /// (empty without [`Selection::int8_parity`]).
+    pub parity: Vec<(u32, Parity)>,
+}
+
+/// Agreement a kept restart's 8-bit blob must reach with its float model: the share of
+/// (robot, task) pairs decided alike (issue 4's bound, docs/quantization.md).
+pub const PARITY_AGREEMENT: f64 = 0.995;
+
+/// Largest relative difference of the mean objectives of a kept restart's 8-bit blob and its
+/// float model.
+pub const PARITY_OBJECTIVE: f64 = 0.005;
+
+/// How a restart's 8-bit blob decides against its float model on the selection scenarios.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Parity {
+    /// The lowest over the families of the share of (robot, task) pairs decided alike.
+    pub agreement: f64,
+    /// The largest over the families of `|J_int8 − J_float| / J_float`, J the family's mean
+    /// objective.
+    pub objective: f64,
+}
+
+impl Parity {
+    /// Whether both bounds hold ([`PARITY_AGREEMENT`], [`PARITY_OBJECTIVE`]).
+    pub fn holds(&self) -> bool {
+        self.agreement >= PARITY_AGREEMENT && self.objective <= PARITY_OBJECTIVE
+    }
 }
 
 /// Adam (Kingma & Ba 2015) with bias correction, f32 state.
@@ -877,7 +914,7 @@ pub fn train(
         all
     });
     timing.restarts = t0.elapsed().as_secs_f64();
-    let mut best: Option<(f64, DeployRule, Fit)> = None;
+    let mut fits: Vec<(f64, DeployRule, Fit)> = Vec::new();
     let mut scores = Vec::new();
     for result in results {
         let (score, rule, fit, seconds) = result?;
@@ -888,11 +925,26 @@ pub fn train(
         if cfg.selection.active() {
             scores.push(score);
         }
-        if best.as_ref().is_none_or(|(b, _, _)| score > *b) {
-            best = Some((score, rule, fit));
-        }
+        fits.push((score, rule, fit));
     }
-    let Some((_, deploy, fit)) = best else {
+    // by score, the first best in restart order first
+    let mut order: Vec<usize> = (0..fits.len()).collect();
+    order.sort_by(|&a, &b| fits[b].0.total_cmp(&fits[a].0).then(a.cmp(&b)));
+    let mut keep = order.first().copied();
+    let mut parity = Vec::new();
+    if cfg.selection.int8_parity && cfg.selection.active() {
+        let t0 = Instant::now();
+        for &k in &order {
+            let p = selection.parity(cfg, &fits[k].2.params, fits[k].1, 8)?;
+            parity.push((k as u32, p));
+            if p.holds() {
+                keep = Some(k);
+                break;
+            }
+        }
+        timing.parity = t0.elapsed().as_secs_f64();
+    }
+    let Some((_, deploy, fit)) = keep.map(|k| fits.swap_remove(k)) else {
         return Err(TrainError::InvalidConfig("no restart ran".into()));
     };
     let mut summary = fit.summary;
@@ -912,6 +964,7 @@ pub fn train(
         },
         steps: fit.steps,
         timing,
+        parity,
     })
 }
 
@@ -1232,6 +1285,129 @@ impl SelectionSet {
     }
 }
 
+impl SelectionSet {
+    /// The int8 parity of `params` deployed with `rule`: exported with `act_bits`-bit
+    /// activations (the exporter's defaults otherwise), then the blob's robots
+    /// (`formica_core::quant::RobotQuantModel` under the blob's rule, each deciding on its
+    /// own) against the float model on the selection scenarios of every family.
+    fn parity(
+        &self,
+        cfg: &TrainConfig,
+        params: &[f32],
+        rule: DeployRule,
+        act_bits: u8,
+    ) -> Result<Parity, TrainError> {
+        let ckpt = Checkpoint {
+            shape: cfg.shape,
+            config: TrainConfig {
+                deploy: rule,
+                ..cfg.clone()
+            },
+            seed: cfg.seed,
+            weights: params.to_vec(),
+            summary: TrainSummary::default(),
+        };
+        let (blob, _) = crate::export::export_checkpoint(
+            &ckpt,
+            &[],
+            &crate::export::ExportConfig::for_bits(act_bits),
+        )
+        .map_err(|e| parity_error(&e))?;
+        let float = crate::formica::policy_from_checkpoint(&ckpt).map_err(|e| parity_error(&e))?;
+        match act_bits {
+            8 => self.parity_of::<i8>(&*float, &blob),
+            _ => self.parity_of::<i16>(&*float, &blob),
+        }
+    }
+
+    fn parity_of<A: formica_core::quant::Activation>(
+        &self,
+        float: &dyn crate::policy::Policy,
+        blob: &[u8],
+    ) -> Result<Parity, TrainError> {
+        use crate::policy::Policy;
+        let quant = crate::policy::CorePolicy::new(
+            "int8",
+            formica_core::quant::RobotQuantModel::<A>::from_bytes(blob)
+                .map_err(|e| parity_error(&e))?
+                .deployed(),
+        );
+        let mut out = Parity {
+            agreement: 1.0,
+            objective: 0.0,
+        };
+        for (scns, _) in &self.families {
+            let per: Vec<(usize, usize, f64, f64)> = scns
+                .par_iter()
+                .map(|scn| {
+                    let (a, _) = float.allocate(scn).map_err(|e| parity_error(&e))?;
+                    let (b, _) = quant.allocate(scn).map_err(|e| parity_error(&e))?;
+                    let tasks = scn.tasks.len();
+                    let pairs = tasks * scn.robots.len();
+                    Ok((
+                        pairs_differing(&a, &b, tasks),
+                        pairs,
+                        crate::formica::objective(scn, &a).0,
+                        crate::formica::objective(scn, &b).0,
+                    ))
+                })
+                .collect::<Result<_, TrainError>>()?;
+            let differ: usize = per.iter().map(|p| p.0).sum();
+            let pairs: usize = per.iter().map(|p| p.1).sum();
+            let fa: f64 = per.iter().map(|p| p.2).sum();
+            let fb: f64 = per.iter().map(|p| p.3).sum();
+            if pairs > 0 {
+                out.agreement = out.agreement.min(1.0 - differ as f64 / pairs as f64);
+            }
+            if fa > 0.0 {
+                out.objective = out.objective.max((fb - fa).abs() / fa);
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn parity_error(e: &dyn std::fmt::Display) -> TrainError {
+    TrainError::InvalidConfig(format!("int8 parity: {e}"))
+}
+
+/// The (robot, task) pairs on which two allocations of a scenario with `tasks` tasks differ.
+fn pairs_differing(
+    a: &crate::policy::Allocation,
+    b: &crate::policy::Allocation,
+    tasks: usize,
+) -> usize {
+    let mut differ = 0;
+    let mut mark = vec![0u8; tasks];
+    for (x, y) in a.per_robot.iter().zip(&b.per_robot) {
+        mark.iter_mut().for_each(|m| *m = 0);
+        for (list, bit) in [(x, 1u8), (y, 2u8)] {
+            for &j in list {
+                if let Some(m) = mark.get_mut(usize::from(j)) {
+                    *m |= bit;
+                }
+            }
+        }
+        differ += mark.iter().filter(|&&m| m == 1 || m == 2).count();
+    }
+    differ
+}
+
+/// The int8 parity of a checkpoint's model exported with `act_bits`-bit activations, on the
+/// selection scenarios its training configuration defines (the ones [`Selection::int8_parity`]
+/// checks in training; never evaluation scenarios). `None` if the configuration has none.
+///
+/// # Errors
+/// [`TrainError`] if the scenarios, the export or a decision fails.
+pub fn int8_parity(ckpt: &Checkpoint, act_bits: u8) -> Result<Option<Parity>, TrainError> {
+    let set = SelectionSet::new(&ckpt.config)?;
+    if set.families.iter().all(|f| f.0.is_empty()) {
+        return Ok(None);
+    }
+    set.parity(&ckpt.config, &ckpt.weights, ckpt.config.deploy, act_bits)
+        .map(Some)
+}
+
 /// The objective of `policy` on `scn`.
 fn objective_of(policy: &dyn crate::policy::Policy, scn: &ScenarioData) -> Result<f64, TrainError> {
     let (alloc, _) = policy
@@ -1526,6 +1702,19 @@ mod tests {
             DeployRule::RandomisedMarginal { .. } | DeployRule::ScaledRandomisedMarginal { .. }
         ));
         assert_eq!(s.selection.len(), 2, "both restarts scored");
+        // the int8 gate checked restarts in the order of their scores, the kept one last
+        assert!(!a.parity.is_empty() && a.parity.len() <= 2);
+        let first = a.parity[0].0 as usize;
+        assert!(s.selection.iter().all(|&x| x <= s.selection[first]));
+        for (_, p) in &a.parity {
+            assert!((0.0..=1.0).contains(&p.agreement) && p.objective >= 0.0);
+        }
+        let (_, last) = a.parity[a.parity.len() - 1];
+        if last.holds() {
+            // the kept model's blob is the one checked: the same parity again
+            assert_eq!(int8_parity(&back, 8).unwrap(), Some(last));
+        }
+        assert!(int8_parity(&back, 16).unwrap().is_some());
         let policy = crate::formica::policy_from_checkpoint(&back).unwrap();
         let scn = generate(&c.scenario, Domain::Eval, 1, 0);
         let (alloc, _) = policy.allocate(&scn).unwrap();
@@ -1536,6 +1725,22 @@ mod tests {
             assert!(used <= scn.robots[i].capacity * (1.0 + 1e-6));
         }
         assert!(alloc.per_robot.iter().any(|x| !x.is_empty()));
+    }
+
+    #[test]
+    fn parity_bounds_are_issue_4s() {
+        let p = |agreement, objective| Parity {
+            agreement,
+            objective,
+        };
+        assert!(p(PARITY_AGREEMENT, PARITY_OBJECTIVE).holds());
+        assert!(!p(0.9949, 0.0).holds());
+        assert!(!p(1.0, 0.0051).holds());
+        // a configuration without selection scenarios has nothing to check on
+        let paper = short(1);
+        let out = train(&paper, &mut |_| {}).unwrap();
+        assert!(out.parity.is_empty());
+        assert_eq!(int8_parity(&out.checkpoint, 8).unwrap(), None);
     }
 
     #[test]
