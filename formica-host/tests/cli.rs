@@ -3,7 +3,8 @@
 //! unwritable outputs), each a non-zero exit with one `Error: …` line naming the option or
 //! file and no panic; the edge cases that must work (one robot and one task with every
 //! method, T = the host core's capacity, heterogeneous capacities); and no partial output
-//! from a failing command. Scenario counts are 1, so the whole file takes seconds.
+//! from a failing command; a closed standard output ends the program quietly. Scenario counts
+//! are 1, so the whole file takes seconds.
 
 #[path = "cli_common/mod.rs"]
 mod cli_common;
@@ -391,4 +392,30 @@ fn failing_commands_leave_no_partial_output() {
     expected.extend(["r.json".to_string(), "w.fmw".to_string()]);
     expected.sort();
     assert_eq!(files(&dir), expected);
+}
+
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(EXE)
+        .args([
+            "eval",
+            "--scale",
+            "small",
+            "--scenarios",
+            "1",
+            "--methods",
+            "greedy",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // the reader goes away before the program prints anything
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
 }

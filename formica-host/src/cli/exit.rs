@@ -1,6 +1,8 @@
 //! How the three binaries (`formica-host`, `firmware-sim`, `formica-demo`) end: help and
 //! version as clap prints them; every error as one line `Error: …` on stderr naming the
-//! option or file (clap's usage errors exit 2, every other error 1).
+//! option or file (clap's usage errors exit 2, every other error 1). A closed standard output
+//! (`formica-host … | head -1`) ends the program quietly with status 141, as a Unix tool
+//! stopped by SIGPIPE, instead of a panic in `println!`.
 
 use std::process::ExitCode;
 
@@ -25,9 +27,30 @@ pub fn one_line(text: &str) -> String {
         .join(" ")
 }
 
+/// Whether a panic message is `println!`'s on a closed standard output.
+pub fn is_broken_pipe(message: &str) -> bool {
+    message.contains("failed printing to stdout") && message.contains("Broken pipe")
+}
+
+/// Exit status of a program whose standard output was closed (128 + SIGPIPE).
+pub const BROKEN_PIPE_STATUS: i32 = 141;
+
 /// Parses the command line as `C` and runs it: the `main` of each binary.
 pub fn main_with<C: clap::Parser>(run: impl FnOnce(C) -> anyhow::Result<()>) -> ExitCode {
     use clap::error::ErrorKind;
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if is_broken_pipe(message) {
+            std::process::exit(BROKEN_PIPE_STATUS);
+        }
+        report(info);
+    }));
     let cli = match C::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -62,6 +85,15 @@ mod tests {
     struct T {
         #[arg(long)]
         width: f32,
+    }
+
+    #[test]
+    fn only_a_closed_stdout_is_a_broken_pipe() {
+        assert!(is_broken_pipe(
+            "failed printing to stdout: Broken pipe (os error 32)"
+        ));
+        assert!(!is_broken_pipe("index out of bounds"));
+        assert!(!is_broken_pipe("failed printing to stdout: No space left"));
     }
 
     #[test]
