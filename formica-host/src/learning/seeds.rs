@@ -348,7 +348,11 @@ pub fn sweep(cfg: &SeedsConfig, progress: &mut dyn FnMut(&str)) -> Result<SeedsR
             .zip(&greedy)
             .map(|(s, g)| run_method(&*policy, s, Some(&g.objectives)))
             .collect::<Result<Vec<_>, _>>()?;
-        let mut line = format!("seed {seed}: trained in {train_seconds:.1} s");
+        let mut line = if cfg.models.is_some() {
+            format!("seed {seed}: read")
+        } else {
+            format!("seed {seed}: trained in {train_seconds:.1} s")
+        };
         for r in &scales {
             let _ = write!(line, "; {} {:.3} ({} wins)", r.scale, r.mean, r.wins);
         }
@@ -467,7 +471,11 @@ impl SeedsReport {
                 &mut s,
                 &r.seed.to_string(),
                 &r.scales,
-                &format!("{:.1}", r.train_seconds),
+                &if r.train_seconds > 0.0 {
+                    format!("{:.1}", r.train_seconds)
+                } else {
+                    "–".to_string() // read with `--models`, not trained
+                },
             );
         }
         let _ = writeln!(s);
