@@ -1,39 +1,60 @@
 #!/usr/bin/env bash
-# Regenerates the firmware's expected reports (and, with --inputs, its inputs): a deliberate
-# command, never run by CI (docs/firmware.md, "Inputs").
+# Regenerates the firmware's expected reports (and, with --best or --inputs, its inputs): a
+# deliberate command, never run by CI (docs/firmware.md, "Inputs"; firmware/inputs/README.md).
 #
 #   firmware/regen.sh            expected/<case>.report for every case of inputs/cases.txt,
 #                                from a host run of the same core code: `firmware-sim report`
 #                                for the int8 cases ($FIRMWARE_SIM, else built in the root
 #                                workspace, target dir $FORMICA_TARGET or ../target), and
-#                                fw-input report for the analytic models
-#   firmware/regen.sh --inputs   first inputs/*.bin: small-r{0,5,11} and large-r{0,128} from
-#                                formica-host's presets (`formica-host firmware-inputs`, built
-#                                in the root workspace without default features, so without
-#                                HiGHS, target dir $FORMICA_TARGET or ../target), bad-reward
-#                                and bad-crc derived from small-r0, and the blob
-#                                inputs/robot-w8a8.fmw copied from tests/golden/, and
-#                                inputs/best-w8a8.fmw trained and exported (train --preset
-#                                best --seed 1, export --act-bits 8)
+#                                fw-input report for the analytic models. firmware-c/ci.sh,
+#                                formica-c/check.sh and formica-c's tests read these reports.
+#   firmware/regen.sh --best [CKPT]
+#                                first inputs/best-w8a8.fmw, the default model's blob:
+#                                `formica-host train --seed 1` (the default training, no other
+#                                flag; or the checkpoint CKPT when given), then `export
+#                                --act-bits 8`; then every expected report as above. After a
+#                                change of the default training this one command brings the
+#                                blob and every report that depends on it up to date.
+#   firmware/regen.sh --inputs [CKPT]
+#                                --best, and before it inputs/*.bin: small-r{0,5,11} and
+#                                large-r{0,128} from formica-host's presets (`formica-host
+#                                firmware-inputs`), bad-reward and bad-crc derived from
+#                                small-r0, and inputs/robot-w8a8.fmw copied from tests/golden/
+# formica-host is built in the root workspace without default features (so without HiGHS),
+# target dir $FORMICA_TARGET or ../target. It prints the blob's size and SHA-256.
 # Always: inputs/bad-blob.fmw is robot-w8a8.fmw with bit 0 of byte 1000 flipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}"
 host="$(rustc -vV | sed -n 's/^host: //p')"
 bin="$CARGO_TARGET_DIR/$host/release"
+ckpt="${2:+$(realpath "$2")}"
 cd "$here"
 root_target="${FORMICA_TARGET:-$here/../target}"
-if [ "${1:-}" = "--inputs" ]; then
+mode="${1:-}"
+case "$mode" in
+  ""|--best|--inputs) ;;
+  *) echo "usage: firmware/regen.sh [--best | --inputs] [CKPT]" >&2; exit 2 ;;
+esac
+if [ -n "$mode" ]; then
   (cd .. && CARGO_TARGET_DIR="$root_target" cargo build --release --quiet -p formica-host \
     --no-default-features)
   fhost="$root_target/release/formica-host"
+fi
+if [ "$mode" = --inputs ]; then
   "$fhost" firmware-inputs --preset small --seed 0 --index 0 --robot 0,5,11 --out-dir inputs
   "$fhost" firmware-inputs --preset large --seed 0 --index 0 --robot 0,128 --out-dir inputs
   cp ../tests/golden/robot-w8a8.fmw inputs/robot-w8a8.fmw
+fi
+if [ -n "$mode" ]; then
   best="$(mktemp -d)"
-  "$fhost" train --preset best --seed 1 --out "$best/best.ckpt" >/dev/null
-  "$fhost" export --model "$best/best.ckpt" --out inputs/best-w8a8.fmw --act-bits 8
-  rm -rf "$best"
+  trap 'rm -rf "$best"' EXIT
+  if [ -z "$ckpt" ]; then
+    ckpt="$best/best.ckpt"
+    "$fhost" train --seed 1 --out "$ckpt" >/dev/null
+  fi
+  "$fhost" export --model "$ckpt" --out inputs/best-w8a8.fmw --act-bits 8 >/dev/null
+  echo "inputs/best-w8a8.fmw: $(wc -c <inputs/best-w8a8.fmw) B, sha256 $(sha256sum inputs/best-w8a8.fmw | cut -d' ' -f1)"
 fi
 cargo build --release --quiet -p formica-fw-tools --target "$host"
 fsim="${FIRMWARE_SIM:-}"
