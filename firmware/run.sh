@@ -4,7 +4,7 @@
 # UART0 (docs/firmware.md, "Running").
 #
 #   firmware/run.sh [--profile big|small] [--weights FILE|none] [--input FILE | --tasks FILE]
-#                   [--model amf-paper|int8|amf-noshift|greedy] [--count]
+#                   [--model amf-paper|int8|int16|amf-noshift|greedy] [--count]
 #                   [--pcs FILE [--pcs-interval N]] [--save FILE] [--timeout SECONDS]
 #                   [--selftest panic|fault|deal]
 #
@@ -12,7 +12,8 @@
 # none: an empty region, the fallback). --input: one tasks message (FMFI, default
 # inputs/small-r0.bin), sent as one frame then END; --tasks: a task stream (`fmc stream`).
 # --model picks the build: amf-paper and int8 are the same image (the weights decide), and
-# amf-noshift and greedy are test builds whose fallback is that rule.
+# amf-noshift and greedy are test builds whose fallback is that rule; int16 is the test build
+# whose learned model takes 16-bit activations (blobs exported with --act-bits 16).
 # stdout: the payloads of the frames the robot sent (`fmc decode`: info, report and status
 # frames), its semihosting output (the `# ` measurement lines), "# elf PATH" (the image, kept
 # per profile and build) and, with --count, the TCG plugin's "# insn_count interval N COUNT"
@@ -28,7 +29,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 profile=big input="$here/inputs/small-r0.bin" tasks="" model=amf-paper weights=none count=0
 save="" pcs="" pcs_only="" timeout_s=60 selftest=""
-usage() { sed -n '2,26p' "${BASH_SOURCE[0]}" >&2; exit 2; }
+usage() { sed -n '2,25p' "${BASH_SOURCE[0]}" >&2; exit 2; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --profile) profile="$2"; shift 2 ;;
@@ -49,7 +50,8 @@ features=()
 case "$profile" in big) ;; small) features+=(small) ;; *) usage ;; esac
 build=""
 case "$model" in
-  amf-paper|int8) ;; amf-noshift|greedy) features+=("$model"); build="-$model" ;; *) usage ;;
+  amf-paper|int8) ;; amf-noshift|greedy) features+=("$model"); build="-$model" ;;
+  int16) features+=(act16); build="-act16" ;; *) usage ;;
 esac
 case "$selftest" in '') ;; panic|fault|deal) features+=("selftest-$selftest") ;; *) usage ;; esac
 [ -n "$tasks" ] || [ -f "$input" ] || { echo "run.sh: no input $input" >&2; exit 2; }

@@ -27,8 +27,17 @@ pub const CACHE: usize = if cfg!(feature = "small") {
     0
 };
 
+/// The learned model's activations: int8, or int16 in the test build `act16` (for blobs
+/// exported with `--act-bits 16`; docs/firmware.md, "Budget per training seed").
+#[cfg(not(feature = "act16"))]
+pub type Act = i8;
+/// The learned model's activations: int8, or int16 in the test build `act16` (for blobs
+/// exported with `--act-bits 16`; docs/firmware.md, "Budget per training seed").
+#[cfg(feature = "act16")]
+pub type Act = i16;
+
 /// The learned model (borrowing the DSP tables, [`Tables`]).
-pub type Learned<'t> = Deployed<RobotQuantModel<'t, i8, CACHE>>;
+pub type Learned<'t> = Deployed<RobotQuantModel<'t, Act, CACHE>>;
 
 /// The fallback rule.
 #[cfg(not(feature = "greedy"))]
@@ -47,7 +56,8 @@ pub const FALLBACK_NAME: &str = if cfg!(feature = "greedy") {
 };
 
 /// The learned model's name in the report.
-pub const LEARNED_NAME: &str = formica_core::quant::model_name(8);
+pub const LEARNED_NAME: &str =
+    formica_core::quant::model_name(if cfg!(feature = "act16") { 16 } else { 8 });
 
 const fn fallback() -> Fallback {
     #[cfg(not(feature = "greedy"))]
@@ -152,10 +162,10 @@ pub fn build<'t>(
 ) -> &'t mut Model<'t> {
     let learned = blob(region()).and_then(|b| {
         // the small weights view first; the model (with its state) only once, in the rule
-        let weights = RobotQuantWeights::<i8>::new(b)?.with_dsp_tables(tables);
+        let weights = RobotQuantWeights::<Act>::new(b)?.with_dsp_tables(tables);
         let rule = weights.rule();
         Ok(Deployed::new(
-            RobotQuantModel::<i8, CACHE>::new(weights),
+            RobotQuantModel::<Act, CACHE>::new(weights),
             rule,
         ))
     });
