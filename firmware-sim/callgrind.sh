@@ -5,12 +5,13 @@
 # cache, next to the f32 baseline (the core's float model with the same rule) measured in the
 # same run.
 #
-#   firmware-sim/callgrind.sh [--large]     (--large: also T = 4096, about 20 s a count)
+#   firmware-sim/callgrind.sh [--large] [CKPT]   (--large: also T = 4096, about 20 s a count)
 #
-# It trains the best preset (train --preset best --seed 1, as firmware/regen.sh) and exports
-# it four times: best rule and quantile rule (--rule-level 0.7 --rule-shift 1.6), --act-bits 8
-# and 16. Needs valgrind (apt-get install valgrind). Counts are deterministic for a given
-# build: the scenario is evaluation seed 1, scenario 0, robot 0.
+# It trains the default model (train --seed 1, as firmware/regen.sh), or takes the checkpoint
+# CKPT, and exports it four times: its own rule ("best") and the quantile rule (--rule-level
+# 0.7 --rule-shift 1.6), --act-bits 8 and 16. Needs valgrind (apt-get install valgrind).
+# Counts are deterministic for a given build: the scenario is evaluation seed 1, scenario 0,
+# robot 0.
 #
 # stdout: a markdown table, one row per (scale, rule, model), each count with its ratio to the
 # f32 baseline's count of the same scale, rule and cache setting, and whether it meets the
@@ -18,7 +19,8 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 scales="small"
-[ "${1:-}" = "--large" ] && scales="small large"
+[ "${1:-}" = "--large" ] && { scales="small large"; shift; }
+ckpt="${1:+$(realpath "$1")}"
 command -v valgrind >/dev/null || { echo "callgrind.sh: valgrind is not installed" >&2; exit 2; }
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}"
 cargo build --release --quiet --manifest-path "$root/Cargo.toml" -p formica-host -p firmware-sim
@@ -27,7 +29,11 @@ fsim="$CARGO_TARGET_DIR/release/firmware-sim"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
-"$fhost" train --preset best --seed 1 --out "$work/best.ckpt" >/dev/null
+if [ -n "$ckpt" ]; then
+  cp "$ckpt" "$work/best.ckpt"
+else
+  "$fhost" train --seed 1 --out "$work/best.ckpt" >/dev/null
+fi
 for bits in 8 16; do
   "$fhost" export --model "$work/best.ckpt" --out "$work/best-$bits.fmw" --act-bits "$bits" >/dev/null
   "$fhost" export --model "$work/best.ckpt" --out "$work/quantile-$bits.fmw" --act-bits "$bits" \
