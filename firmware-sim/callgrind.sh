@@ -23,7 +23,8 @@ scales="small"
 ckpt="${1:+$(realpath "$1")}"
 command -v valgrind >/dev/null || { echo "callgrind.sh: valgrind is not installed" >&2; exit 2; }
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}"
-cargo build --release --quiet --manifest-path "$root/Cargo.toml" -p formica-host -p firmware-sim
+cargo build --release --quiet --manifest-path "$root/Cargo.toml" -p formica-host -p firmware-sim \
+  --no-default-features
 fhost="$CARGO_TARGET_DIR/release/formica-host"
 fsim="$CARGO_TARGET_DIR/release/firmware-sim"
 work="$(mktemp -d)"
