@@ -5,12 +5,13 @@
 # or `formica-host seeds --out-dir DIR`) is exported with 8- and 16-bit activations into the
 # same folder (`seed-S-w8a8.fmw`, `seed-S-w8a16.fmw`; existing blobs are kept), and each blob
 # is measured on the small profile's image (`measure.sh`; the 16-bit blobs on the `int16` test
-# build) with two T = 64 inputs, small-r0 and small-r5.
+# build) with two T = 64 inputs, small-r0 and small-r5; each report the image sends is
+# compared with `firmware-sim report` of the same blob and input.
 #
 #   firmware/seeds-budget.sh DIR
 #
-# formica-host is built in the root workspace without default features, target dir
-# $FORMICA_TARGET or ../target. stdout: a markdown table, one row per (seed, activation
+# formica-host and firmware-sim are built in the root workspace without default features,
+# target dir $FORMICA_TARGET or ../target. stdout: a markdown table, one row per (seed, activation
 # width), then `budget: N of M blobs meet all three on both inputs`. Exit 0 whether or not
 # they do (a benchmark, not a test).
 set -euo pipefail
@@ -18,8 +19,9 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 dir="$(realpath "${1:?usage: seeds-budget.sh DIR}")"
 root_target="${FORMICA_TARGET:-$here/../target}"
 (cd "$here/.." && CARGO_TARGET_DIR="$root_target" cargo build --release --quiet -p formica-host \
-  --no-default-features)
+  -p firmware-sim --no-default-features)
 fhost="$root_target/release/formica-host"
+fsim="$root_target/release/firmware-sim"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 shopt -s nullglob
@@ -27,8 +29,8 @@ ckpts=("$dir"/seed-*.ckpt)
 [ ${#ckpts[@]} -gt 0 ] || { echo "seeds-budget.sh: no seed-*.ckpt in $dir" >&2; exit 2; }
 # key FILE NAME: one value of measure.sh's output
 key() { awk -v k="$2" '$1 == k { print $2 }' "$1"; }
-echo "| seed | activations | blob | decide, small-r0 | decide, small-r5 | flash: image | flash: image + weights | RAM total | all three |"
-echo "|---|---|---:|---:|---:|---:|---:|---:|---|"
+echo "| seed | activations | blob | decide, small-r0 | decide, small-r5 | flash: image | flash: image + weights | RAM total | all three | reports = firmware-sim |"
+echo "|---|---|---:|---:|---:|---:|---:|---:|---|---|"
 ok=0 total=0
 for ckpt in "${ckpts[@]}"; do
   seed="$(basename "$ckpt" .ckpt)"
@@ -38,12 +40,16 @@ for ckpt in "${ckpts[@]}"; do
     [ -f "$blob" ] || "$fhost" export --model "$ckpt" --out "$blob" --act-bits "$bits" >/dev/null
     model=int8
     [ "$bits" = 16 ] && model=int16
+    same=yes
     for input in r0 r5; do
       "$here/measure.sh" --profile small --model "$model" --weights "$blob" \
         --input "$here/inputs/small-$input.bin" >"$work/$input" 2>/dev/null ||
         echo "seeds-budget.sh: seed $seed, $bits-bit, small-$input: image exit status $?" >&2
       grep -q '^# ready model formica-w8a[0-9]* weights ok$' "$work/$input" ||
         echo "seeds-budget.sh: seed $seed, $bits-bit: the image did not take the blob" >&2
+      "$fsim" report --weights "$blob" --act-bits "$bits" --capacity 64 \
+        "$here/inputs/small-$input.bin" >"$work/$input.sim" 2>/dev/null || true
+      sed -n 's/^report //p' "$work/$input" | cmp -s - "$work/$input.sim" || same=no
     done
     d0="$(key "$work/r0" insns_decide)" d5="$(key "$work/r5" insns_decide)"
     fi="$(key "$work/r0" flash_image)" ft="$(key "$work/r0" flash_total)"
@@ -55,7 +61,7 @@ for ckpt in "${ckpts[@]}"; do
     total=$((total + 1))
     [ "$pass" = yes ] && ok=$((ok + 1))
     [ "$pass" = no ] && pass="**no**"
-    echo "| $seed | $bits-bit | $(wc -c <"$blob") B | $d0 | $d5 | $fi B | $ft B | $ram B | $pass |"
+    echo "| $seed | $bits-bit | $(wc -c <"$blob") B | $d0 | $d5 | $fi B | $ft B | $ram B | $pass | $same |"
   done
 done
 echo "budget: $ok of $total blobs meet all three on both inputs"
