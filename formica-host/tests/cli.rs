@@ -419,3 +419,74 @@ fn a_closed_stdout_ends_quietly() {
     assert_eq!(out.status.code(), Some(141), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn rosters_are_read_and_bad_ones_refused_with_their_reason() {
+    let dir = tmp("roster");
+    fixtures(&dir);
+    let write = |name: &str, robots: u32, ids: &[u32]| {
+        let ids: Vec<String> = ids.iter().map(u32::to_string).collect();
+        std::fs::write(
+            dir.join(name),
+            format!("{{\"robots\": {robots}, \"ids\": [{}]}}", ids.join(", ")),
+        )
+        .unwrap();
+    };
+    let all: Vec<u32> = (0..16).collect();
+    let mut reversed = all.clone();
+    reversed.reverse();
+    write("reversed.json", 16, &reversed);
+    let mut dup = all.clone();
+    dup[1] = 0;
+    write("dup.json", 16, &dup);
+    let mut big = all.clone();
+    big[3] = 16;
+    write("big.json", 16, &big);
+    write("short.json", 16, &all[..15]);
+    write("n.json", 17, &all);
+    write("one.json", 1, &[0]);
+    let rows: &[(&str, &str)] = &[
+        ("--roster {DIR}/missing.json", "--roster {DIR}/missing.json"),
+        ("--roster {DIR}/garbage.bin", "--roster {DIR}/garbage.bin"),
+        ("--roster {DIR}/dup.json", "robots 0 and 1 both carry ID 0"),
+        ("--roster {DIR}/big.json", "robot ID 16 is not below"),
+        ("--roster {DIR}/short.json", "the roster lists 15 robots"),
+        ("--roster {DIR}/n.json", "the roster says 17 robots"),
+        (
+            "--roster {DIR}/one.json --robots 1",
+            "needs at least 2 robots",
+        ),
+    ];
+    check_table(
+        EXE,
+        &table(&dir, "eval --scenarios 1 --methods id-deal --quiet", rows),
+    );
+    // a valid roster other than the numbering by index is used, and changes the deal
+    let d = dir.display().to_string();
+    let json = |name: &str| format!("{d}/{name}");
+    let base = [
+        "eval",
+        "--scenarios",
+        "2",
+        "--methods",
+        "id-deal",
+        "--quiet",
+    ];
+    let mut with = base.to_vec();
+    let (roster, out_a) = (json("reversed.json"), json("a.json"));
+    with.extend(["--roster", &roster, "--json", &out_a]);
+    let o = run(EXE, &with);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    let mut without = base.to_vec();
+    let out_b = json("b.json");
+    without.extend(["--json", &out_b]);
+    assert_eq!(run(EXE, &without).code, Some(0));
+    let objective = |path: &str| -> serde_json::Value {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        v["id-deal"]["objective"].clone()
+    };
+    let (a, b) = (objective(&out_a), objective(&out_b));
+    assert!(a.is_array() && b.is_array());
+    assert_ne!(a, b, "another roster deals the tasks otherwise");
+}

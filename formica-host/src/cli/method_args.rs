@@ -26,6 +26,28 @@ pub struct MethodArgs {
     /// Second learned model, for the `formica-paper` method.
     #[arg(long, value_name = "PATH")]
     pub paper_model: Option<PathBuf>,
+    /// Roster for the ID methods (`id-deal`, `id-br`, `formica-id`), JSON
+    /// `{"robots": N, "ids": [id of robot 0, id of robot 1, …]}`, checked against every
+    /// scenario (default: robot k carries ID k of the scenario's N).
+    #[arg(long, value_name = "PATH")]
+    pub roster: Option<PathBuf>,
+}
+
+/// Reads a roster file (its form only; [`crate::ids::WithRoster`] checks it against each
+/// scenario).
+fn read_roster(
+    path: &std::path::Path,
+) -> anyhow::Result<std::sync::Arc<crate::ids::RosterAssignment>> {
+    use anyhow::Context;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("--roster {}: cannot read", path.display()))?;
+    let r: crate::ids::RosterAssignment = serde_json::from_str(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "--roster {}: not a roster {{\"robots\": N, \"ids\": [...]}}: {e}",
+            path.display()
+        )
+    })?;
+    Ok(std::sync::Arc::new(r))
 }
 
 impl MethodArgs {
@@ -55,6 +77,7 @@ impl MethodArgs {
             },
             model: self.model.clone(),
             paper_model: self.paper_model.clone(),
+            roster: self.roster.as_deref().map(read_roster).transpose()?,
             ..MethodOptions::default()
         })
     }

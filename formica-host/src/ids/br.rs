@@ -785,6 +785,20 @@ impl IdBrPolicy {
     }
 }
 
+impl super::IdPolicy for IdBrPolicy {
+    fn id_name(&self) -> &str {
+        "id-br"
+    }
+    fn allocate_roster(
+        &self,
+        scn: &ScenarioData,
+        roster: &RosterAssignment,
+    ) -> Result<(Allocation, usize), PolicyError> {
+        let run = self.allocate_with(scn, roster)?;
+        Ok((run.allocation, run.fallbacks))
+    }
+}
+
 impl Policy for IdBrPolicy {
     fn name(&self) -> &str {
         "id-br"

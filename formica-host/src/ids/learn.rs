@@ -315,6 +315,19 @@ impl FormicaIdPolicy {
     }
 }
 
+impl super::IdPolicy for FormicaIdPolicy {
+    fn id_name(&self) -> &str {
+        "formica-id"
+    }
+    fn allocate_roster(
+        &self,
+        scn: &ScenarioData,
+        roster: &RosterAssignment,
+    ) -> Result<(Allocation, usize), PolicyError> {
+        self.allocate_with(scn, roster)
+    }
+}
+
 impl Policy for FormicaIdPolicy {
     fn name(&self) -> &str {
         "formica-id"

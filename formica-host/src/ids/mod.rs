@@ -13,6 +13,10 @@
 //!
 //! A robot whose roster entry is refused (ID ≥ N, N < 2) falls back to greedy (SPEC.md §4)
 //! and keeps working; the policies count such robots in `RunInfo::status`.
+//!
+//! - [`WithRoster`]: an ID method with a roster given from outside (`eval --roster FILE`):
+//!   each scenario's roster is checked first ([`RosterAssignment::validate`]), and a roster
+//!   that does not fit the scenario is a [`PolicyError`] naming why, never a silent fallback.
 
 pub mod br;
 pub mod faults;
@@ -128,6 +132,80 @@ impl RosterAssignment {
         let r: Self = serde_json::from_str(text).map_err(|e| IdsError::Parse(e.to_string()))?;
         r.validate(scn)?;
         Ok(r)
+    }
+}
+
+/// An ID method that takes its roster from outside ([`WithRoster`]).
+pub trait IdPolicy: Send + Sync {
+    /// The method name.
+    fn id_name(&self) -> &str;
+    /// The allocation with `roster`, and the robots that fell back to greedy.
+    ///
+    /// # Errors
+    /// The method's own.
+    fn allocate_roster(
+        &self,
+        scn: &ScenarioData,
+        roster: &RosterAssignment,
+    ) -> Result<(Allocation, usize), PolicyError>;
+}
+
+impl IdPolicy for IdDealPolicy {
+    fn id_name(&self) -> &str {
+        "id-deal"
+    }
+    fn allocate_roster(
+        &self,
+        scn: &ScenarioData,
+        roster: &RosterAssignment,
+    ) -> Result<(Allocation, usize), PolicyError> {
+        self.allocate_with(scn, roster)
+    }
+}
+
+/// An ID method with a fixed roster (robot k of every scenario carries `roster.ids[k]` and
+/// believes in `roster.robots`), checked against each scenario before the method runs.
+#[derive(Debug, Clone)]
+pub struct WithRoster<P> {
+    inner: P,
+    roster: std::sync::Arc<RosterAssignment>,
+}
+
+impl<P> WithRoster<P> {
+    /// `inner` with `roster`.
+    pub fn new(inner: P, roster: std::sync::Arc<RosterAssignment>) -> Self {
+        Self { inner, roster }
+    }
+}
+
+impl<P: IdPolicy> Policy for WithRoster<P> {
+    fn name(&self) -> &str {
+        self.inner.id_name()
+    }
+    fn communication_free(&self) -> bool {
+        true
+    }
+    /// # Errors
+    /// [`PolicyError::Other`] (`roster: …`) if the roster does not fit the scenario (another
+    /// number of robots, an ID ≥ N, N < 2 or another N than the world's, an ID twice), else
+    /// the method's own.
+    fn allocate(&self, scn: &ScenarioData) -> Result<(Allocation, RunInfo), PolicyError> {
+        let start = Instant::now();
+        self.roster
+            .validate(scn)
+            .map_err(|e| PolicyError::Other(format!("roster: {e}")))?;
+        let (alloc, fallbacks) = self.inner.allocate_roster(scn, &self.roster)?;
+        Ok((
+            alloc,
+            RunInfo {
+                seconds: start.elapsed().as_secs_f64(),
+                status: Some(format!(
+                    "{}: the given roster; {fallbacks} robots fell back to greedy",
+                    self.inner.id_name()
+                )),
+                ..RunInfo::default()
+            },
+        ))
     }
 }
 

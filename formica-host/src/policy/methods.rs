@@ -28,6 +28,18 @@ use formica_core::{DensityCompetition, Greedy};
 use std::path::PathBuf;
 
 /// [`MethodError::Model`] naming the file (once).
+/// An ID method as a policy: with the options' roster when one is given, else numbering
+/// robots by index (its own `Policy`).
+fn with_roster<P: crate::ids::IdPolicy + Policy + 'static>(
+    inner: P,
+    opts: &MethodOptions,
+) -> Box<dyn Policy> {
+    match &opts.roster {
+        Some(r) => Box::new(crate::ids::WithRoster::new(inner, r.clone())),
+        None => Box::new(inner),
+    }
+}
+
 fn model_error(path: &std::path::Path, e: impl std::fmt::Display) -> MethodError {
     let (p, e) = (path.display().to_string(), e.to_string());
     MethodError::Model(if e.contains(&p) {
@@ -109,6 +121,9 @@ pub struct MethodOptions {
     pub paper_model: Option<PathBuf>,
     /// The radio of the protocols over the network (`cbba`, `*-claims`).
     pub net: crate::network::NetConfig,
+    /// The roster the ID methods (`id-deal`, `id-br`, `formica-id`) use instead of numbering
+    /// robots by index ([`crate::ids::WithRoster`]; checked against every scenario).
+    pub roster: Option<std::sync::Arc<crate::ids::RosterAssignment>>,
 }
 
 /// Why a method name does not give a policy.
@@ -162,12 +177,12 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         "greedy" => Ok(Box::new(CorePolicy::new("greedy", Greedy))),
         "auction" => Ok(Box::new(AuctionPolicy)),
         "mfe" => Ok(Box::new(crate::mfe::MfePolicy::default())),
-        "id-deal" => Ok(Box::new(crate::ids::IdDealPolicy::default())),
-        "id-br" => Ok(Box::new(crate::ids::br::IdBrPolicy::default())),
+        "id-deal" => Ok(with_roster(crate::ids::IdDealPolicy::default(), opts)),
+        "id-br" => Ok(with_roster(crate::ids::br::IdBrPolicy::default(), opts)),
         "formica-id" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
             match crate::ids::learn::FormicaIdPolicy::load(path) {
-                Ok(p) => Ok(Box::new(p)),
+                Ok(p) => Ok(with_roster(p, opts)),
                 Err(e) => Err(model_error(path, e)),
             }
         }
