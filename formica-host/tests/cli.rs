@@ -176,6 +176,10 @@ fn bad_export_train_and_golden_options_are_refused_by_name() {
         ("--act-bits 0", "--act-bits"),
         // the fixture is a paper-preset model: no selection scenarios to check parity on
         ("--act-bits auto", "--act-bits auto"),
+        (
+            "--act-bits auto --rule-level 0.5 --rule-shift 0",
+            "--act-bits auto",
+        ),
         ("--headroom 0", "--headroom"),
         ("--headroom nan", "--headroom"),
         ("--headroom=-2", "--headroom"),

@@ -72,32 +72,44 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
     let ckpt = Checkpoint::from_bytes(&bytes)
         .with_context(|| format!("checkpoint {}", args.model.display()))?;
-    let bits = match args.act_bits {
-        ActWidth::Bits(b) => b,
-        ActWidth::Auto => match crate::train::int8_parity(&ckpt, 8)? {
-            Some(p) if p.holds() => 8,
-            Some(_) => 16,
-            None => anyhow::bail!(
-                "--act-bits auto: checkpoint {} has no selection scenarios to check int8 parity on (give 8 or 16)",
-                args.model.display()
-            ),
-        },
+    // the export settings at `bits`-bit activations, with every option given
+    let config = |bits: u8| {
+        let mut cfg = ExportConfig::for_bits(bits);
+        cfg.calib = CalibConfig {
+            scenarios: args.calib_scenarios,
+            seed: args.seed,
+            ..CalibConfig::default()
+        };
+        if let Some(h) = args.headroom {
+            cfg.headroom = h;
+        }
+        if let Some(h) = args.input_headroom {
+            cfg.input_headroom = h;
+        }
+        if let (Some(level), Some(shift)) = (args.rule_level, args.rule_shift) {
+            cfg.rule = Some(formica_core::quantile::QuantileRule { level, shift });
+        }
+        cfg
     };
-    let mut cfg = ExportConfig::for_bits(bits);
-    cfg.calib = CalibConfig {
-        scenarios: args.calib_scenarios,
-        seed: args.seed,
-        ..CalibConfig::default()
+    let cfg = match args.act_bits {
+        ActWidth::Bits(b) => config(b),
+        ActWidth::Auto => {
+            anyhow::ensure!(
+                args.rule_level.is_none(),
+                "--act-bits auto checks the checkpoint's own rule: give 8 or 16 with --rule-level"
+            );
+            let eight = config(8);
+            eight.validate()?;
+            match crate::train::int8_parity(&ckpt, &eight)? {
+                Some(p) if p.holds() => eight,
+                Some(_) => config(16),
+                None => anyhow::bail!(
+                    "--act-bits auto: checkpoint {} has no selection scenarios to check int8 parity on (give 8 or 16)",
+                    args.model.display()
+                ),
+            }
+        }
     };
-    if let Some(h) = args.headroom {
-        cfg.headroom = h;
-    }
-    if let Some(h) = args.input_headroom {
-        cfg.input_headroom = h;
-    }
-    if let (Some(level), Some(shift)) = (args.rule_level, args.rule_shift) {
-        cfg.rule = Some(formica_core::quantile::QuantileRule { level, shift });
-    }
     // the report (if any) is written first but appears only with the blob (crate::atomic)
     let pending = args
         .report
@@ -129,7 +141,7 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         }
     );
     if cfg.rule.is_none() {
-        if let Some(p) = crate::train::int8_parity(&ckpt, bits)? {
+        if let Some(p) = crate::train::int8_parity(&ckpt, &cfg)? {
             println!(
                 "int8 parity on the checkpoint's selection scenarios: agreement {:.3} %, objective difference {:.3} % ({})",
                 100.0 * p.agreement,

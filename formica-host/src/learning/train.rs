@@ -935,7 +935,12 @@ pub fn train(
     if cfg.selection.int8_parity && cfg.selection.active() {
         let t0 = Instant::now();
         for &k in &order {
-            let p = selection.parity(cfg, &fits[k].2.params, fits[k].1, 8)?;
+            let p = selection.parity(
+                cfg,
+                &fits[k].2.params,
+                fits[k].1,
+                &crate::export::ExportConfig::for_bits(8),
+            )?;
             parity.push((k as u32, p));
             if p.holds() {
                 keep = Some(k);
@@ -1295,7 +1300,7 @@ impl SelectionSet {
         cfg: &TrainConfig,
         params: &[f32],
         rule: DeployRule,
-        act_bits: u8,
+        export: &crate::export::ExportConfig,
     ) -> Result<Parity, TrainError> {
         let ckpt = Checkpoint {
             shape: cfg.shape,
@@ -1307,14 +1312,10 @@ impl SelectionSet {
             weights: params.to_vec(),
             summary: TrainSummary::default(),
         };
-        let (blob, _) = crate::export::export_checkpoint(
-            &ckpt,
-            &[],
-            &crate::export::ExportConfig::for_bits(act_bits),
-        )
-        .map_err(|e| parity_error(&e))?;
+        let (blob, _) =
+            crate::export::export_checkpoint(&ckpt, &[], export).map_err(|e| parity_error(&e))?;
         let float = crate::formica::policy_from_checkpoint(&ckpt).map_err(|e| parity_error(&e))?;
-        match act_bits {
+        match export.act_bits {
             8 => self.parity_of::<i8>(&*float, &blob),
             _ => self.parity_of::<i16>(&*float, &blob),
         }
@@ -1393,18 +1394,21 @@ fn pairs_differing(
     differ
 }
 
-/// The int8 parity of a checkpoint's model exported with `act_bits`-bit activations, on the
-/// selection scenarios its training configuration defines (the ones [`Selection::int8_parity`]
-/// checks in training; never evaluation scenarios). `None` if the configuration has none.
+/// The int8 parity of a checkpoint's model exported with `export`, on the selection
+/// scenarios its training configuration defines (the ones [`Selection::int8_parity`] checks
+/// in training; never evaluation scenarios). `None` if the configuration has none.
 ///
 /// # Errors
 /// [`TrainError`] if the scenarios, the export or a decision fails.
-pub fn int8_parity(ckpt: &Checkpoint, act_bits: u8) -> Result<Option<Parity>, TrainError> {
+pub fn int8_parity(
+    ckpt: &Checkpoint,
+    export: &crate::export::ExportConfig,
+) -> Result<Option<Parity>, TrainError> {
     let set = SelectionSet::new(&ckpt.config)?;
     if set.families.iter().all(|f| f.0.is_empty()) {
         return Ok(None);
     }
-    set.parity(&ckpt.config, &ckpt.weights, ckpt.config.deploy, act_bits)
+    set.parity(&ckpt.config, &ckpt.weights, ckpt.config.deploy, export)
         .map(Some)
 }
 
@@ -1712,9 +1716,16 @@ mod tests {
         let (_, last) = a.parity[a.parity.len() - 1];
         if last.holds() {
             // the kept model's blob is the one checked: the same parity again
-            assert_eq!(int8_parity(&back, 8).unwrap(), Some(last));
+            assert_eq!(
+                int8_parity(&back, &crate::export::ExportConfig::for_bits(8)).unwrap(),
+                Some(last)
+            );
         }
-        assert!(int8_parity(&back, 16).unwrap().is_some());
+        assert!(
+            int8_parity(&back, &crate::export::ExportConfig::for_bits(16))
+                .unwrap()
+                .is_some()
+        );
         let policy = crate::formica::policy_from_checkpoint(&back).unwrap();
         let scn = generate(&c.scenario, Domain::Eval, 1, 0);
         let (alloc, _) = policy.allocate(&scn).unwrap();
@@ -1740,7 +1751,10 @@ mod tests {
         let paper = short(1);
         let out = train(&paper, &mut |_| {}).unwrap();
         assert!(out.parity.is_empty());
-        assert_eq!(int8_parity(&out.checkpoint, 8).unwrap(), None);
+        assert_eq!(
+            int8_parity(&out.checkpoint, &crate::export::ExportConfig::for_bits(8)).unwrap(),
+            None
+        );
     }
 
     #[test]
