@@ -13,20 +13,39 @@
 //!    claim heard so far (highest bid; equal bids: lower robot index);
 //! 3. at the end of the round ([`Claims::end_round`]) it drops every held task on which it
 //!    heard a better claim than its own, then refills its knapsack by walking its preference
-//!    order (the communication-free rule's own ranking, [`crate::knapsack::preference_order`])
-//!    and taking each task that it does not hold, on which it heard no better claim, and that
-//!    still fits its capacity.
+//!    order (the host passes the robot's bids, highest first) and taking each task that it
+//!    does not hold, on which it heard no better claim, and that still fits its capacity
+//!    (the tasks nobody was heard claiming first, [`Claims::free_first`]).
 //!
-//! The best heard claim of a task never needs to be forgotten: a robot drops a task only when
-//! it hears a better claim on it, so the robot with the best claim on a task keeps it, and a
-//! task's best claim in the swarm only grows. With K = 0 nothing is sent and the robot
-//! executes its starting decision.
+//! Two options turn this into the protocol `formica-claims` runs (both off by default, the
+//! protocol `greedy-claims` runs):
+//! - **Releases** ([`Claims::releases`]). A message that lists every claim its sender holds
+//!   carries the *complete* flag. A receiver whose best heard claim on a task is that
+//!   sender's, and whose message no longer lists it, forgets it: the task was released.
+//! - **Repacking** ([`Claims::repack_until`]). Up to that round, the refill packs again in
+//!   the preference order from every task the robot is not beaten on, held or not, and keeps
+//!   the new pack if it raises the robot's own load and both packs fit one message
+//!   ([`Claims::repack_room`]; so its messages are complete and the others learn what it
+//!   released). A robot whose start holds small uncontested tasks can so trade them for a
+//!   larger one that a lower bid holds. The host stops repacking W rounds before the budget
+//!   ends (W: the settle window of docs/network.md), so that the conflicts the last repack
+//!   makes have the rounds to clear.
+//!
+//! Without releases, the best heard claim of a task never needs to be forgotten: a robot
+//! drops a task only when it hears a better claim on it, so the robot with the best claim on
+//! a task keeps it, and a task's best claim in the swarm only grows. A repacking robot may
+//! release a task it held best; its complete message says so. With K = 0 nothing is sent and
+//! the robot executes its starting decision.
+//!
+//! [`Claims::end_round_valued`] is another refill (method `formica-claims-heard`): it ranks
+//! the tasks by their value given what the robot heard (`b − c` on a task with a heard lower
+//! claim c, the rule's `b − ĥ` on one nobody claimed).
 //!
 //! # Wire format (little-endian, one packet)
 //! | bytes | field |
 //! |---|---|
 //! | 0–1 | sender robot index, u16 |
-//! | 2 | claim count n, u8 |
+//! | 2 | bits 0–6: claim count n (at most [`MAX_CLAIMS`]); bit 7 ([`COMPLETE`]): the message lists every claim the sender holds |
 //! | 3 + 6k .. 9 + 6k | claim k: task index u16, bid f32 (IEEE 754 bits) |
 //!
 //! A message is exactly `3 + 6n` bytes. A message is dropped whole, with a typed
@@ -35,10 +54,13 @@
 //! negative or infinite bid; the robot keeps working on what it had.
 //!
 //! # Cost
-//! Memory: 7 bytes per task (`T` const: held flag, best heard bid and robot). Time per round:
-//! O(n) per message heard, O(T·n) to encode (selection of the n first by priority, no sort),
-//! O(T) to drop and refill. The load is summed in f64 (exact for f32 bids whose ratio is
-//! below 2^29), and a task is added only if `load + b ≤ C`.
+//! Memory: 7 bytes per task (`T` const: held flag, best heard bid and robot), plus a
+//! [`RefillScratch`] (6 bytes per task) for [`Claims::end_round_valued`]. Time per round:
+//! O(n) per message heard (O(T·n) for a complete one with releases on), O(T·n) to encode
+//! (selection of the n first by priority, no sort), O(T) to drop and refill (O(T log T) for
+//! the valued refill). A repack copies the `T` held flags on the stack. The load is summed
+//! in f64 (exact for f32 bids whose ratio is below 2^29), and a task is added only if
+//! `load + b ≤ C`.
 
 use core::fmt;
 
@@ -48,10 +70,14 @@ pub const HEADER_BYTES: usize = 3;
 pub const CLAIM_BYTES: usize = 6;
 /// The smallest packet that carries one claim.
 pub const MIN_PACKET_BYTES: usize = HEADER_BYTES + CLAIM_BYTES;
+/// Most claims in one message (the count's 7 bits).
+pub const MAX_CLAIMS: usize = 127;
+/// Bit 7 of the count byte: the message lists every claim its sender holds.
+pub const COMPLETE: u8 = 0x80;
 /// "Nobody": the robot field of a task on which no claim was heard.
 pub const NO_ROBOT: u16 = u16::MAX;
 
-/// Claims that fit in a packet of `packet_bytes` bytes (at most 255, the count's range).
+/// Claims that fit in a packet of `packet_bytes` bytes (at most 127, the count's range).
 ///
 /// # Examples
 /// ```
@@ -64,8 +90,8 @@ pub const fn claims_per_packet(packet_bytes: usize) -> usize {
         return 0;
     }
     let k = (packet_bytes - HEADER_BYTES) / CLAIM_BYTES;
-    if k > 255 {
-        255
+    if k > MAX_CLAIMS {
+        MAX_CLAIMS
     } else {
         k
     }
@@ -209,6 +235,20 @@ pub struct Claims<const T: usize> {
     /// Refill in two passes, the tasks nobody was heard claiming before those with a lower
     /// heard claim (default; `false`: one pass in the preference order).
     pub free_first: bool,
+    /// Reads the *complete* flag of a message (count byte bit 7: the sender holds exactly
+    /// the claims listed): a task whose best heard claim is the sender's and that the
+    /// message no longer lists was released, and is forgotten (default `false`).
+    pub releases: bool,
+    /// Up to this round (1-based, counted by [`Claims::end_round`]) the refill may repack:
+    /// the robot packs again in `order` from every task it is not beaten on, held or not,
+    /// and keeps the new pack if it raises its own load (module header). 0 (the default):
+    /// never; `u32::MAX`: every round.
+    pub repack_until: u32,
+    /// A robot repacks only if it holds at most this many tasks before and after: the claims
+    /// one packet carries, so that its messages list its whole pack (complete) and the
+    /// others learn exactly what it released (default [`MAX_CLAIMS`]).
+    pub repack_room: usize,
+    round: u32,
 }
 
 /// Whether claim `(b1, r1)` beats claim `(b2, r2)`: a higher bid, or an equal bid from a lower
@@ -262,6 +302,10 @@ impl<const T: usize> Claims<T> {
                 bad_bid: 0,
             },
             free_first: true,
+            releases: false,
+            repack_until: 0,
+            repack_room: MAX_CLAIMS,
+            round: 0,
         })
     }
 
@@ -276,6 +320,7 @@ impl<const T: usize> Claims<T> {
         self.heard_bid = [0.0; T];
         self.heard_robot = [NO_ROBOT; T];
         self.load = 0.0;
+        self.round = 0;
         if bids.len() < usize::from(self.tasks) {
             return Err(ClaimsError::Bids);
         }
@@ -357,7 +402,8 @@ impl<const T: usize> Claims<T> {
     /// let mut buf = [0u8; 60];
     /// let n = c.encode(&bids, &bids, &mut buf);
     /// assert_eq!(n, 3 + 2 * 6);
-    /// assert_eq!(&buf[..5], &[1, 0, 2, 1, 0]); // robot 1, two claims, task 1 first
+    /// // robot 1, two claims (0x80: all it holds), task 1 first
+    /// assert_eq!(&buf[..5], &[1, 0, 0x80 | 2, 1, 0]);
     /// # Ok::<(), formica_core::claims::ClaimsError>(())
     /// ```
     pub fn encode(&self, bids: &[f32], priority: &[f32], buf: &mut [u8]) -> usize {
@@ -405,8 +451,13 @@ impl<const T: usize> Claims<T> {
             prev = Some((p, j));
         }
         let me = self.me.to_le_bytes();
+        let complete = if n == self.held().count() {
+            COMPLETE
+        } else {
+            0
+        };
         if let Some(h) = buf.get_mut(..HEADER_BYTES) {
-            for (d, s) in h.iter_mut().zip([me[0], me[1], n as u8]) {
+            for (d, s) in h.iter_mut().zip([me[0], me[1], n as u8 | complete]) {
                 *d = s;
             }
         }
@@ -429,7 +480,8 @@ impl<const T: usize> Claims<T> {
                         self.heard_bid.get(j).copied(),
                         self.heard_robot.get(j).copied(),
                     ) {
-                        if hr == NO_ROBOT || beats(b, robot, hb, hr) {
+                        // the sender's own earlier claim is replaced (it may have changed)
+                        if hr == NO_ROBOT || hr == robot || beats(b, robot, hb, hr) {
                             if let Some(x) = self.heard_bid.get_mut(j) {
                                 *x = b;
                             }
@@ -438,6 +490,10 @@ impl<const T: usize> Claims<T> {
                             }
                         }
                     }
+                }
+                let complete = msg.get(2).is_some_and(|&c| c & COMPLETE != 0);
+                if self.releases && complete {
+                    self.forget_released(msg, robot, n);
                 }
                 Ok(n)
             }
@@ -448,12 +504,32 @@ impl<const T: usize> Claims<T> {
         }
     }
 
+    /// Forgets every best heard claim of `robot` on a task its complete message `msg` (of
+    /// `n` checked claims) does not list: the sender released it.
+    fn forget_released(&mut self, msg: &[u8], robot: u16, n: usize) {
+        let tasks = usize::from(self.tasks);
+        for j in 0..tasks {
+            if self.heard_robot.get(j).copied() != Some(robot) {
+                continue;
+            }
+            let listed = (0..n).any(|k| usize::from(claim_at(msg, k).0) == j);
+            if !listed {
+                if let Some(x) = self.heard_robot.get_mut(j) {
+                    *x = NO_ROBOT;
+                }
+                if let Some(x) = self.heard_bid.get_mut(j) {
+                    *x = 0.0;
+                }
+            }
+        }
+    }
+
     /// The sender and claim count of a valid message.
     fn check(&self, msg: &[u8]) -> Result<(u16, usize), DropReason> {
         let (Some(&r0), Some(&r1), Some(&count)) = (msg.first(), msg.get(1), msg.get(2)) else {
             return Err(DropReason::Malformed);
         };
-        let n = usize::from(count);
+        let n = usize::from(count & !COMPLETE);
         if msg.len() != HEADER_BYTES + n * CLAIM_BYTES {
             return Err(DropReason::Malformed);
         }
@@ -479,12 +555,9 @@ impl<const T: usize> Claims<T> {
         Ok((robot, n))
     }
 
-    /// Ends a round (module header): drops every held task with a better heard claim, then
-    /// walks `order` (this robot's preference order, task indices) and takes each task not
-    /// held, not beaten, with a finite positive bid that fits the remaining capacity (free
-    /// tasks first, [`Claims::free_first`]). Indices outside the task list are skipped.
-    pub fn end_round(&mut self, bids: &[f32], order: &[u16]) -> RoundChange {
-        let mut change = RoundChange::default();
+    /// Drops every held task with a better heard claim; returns how many.
+    fn drop_beaten(&mut self, bids: &[f32]) -> u16 {
+        let mut dropped = 0u16;
         let tasks = usize::from(self.tasks);
         for j in 0..tasks {
             if !self.held.get(j).copied().unwrap_or(false) {
@@ -496,12 +569,21 @@ impl<const T: usize> Claims<T> {
                     *h = false;
                 }
                 self.load -= f64::from(b);
-                change.dropped = change.dropped.saturating_add(1);
+                dropped = dropped.saturating_add(1);
             }
         }
-        if change.dropped > 0 && self.held.iter().take(tasks).all(|h| !h) {
+        if dropped > 0 && self.held.iter().take(tasks).all(|h| !h) {
             self.load = 0.0; // no rounding residue on an empty knapsack
         }
+        dropped
+    }
+
+    /// Takes each task of `order` that is not held, not beaten, has a finite positive bid
+    /// and fits the remaining capacity; with [`Claims::free_first`], in two passes (the
+    /// tasks nobody was heard claiming first). Returns how many were taken.
+    fn fill(&mut self, bids: &[f32], order: &[u16]) -> u16 {
+        let mut added = 0u16;
+        let tasks = usize::from(self.tasks);
         let cap = f64::from(self.capacity);
         // pass 0: tasks nobody was heard claiming; pass 1: tasks with a lower heard claim
         for pass in 0..2u8 {
@@ -528,10 +610,126 @@ impl<const T: usize> Claims<T> {
                     *h = true;
                 }
                 self.load += f64::from(b);
+                added = added.saturating_add(1);
+            }
+        }
+        added
+    }
+
+    /// Ends a round (module header): drops every held task with a better heard claim, then
+    /// walks `order` (this robot's preference order, task indices) and takes each task not
+    /// held, not beaten, with a finite positive bid that fits the remaining capacity (free
+    /// tasks first, [`Claims::free_first`]). Indices outside the task list are skipped.
+    pub fn end_round(&mut self, bids: &[f32], order: &[u16]) -> RoundChange {
+        self.round = self.round.saturating_add(1);
+        let dropped = self.drop_beaten(bids);
+        if self.round <= self.repack_until {
+            return self.repack(bids, order, dropped);
+        }
+        let added = self.fill(bids, order);
+        RoundChange { dropped, added }
+    }
+
+    /// Packs again in `order` (one pass) from the tasks not beaten, held or not; keeps that
+    /// pack if its load is higher and both packs fit one message ([`Claims::repack_room`]),
+    /// else refills as [`Claims::end_round`] does. The change
+    /// counts what differs from the held set (after `dropped` drops).
+    fn repack(&mut self, bids: &[f32], order: &[u16], dropped: u16) -> RoundChange {
+        let (before, before_load) = (self.held, self.load);
+        let before_count = self.held().count();
+        let (free_first, tasks) = (self.free_first, usize::from(self.tasks));
+        self.held = [false; T];
+        self.load = 0.0;
+        self.free_first = false;
+        self.fill(bids, order);
+        self.free_first = free_first;
+        if self.load <= before_load
+            || self.held().count() > self.repack_room
+            || before_count > self.repack_room
+        {
+            // no gain: keep what it held, topped up as a plain refill
+            self.held = before;
+            self.load = before_load;
+            let added = self.fill(bids, order);
+            return RoundChange { dropped, added };
+        }
+        let mut change = RoundChange { dropped, added: 0 };
+        for (&was, &now) in before.iter().zip(self.held.iter()).take(tasks) {
+            if was && !now {
+                change.dropped = change.dropped.saturating_add(1);
+            } else if now && !was {
                 change.added = change.added.saturating_add(1);
             }
         }
         change
+    }
+
+    /// Ends a round with a refill ranked by what was heard: drops as
+    /// [`Claims::end_round`], then values every task it may take at `(b − c)` if it heard a
+    /// lower claim `c` on it (a competitor is known: taking the task adds exactly that) and
+    /// at `values[j]` (the communication-free rule's predicted value `b − ĥ`) if it heard
+    /// none, ranks them by value / bid ([`crate::knapsack::preference_order`]: ratio, then
+    /// value, then index; the tasks without value after, by bid), and fills in that order.
+    /// `scratch` is overwritten. O(T log T).
+    pub fn end_round_valued(
+        &mut self,
+        bids: &[f32],
+        values: &[f32],
+        scratch: &mut RefillScratch<T>,
+    ) -> RoundChange {
+        let dropped = self.drop_beaten(bids);
+        let tasks = usize::from(self.tasks);
+        for j in 0..tasks {
+            let b = bids.get(j).copied().unwrap_or(0.0);
+            let held = self.held.get(j).copied().unwrap_or(true);
+            let a = if held || self.beaten(j, b) {
+                0.0
+            } else {
+                match (self.heard_robot.get(j), self.heard_bid.get(j)) {
+                    (Some(&r), Some(&c)) if r != NO_ROBOT => b - c,
+                    _ => values.get(j).copied().unwrap_or(0.0),
+                }
+            };
+            if let Some(x) = scratch.value.get_mut(j) {
+                *x = a;
+            }
+        }
+        let (value, order) = (
+            scratch.value.get(..tasks).unwrap_or_default(),
+            scratch.order.get_mut(..tasks).unwrap_or_default(),
+        );
+        let k = crate::knapsack::preference_order(
+            value,
+            bids.get(..tasks).unwrap_or_default(),
+            self.capacity,
+            order,
+        );
+        let order = scratch.order.get(..k).unwrap_or_default();
+        let added = self.fill(bids, order);
+        RoundChange { dropped, added }
+    }
+}
+
+/// Scratch of [`Claims::end_round_valued`] for up to `T` tasks (6 bytes per task).
+#[derive(Debug, Clone)]
+pub struct RefillScratch<const T: usize> {
+    value: [f32; T],
+    order: [u16; T],
+}
+
+impl<const T: usize> RefillScratch<T> {
+    /// Zeroed scratch.
+    pub const fn new() -> Self {
+        Self {
+            value: [0.0; T],
+            order: [0; T],
+        }
+    }
+}
+
+impl<const T: usize> Default for RefillScratch<T> {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
@@ -549,9 +747,18 @@ mod tests {
     use super::*;
 
     fn msg(robot: u16, claims: &[(u16, f32)]) -> heapless::Vec<u8, 64> {
+        with_flag(robot, claims, 0)
+    }
+
+    /// A message that lists every claim of its sender.
+    fn complete(robot: u16, claims: &[(u16, f32)]) -> heapless::Vec<u8, 64> {
+        with_flag(robot, claims, COMPLETE)
+    }
+
+    fn with_flag(robot: u16, claims: &[(u16, f32)], flag: u8) -> heapless::Vec<u8, 64> {
         let mut v = heapless::Vec::new();
         let r = robot.to_le_bytes();
-        v.extend_from_slice(&[r[0], r[1], claims.len() as u8])
+        v.extend_from_slice(&[r[0], r[1], claims.len() as u8 | flag])
             .unwrap();
         for &(j, b) in claims {
             v.extend_from_slice(&j.to_le_bytes()).unwrap();
@@ -570,9 +777,9 @@ mod tests {
         // highest first, equal bids by lower task: 1, 3, 2, 0
         assert_eq!(
             buf[..n],
-            msg(0, &[(1, 0.3), (3, 0.3), (2, 0.2), (0, 0.1)])[..]
+            complete(0, &[(1, 0.3), (3, 0.3), (2, 0.2), (0, 0.1)])[..]
         );
-        // a 9-byte buffer carries the best claim only
+        // a 9-byte buffer carries the best claim only, without the complete flag
         let mut small = [0u8; 14];
         assert_eq!(a.encode(&bids, &bids, &mut small), 9);
         assert_eq!(small[..9], msg(0, &[(1, 0.3)])[..]);
@@ -582,7 +789,7 @@ mod tests {
         let n = a.encode(&bids, &prio, &mut buf);
         assert_eq!(
             buf[..n],
-            msg(0, &[(0, 0.1), (2, 0.2), (3, 0.3), (1, 0.3)])[..]
+            complete(0, &[(0, 0.1), (2, 0.2), (3, 0.3), (1, 0.3)])[..]
         );
         let mut b = Claims::<4>::new(2, 3, 4, 1.0).unwrap();
         b.start(&[], &bids).unwrap();
@@ -667,6 +874,126 @@ mod tests {
         assert_eq!(change.added, 2);
         assert!(c.holds(1) && c.holds(2) && !c.holds(0) && !c.holds(3));
         assert!(c.load() <= 0.5);
+    }
+
+    #[test]
+    fn a_complete_message_releases_what_it_no_longer_lists() {
+        let bids = [0.2, 0.2, 0.2, 0.2];
+        let mut c = Claims::<4>::new(2, 3, 4, 1.0).unwrap();
+        c.start(&[], &bids).unwrap();
+        c.releases = true;
+        c.receive(&complete(0, &[(0, 0.3), (1, 0.3)])).unwrap();
+        c.receive(&msg(1, &[(2, 0.4)])).unwrap();
+        // robot 0 now lists task 1 only: task 0 was released and is forgotten
+        c.receive(&complete(0, &[(1, 0.3)])).unwrap();
+        assert_eq!(c.heard(0), (0.0, NO_ROBOT));
+        assert_eq!(c.heard(1), (0.3, 0));
+        // an incomplete message releases nothing
+        c.receive(&msg(1, &[(3, 0.4)])).unwrap();
+        assert_eq!(c.heard(2), (0.4, 1));
+        // robot 1 lists nothing of task 2 in a complete message: forgotten; 3 too
+        c.receive(&complete(1, &[])).unwrap();
+        assert_eq!((c.heard(2), c.heard(3)), ((0.0, NO_ROBOT), (0.0, NO_ROBOT)));
+        // without `releases` the flag is read as a plain message
+        let mut d = Claims::<4>::new(2, 3, 4, 1.0).unwrap();
+        d.start(&[], &bids).unwrap();
+        d.receive(&complete(0, &[(0, 0.3)])).unwrap();
+        d.receive(&complete(0, &[])).unwrap();
+        assert_eq!(d.heard(0), (0.3, 0));
+        // the count's flag bit does not change the length check
+        assert_eq!(
+            d.receive(&complete(0, &[(1, 0.3)])[..8]),
+            Err(DropReason::Malformed)
+        );
+    }
+
+    #[test]
+    fn repacking_raises_the_load_and_stops_after_its_round() {
+        // capacity 0.5; holds task 0 (0.25) and task 1 (0.125): load 0.375. Task 2 (0.5) is
+        // free; robot 1 claims task 3 (0.0625) higher
+        let bids = [0.25, 0.125, 0.5, 0.0625];
+        let order = [2u16, 0, 1, 3]; // by bid
+        let mut c = Claims::<4>::new(0, 2, 4, 0.5).unwrap();
+        c.start(&[0, 1], &bids).unwrap();
+        c.receive(&msg(1, &[(3, 0.3)])).unwrap();
+        // the plain refill cannot use what is left
+        let mut plain = c.clone();
+        assert_eq!(plain.end_round(&bids, &order), RoundChange::default());
+        // repacking in round 1 packs 2 alone: a higher load; 0 and 1 are released
+        c.repack_until = 1;
+        assert_eq!(
+            c.end_round(&bids, &order),
+            RoundChange {
+                dropped: 2,
+                added: 1
+            }
+        );
+        assert!(c.holds(2) && !c.holds(0) && !c.holds(1));
+        assert_eq!(c.load(), 0.5);
+        // a repack that would not raise the load (0 + 1 + 3 = 0.4375 < 0.5) keeps task 2
+        let mut k = Claims::<4>::new(0, 2, 4, 0.5).unwrap();
+        k.start(&[2], &bids).unwrap();
+        k.repack_until = u32::MAX;
+        assert_eq!(k.end_round(&bids, &[0, 1, 2, 3]), RoundChange::default());
+        assert!(k.holds(2));
+        // a repack of more tasks than one message carries is not kept (nor one from a pack
+        // that large)
+        let mut m = Claims::<4>::new(0, 2, 4, 0.5).unwrap();
+        m.start(&[2], &[0.25, 0.125, 0.0625, 0.0625]).unwrap();
+        m.repack_until = 1;
+        m.repack_room = 2;
+        let few = [0.25, 0.125, 0.0625, 0.0625];
+        assert_eq!(m.end_round(&few, &[0, 1, 2, 3]).dropped, 0);
+        assert!(m.holds(2) && m.held().count() == 4); // the plain refill took the rest
+        let big = [0.5, 0.125, 0.0625, 0.0625];
+        let mut o = Claims::<4>::new(0, 2, 4, 0.5).unwrap();
+        o.start(&[1, 2, 3], &big).unwrap();
+        o.repack_until = 1;
+        o.repack_room = 2;
+        // task 0 alone would be a higher load, but three held tasks did not fit one message
+        assert_eq!(o.end_round(&big, &[0, 1, 2, 3]), RoundChange::default());
+        o.repack_room = 3;
+        o.start(&[1, 2, 3], &big).unwrap();
+        assert_eq!(o.end_round(&big, &[0, 1, 2, 3]).added, 1);
+        assert!(o.holds(0) && o.held().count() == 1);
+        // after round `repack_until` the refill is plain again
+        let mut r = Claims::<4>::new(0, 2, 4, 0.5).unwrap();
+        r.repack_until = 1;
+        r.start(&[0, 1], &bids).unwrap();
+        r.end_round(&bids, &[0, 1, 3, 2]); // round 1: the repack adds 3 (0.4375)
+        assert!(r.holds(0) && r.holds(1) && r.holds(3));
+        assert_eq!(r.end_round(&bids, &order), RoundChange::default()); // round 2
+        assert!(!r.holds(2));
+        // `start` counts rounds from 0 again: round 1 repacks
+        r.start(&[0, 1], &bids).unwrap();
+        assert_eq!(r.end_round(&bids, &order).added, 1);
+        assert!(r.holds(2));
+    }
+
+    #[test]
+    fn the_valued_refill_ranks_by_what_was_heard() {
+        // capacity 0.5; bids 0.25 / 0.25 / 0.125 / 0.25; rule values (b − ĥ) 0.05 / 0.2 /
+        // 0.1 / 0.2 (ratios 0.2 / 0.8 / 0.8 / 0.8)
+        let bids = [0.25, 0.25, 0.125, 0.25];
+        let values = [0.05, 0.2, 0.1, 0.2];
+        let heard = msg(0, &[(0, 0.02), (1, 0.5)]);
+        let mut c = Claims::<4>::new(1, 3, 4, 0.5).unwrap();
+        c.start(&[], &bids).unwrap();
+        // task 0 heard at 0.02 from robot 0: worth 0.23 (ratio 0.92); task 1 heard higher
+        c.receive(&heard).unwrap();
+        let mut s = RefillScratch::<4>::new();
+        // free first: 3 (0.8, the larger value), then 2 (0.8): 0.375; then 0 does not fit
+        let change = c.end_round_valued(&bids, &values, &mut s);
+        assert_eq!(change.added, 2);
+        assert!(c.holds(3) && c.holds(2) && !c.holds(0) && !c.holds(1));
+        // one pass: 0 (0.92), then 3: 0.5; then 2 does not fit
+        let mut d = Claims::<4>::new(1, 3, 4, 0.5).unwrap();
+        d.start(&[], &bids).unwrap();
+        d.free_first = false;
+        d.receive(&heard).unwrap();
+        d.end_round_valued(&bids, &values, &mut s);
+        assert!(d.holds(0) && d.holds(3) && !d.holds(2) && !d.holds(1));
+        assert_eq!(d.load(), 0.5);
     }
 
     #[test]

@@ -16,8 +16,10 @@
 //! | `id-br`   | robots know their IDs: per-ID best-response equilibrium on a shared virtual swarm ([`crate::ids::br`]) | no |
 //! | `cbba`    | CBBA (Choi, Brunet, How 2009) over the `--net-*` radio ([`crate::cbba`]) | radio |
 //! | `formica-claims` | `formica`'s decision, then rounds of one claims packet per robot (`--model PATH`, [`crate::claims`]) | radio |
-//! | `formica-claims-rule` | the same, refilled in the rule's own order instead of by bid | radio |
-//! | `greedy-claims` | the same protocol started from greedy | radio |
+//! | `formica-claims-bid` | the same without repacking or releases (refill by bid only) | radio |
+//! | `formica-claims-rule` | `formica-claims-bid` refilled in the rule's own order instead of by bid | radio |
+//! | `formica-claims-heard` | `formica-claims-bid` refilled by the value given what was heard (b − c, or b − ĥ) | radio |
+//! | `greedy-claims` | `formica-claims-bid`'s protocol started from greedy | radio |
 //!
 //! `formica` loads its checkpoint through `crate::formica::load_policy`; without `--model` it
 //! is [`MethodError::ModelRequired`], a file that does not load is [`MethodError::Model`].
@@ -53,7 +55,9 @@ pub const METHODS: &[&str] = &[
     "formica-id",
     "cbba",
     "formica-claims",
+    "formica-claims-bid",
     "formica-claims-rule",
+    "formica-claims-heard",
     "greedy-claims",
 ];
 
@@ -196,12 +200,16 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         }
         "cbba" => Ok(Box::new(crate::cbba::CbbaPolicy::new(opts.net)?)),
         "greedy-claims" => Ok(crate::claims::greedy_claims(opts.net)?),
-        "formica-claims" | "formica-claims-rule" => {
+        "formica-claims"
+        | "formica-claims-bid"
+        | "formica-claims-rule"
+        | "formica-claims-heard" => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
-            let refill = if name == "formica-claims" {
-                crate::claims::Refill::Bid
-            } else {
-                crate::claims::Refill::Rule
+            let refill = match name {
+                "formica-claims" => crate::claims::Refill::Repack,
+                "formica-claims-bid" => crate::claims::Refill::Bid,
+                "formica-claims-heard" => crate::claims::Refill::Heard,
+                _ => crate::claims::Refill::Rule,
             };
             match crate::claims::formica_claims(path, opts.net, refill) {
                 Ok(p) => Ok(p),

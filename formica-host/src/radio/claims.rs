@@ -1,28 +1,30 @@
-//! Methods `formica-claims` and `greedy-claims`: a communication-free decision, then K rounds
-//! of the core's claims protocol ([`formica_core::claims`]) over the radio of
-//! [`crate::network`] (issue 17, docs/network.md).
+//! Methods `formica-claims` and `greedy-claims` (and the variants `formica-claims-bid`,
+//! `-rule`, `-heard`): a communication-free decision, then K rounds of the core's claims
+//! protocol ([`formica_core::claims`]) over the radio of [`crate::network`] (issue 17,
+//! docs/network.md).
 //!
 //! Every robot runs `formica_core::decide_prepared` with the method's competition model (the
-//! checkpoint's deployment rule for `formica-claims`, ĥ = 0 for `greedy-claims`) and holds
-//! that decision as its claims. Its refill order ([`Refill`]) is by bid for both methods
-//! (`formica_core::knapsack::preference_order` with values = bids): measured at the small
-//! preset, refilling in the rule's own value/weight order (`formica-claims-rule`) packs the
-//! knapsacks less fully once the conflicts are resolved (docs/network.md). Then, in each
-//! round, every working robot that holds a claim broadcasts one packet
+//! checkpoint's deployment rule for `formica-claims*`, ĥ = 0 for `greedy-claims`) and holds
+//! that decision as its claims. The refill ([`Refill`]) is by bid
+//! (`formica_core::knapsack::preference_order` with values = bids) for `greedy-claims`
+//! (the baseline issue 17 defines) and `formica-claims-bid`; `formica-claims` refills by bid
+//! too and also reads releases and repacks until W rounds before the budget ends
+//! ([`Refill::Repack`]; W is the radio's settle window). Then, in each round, every working
+//! robot that holds a claim broadcasts one packet
 //! ([`formica_core::claims::Claims::encode`]), every receiver reads it through the core, and
 //! every working robot drops what it lost and refills (free tasks first). With K = 0 the
 //! result is the starting rule's own allocation (tested); without a budget the rounds go on
 //! until settled ([`crate::network`]). Failed robots execute nothing.
 //!
 //! The core state is const-sized for [`crate::policy::HOST_MAX_TASKS`] tasks (7 bytes per
-//! task per robot: 14.7 MB for 256 robots).
+//! task per robot: 14.7 MB for 256 robots), with one [`RefillScratch`] per run.
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::formica::{model_from_checkpoint, DeployRule, PerTask, PerTaskDensity};
 use crate::network::{NetConfig, NetCounts, NetError, Network, NET_ROUND_CAP};
 use crate::policy::{Allocation, Policy, PolicyError, RunInfo, HOST_MAX_TASKS};
 use crate::scenario::ScenarioData;
-use formica_core::claims::{claims_per_packet, Claims, CLAIM_BYTES, HEADER_BYTES};
+use formica_core::claims::{claims_per_packet, Claims, RefillScratch, CLAIM_BYTES, HEADER_BYTES};
 use formica_core::knapsack::preference_order;
 use formica_core::marginal::{MarginalValue, Noise};
 use formica_core::quant::rule::RandomisedMarginal;
@@ -48,17 +50,43 @@ fn has_competition(v: &[f32], b: &[f32]) -> bool {
 /// The refill's preference order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refill {
-    /// By bid, descending (ties: lower task): `greedy-claims` and `formica-claims`.
+    /// By bid, descending (ties: lower task): `greedy-claims` and `formica-claims-bid`.
     Bid,
+    /// By bid, and the robot also repacks while the budget leaves the rounds to settle
+    /// (`Claims::repack_until` = K − W, W the settle window; every round without a budget)
+    /// and forgets claims their senders released (`Claims::releases`): `formica-claims`.
+    Repack,
     /// The starting rule's own knapsack ranking (value / weight), then the other tasks that
     /// fit by bid: `formica-claims-rule`.
     Rule,
+    /// Ranked each round by what the robot heard
+    /// ([`formica_core::claims::Claims::end_round_valued`]): a task with a heard lower claim
+    /// c is worth b − c, one nobody claimed the rule's value b − ĥ.
+    Heard,
+}
+
+impl Refill {
+    /// The refill of a `formica-claims*` method name (`formica-claims`, `-bid`, `-rule`,
+    /// `-heard`); `None` for any other name.
+    pub fn of_method(name: &str) -> Option<Self> {
+        match name {
+            "formica-claims" => Some(Refill::Repack),
+            "formica-claims-bid" => Some(Refill::Bid),
+            "formica-claims-rule" => Some(Refill::Rule),
+            "formica-claims-heard" => Some(Refill::Heard),
+            _ => None,
+        }
+    }
 }
 
 /// Every robot's starting point: its decision, bid row and preference order.
 #[derive(Debug, Clone)]
 pub struct Start {
     bids: Vec<Vec<f32>>,
+    /// The starting rule's values v = b − ĥ (for [`Refill::Heard`]).
+    values: Vec<Vec<f32>>,
+    refill: Refill,
+    repack: bool,
     /// Which claims a robot announces first when they do not all fit in a packet.
     priority: Vec<Vec<f32>>,
     orders: Vec<Vec<u16>>,
@@ -86,6 +114,9 @@ impl Start {
         let mut choice = Box::new(Choice::<HOST_MAX_TASKS>::new());
         let mut start = Self {
             bids: Vec::with_capacity(n),
+            values: Vec::with_capacity(n),
+            refill,
+            repack: refill == Refill::Repack,
             priority: Vec::with_capacity(n),
             orders: Vec::with_capacity(n),
             initial: Vec::with_capacity(n),
@@ -97,11 +128,14 @@ impl Start {
             decide_prepared(&core, robot, &model, &mut scratch, &mut choice)?;
             let (v, b) = (&scratch.values()[..t], &scratch.bids()[..t]);
             let k = match refill {
-                Refill::Bid => preference_order(b, b, robot.capacity, &mut order),
+                Refill::Bid | Refill::Repack | Refill::Heard => {
+                    preference_order(b, b, robot.capacity, &mut order)
+                }
                 Refill::Rule => preference_order(v, b, robot.capacity, &mut order),
             };
             start.orders.push(order[..k].to_vec());
             start.bids.push(b.to_vec());
+            start.values.push(v.to_vec());
             // the competing estimate ĥ = b − v for a rule with competition (the expected
             // duplicate), the bid for greedy (v = b)
             start.priority.push(if has_competition(v, b) {
@@ -154,6 +188,14 @@ pub fn rounds_from(
     let robots = u16::try_from(n).map_err(|_| PolicyError::Other("too many robots".into()))?;
     let bids = &start.bids;
     let orders = &start.orders;
+    // one packet: the header and as many claims as fit
+    let full = HEADER_BYTES + claims_per_packet(packet_bytes) * CLAIM_BYTES;
+    // repacking stops W rounds before the budget ends (W: the settle window), so that the
+    // conflicts of the last repack have the rounds to clear
+    let repack_until = match rounds {
+        Some(k) => k.saturating_sub(net.settle_window(full)),
+        None => u32::MAX,
+    };
     let mut states: Vec<Box<Claims<HOST_MAX_TASKS>>> = Vec::with_capacity(n);
     for (i, (initial, &cap)) in start.initial.iter().zip(&start.capacities).enumerate() {
         let mut st = Box::new(
@@ -162,10 +204,13 @@ pub fn rounds_from(
         );
         st.start(initial, &bids[i])
             .map_err(|e| PolicyError::Other(e.to_string()))?;
+        if start.repack {
+            st.releases = true;
+            st.repack_until = repack_until;
+            st.repack_room = claims_per_packet(packet_bytes);
+        }
         states.push(st);
     }
-    // one packet: the header and as many claims as fit
-    let full = HEADER_BYTES + claims_per_packet(packet_bytes) * CLAIM_BYTES;
     let (limit, window) = match rounds {
         Some(k) => (k, u32::MAX),
         None => (NET_ROUND_CAP, net.settle_window(full)),
@@ -175,6 +220,7 @@ pub fn rounds_from(
     let mut msgs: Vec<Vec<u8>> = vec![Vec::new(); n];
     let mut out = Vec::new();
     let mut quiet = 0u32;
+    let mut scratch = Box::new(RefillScratch::<HOST_MAX_TASKS>::new());
     for round in 1..=limit {
         net.note_round(round);
         for (k, st) in states.iter().enumerate() {
@@ -197,7 +243,12 @@ pub fn rounds_from(
         let mut changed = false;
         for (i, st) in states.iter_mut().enumerate() {
             if net.alive(i, round) {
-                let c = st.end_round(&bids[i], &orders[i]);
+                let c = match start.refill {
+                    Refill::Heard => st.end_round_valued(&bids[i], &start.values[i], &mut scratch),
+                    Refill::Bid | Refill::Repack | Refill::Rule => {
+                        st.end_round(&bids[i], &orders[i])
+                    }
+                };
                 changed |= c.dropped > 0 || c.added > 0;
             }
         }
@@ -345,7 +396,9 @@ pub fn formica_claims_from(
 ) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
     let model = model_from_checkpoint(ckpt)?;
     let name = match refill {
-        Refill::Bid => "formica-claims",
+        Refill::Repack => "formica-claims",
+        Refill::Bid => "formica-claims-bid",
+        Refill::Heard => "formica-claims-heard",
         Refill::Rule => "formica-claims-rule",
     };
     Ok(match ckpt.config.deploy {
@@ -488,7 +541,7 @@ mod tests {
         for s in 0..n {
             let scn = generate(&p, Domain::Eval, 6, s);
             let mut got = Vec::new();
-            for refill in [Refill::Bid, Refill::Rule] {
+            for refill in [Refill::Bid, Refill::Rule, Refill::Repack, Refill::Heard] {
                 let m = ClaimsPolicy::new("m", Share, cfg, refill).unwrap();
                 let (a, _) = m.allocate(&scn).unwrap();
                 let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
@@ -498,12 +551,58 @@ mod tests {
                 assert_eq!(a, b.allocation, "{refill:?}, scenario {s}");
                 got.push(a);
             }
-            differ += usize::from(got[0] != got[1]);
+            differ += usize::from(got[0] != got[1] && got[0] != got[3]);
         }
         assert!(
             differ > 0,
             "the two refills never differed on {n} scenarios"
         );
+    }
+
+    /// With K = 0 every `formica-claims*` refill executes the rule's own decision.
+    #[test]
+    fn zero_rounds_of_every_refill_is_the_rule() {
+        let p = ScenarioParams::preset(Preset::Small);
+        let net = NetConfig {
+            rounds: Some(0),
+            ..NetConfig::default()
+        };
+        let rule = CorePolicy::new("share", Share);
+        for s in 0..5 {
+            let scn = generate(&p, Domain::Eval, 3, s);
+            let (mut b, _) = rule.allocate(&scn).unwrap();
+            b.per_robot.iter_mut().for_each(|t| t.sort_unstable());
+            for refill in [Refill::Bid, Refill::Rule, Refill::Repack, Refill::Heard] {
+                let m = ClaimsPolicy::new("m", Share, net, refill).unwrap();
+                let (a, info) = m.allocate(&scn).unwrap();
+                assert_eq!(a, b, "{refill:?}, scenario {s}");
+                assert_eq!(info.net.unwrap().messages, 0);
+            }
+        }
+    }
+
+    /// Repacking and releases still settle, without a conflict, on a perfect radio, and on a
+    /// lossy one give the same run twice.
+    #[test]
+    fn repacking_settles_without_conflicts() {
+        let p = ScenarioParams::preset(Preset::Small);
+        for s in 0..10 {
+            let scn = generate(&p, Domain::Eval, 5, s);
+            let m = ClaimsPolicy::new("m", Share, NetConfig::default(), Refill::Repack).unwrap();
+            let (a, info) = m.allocate(&scn).unwrap();
+            let met = evaluate(&scn, &scn.bid_matrix(), &a).unwrap();
+            let c = info.net.unwrap();
+            assert!(c.settled && met.conflicts == 0, "scenario {s}: {c:?}");
+        }
+        let lossy = NetConfig {
+            loss: 0.3,
+            rounds: Some(5),
+            seed: 4,
+            ..NetConfig::default()
+        };
+        let m = ClaimsPolicy::new("m", Share, lossy, Refill::Repack).unwrap();
+        let scn = generate(&p, Domain::Eval, 5, 0);
+        assert_eq!(m.allocate(&scn).unwrap().0, m.allocate(&scn).unwrap().0);
     }
 
     #[test]

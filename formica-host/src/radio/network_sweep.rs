@@ -283,12 +283,9 @@ pub fn run(cfg: &SweepConfig) -> Result<SweepReport, SweepError> {
         match m.as_str() {
             "cbba" => net_impls.push(NetMethod::Cbba),
             "greedy-claims" => net_impls.push(NetMethod::Claims(greedy_claims(cfg.base)?)),
-            "formica-claims" | "formica-claims-rule" => {
-                let refill = if m == "formica-claims" {
-                    crate::claims::Refill::Bid
-                } else {
-                    crate::claims::Refill::Rule
-                };
+            name if crate::claims::Refill::of_method(name).is_some() => {
+                let refill =
+                    crate::claims::Refill::of_method(name).unwrap_or(crate::claims::Refill::Repack);
                 let path = cfg
                     .model
                     .as_ref()
