@@ -9,7 +9,8 @@
 //! (`formica_core::knapsack::preference_order` with values = bids) for `greedy-claims`
 //! (the baseline issue 17 defines) and `formica-claims-bid`; `formica-claims` refills by bid
 //! too and also reads releases and repacks until W rounds before the budget ends
-//! ([`Refill::Repack`]; W is the radio's settle window). Then, in each round, every working
+//! ([`Refill::Repack`]; W is the radio's settle window), where every robot hears every
+//! other (hop diameter 1). Then, in each round, every working
 //! robot that holds a claim broadcasts one packet
 //! ([`formica_core::claims::Claims::encode`]), every receiver reads it through the core, and
 //! every working robot drops what it lost and refills (free tasks first). With K = 0 the
@@ -191,8 +192,11 @@ pub fn rounds_from(
     // one packet: the header and as many claims as fit
     let full = HEADER_BYTES + claims_per_packet(packet_bytes) * CLAIM_BYTES;
     // repacking stops W rounds before the budget ends (W: the settle window), so that the
-    // conflicts of the last repack have the rounds to clear
+    // conflicts of the last repack have the rounds to clear; and it needs a radio on which
+    // every robot hears every other (claims travel one hop: a release heard by the
+    // neighbours only leaves the rest of the swarm with a stale claim)
     let repack_until = match rounds {
+        _ if net.diameter() > 1 => 0,
         Some(k) => k.saturating_sub(net.settle_window(full)),
         None => u32::MAX,
     };
