@@ -208,7 +208,9 @@ pub fn rounds_from(
         );
         st.start(initial, &bids[i])
             .map_err(|e| PolicyError::Other(e.to_string()))?;
-        if start.repack {
+        if start.repack && repack_until > 0 {
+            // releases only with repacking: a robot that dropped a beaten task also stops
+            // listing it, and a receiver that missed the better claim would then take it
             st.releases = true;
             st.repack_until = repack_until;
             st.repack_room = claims_per_packet(packet_bytes);
