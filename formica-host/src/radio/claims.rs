@@ -8,9 +8,9 @@
 //! that decision as its claims. The refill ([`Refill`]) is by bid
 //! (`formica_core::knapsack::preference_order` with values = bids) for `greedy-claims`
 //! (the baseline issue 17 defines) and `formica-claims-bid`; `formica-claims` refills by bid
-//! too and also reads releases and repacks until W rounds before the budget ends
-//! ([`Refill::Repack`]; W is the radio's settle window), where every robot hears every
-//! other (hop diameter 1). Then, in each round, every working
+//! too and also reads releases and repacks until W·m rounds before the budget ends
+//! ([`Refill::Repack`]; W is the radio's settle window, m = [`swarm_factor`]), where every
+//! robot hears every other (hop diameter 1). Then, in each round, every working
 //! robot that holds a claim broadcasts one packet
 //! ([`formica_core::claims::Claims::encode`]), every receiver reads it through the core, and
 //! every working robot drops what it lost and refills (free tasks first). With K = 0 the
@@ -174,6 +174,16 @@ pub fn run<M: CompetitionModel + Clone>(
     )
 }
 
+/// The smallest m ≥ 1 with 16^m ≥ `robots`: 1 up to 16 robots, 2 up to 256, 3 up to 4096.
+pub fn swarm_factor(robots: usize) -> u32 {
+    let (mut m, mut reach) = (1u32, 16usize);
+    while reach < robots {
+        m += 1;
+        reach = reach.saturating_mul(16);
+    }
+    m
+}
+
 /// The rounds of the claims protocol from `start` over `net` (module header).
 ///
 /// # Errors
@@ -191,13 +201,14 @@ pub fn rounds_from(
     let orders = &start.orders;
     // one packet: the header and as many claims as fit
     let full = HEADER_BYTES + claims_per_packet(packet_bytes) * CLAIM_BYTES;
-    // repacking stops W rounds before the budget ends (W: the settle window), so that the
-    // conflicts of the last repack have the rounds to clear; and it needs a radio on which
+    // repacking stops W·m rounds before the budget ends (W: the settle window; m: one more
+    // per factor 16 of swarm size, as more robots repack at once), so that the conflicts of
+    // the last repack have the rounds to clear; and it needs a radio on which
     // every robot hears every other (claims travel one hop: a release heard by the
     // neighbours only leaves the rest of the swarm with a stale claim)
     let repack_until = match rounds {
         _ if net.diameter() > 1 => 0,
-        Some(k) => k.saturating_sub(net.settle_window(full)),
+        Some(k) => k.saturating_sub(net.settle_window(full).saturating_mul(swarm_factor(n))),
         None => u32::MAX,
     };
     let mut states: Vec<Box<Claims<HOST_MAX_TASKS>>> = Vec::with_capacity(n);
@@ -609,6 +620,12 @@ mod tests {
         let m = ClaimsPolicy::new("m", Share, lossy, Refill::Repack).unwrap();
         let scn = generate(&p, Domain::Eval, 5, 0);
         assert_eq!(m.allocate(&scn).unwrap().0, m.allocate(&scn).unwrap().0);
+    }
+
+    #[test]
+    fn swarm_factor_counts_factors_of_16() {
+        let got: Vec<u32> = [1, 16, 17, 64, 256, 257, 4096].map(swarm_factor).to_vec();
+        assert_eq!(got, [1, 1, 2, 2, 2, 3, 3]);
     }
 
     #[test]
