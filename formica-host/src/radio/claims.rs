@@ -10,7 +10,7 @@
 //! (the baseline issue 17 defines) and `formica-claims-bid`; `formica-claims` refills by bid
 //! too and also reads releases and repacks until W·m rounds before the budget ends
 //! ([`Refill::Repack`]; W is the radio's settle window, m = [`swarm_factor`]), where every
-//! robot hears every other (hop diameter 1). Then, in each round, every working
+//! robot hears every other (a complete graph). Then, in each round, every working
 //! robot that holds a claim broadcasts one packet
 //! ([`formica_core::claims::Claims::encode`]), every receiver reads it through the core, and
 //! every working robot drops what it lost and refills (free tasks first). With K = 0 the
@@ -207,7 +207,7 @@ pub fn rounds_from(
     // every robot hears every other (claims travel one hop: a release heard by the
     // neighbours only leaves the rest of the swarm with a stale claim)
     let repack_until = match rounds {
-        _ if net.diameter() > 1 => 0,
+        _ if (0..n).any(|i| net.neighbours(i).len() + 1 < n) => 0,
         Some(k) => k.saturating_sub(net.settle_window(full).saturating_mul(swarm_factor(n))),
         None => u32::MAX,
     };
