@@ -390,8 +390,9 @@ impl<const T: usize> Claims<T> {
     /// Writes this robot's claim message into `buf` (wire format in the module header): the
     /// held tasks with the highest `priority` first (equal priorities: lower task; a NaN or
     /// missing priority ranks last), each with its bid from `bids`, as many as fit in `buf`
-    /// (at most 255). Returns the bytes written, 0 if `buf` is shorter than a header.
-    /// `priority = bids` announces the highest bids first.
+    /// (at most [`MAX_CLAIMS`]), with the [`COMPLETE`] flag if they are all it holds.
+    /// Returns the bytes written, 0 if `buf` is shorter than a header. `priority = bids`
+    /// announces the highest bids first.
     ///
     /// # Examples
     /// ```
