@@ -431,6 +431,10 @@ impl IdEquilibrium {
                     obj
                 },
             )
+            .collect::<Vec<f64>>()
+            // summed in task order: rayon's own sum associates as the work was split, which
+            // changes the last bit from run to run
+            .iter()
             .sum()
     }
 
@@ -786,9 +790,6 @@ impl IdBrPolicy {
 }
 
 impl super::IdPolicy for IdBrPolicy {
-    fn id_name(&self) -> &str {
-        "id-br"
-    }
     fn allocate_roster(
         &self,
         scn: &ScenarioData,

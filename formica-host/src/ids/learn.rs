@@ -316,9 +316,6 @@ impl FormicaIdPolicy {
 }
 
 impl super::IdPolicy for FormicaIdPolicy {
-    fn id_name(&self) -> &str {
-        "formica-id"
-    }
     fn allocate_roster(
         &self,
         scn: &ScenarioData,

@@ -136,9 +136,7 @@ impl RosterAssignment {
 }
 
 /// An ID method that takes its roster from outside ([`WithRoster`]).
-pub trait IdPolicy: Send + Sync {
-    /// The method name.
-    fn id_name(&self) -> &str;
+pub trait IdPolicy: Policy {
     /// The allocation with `roster`, and the robots that fell back to greedy.
     ///
     /// # Errors
@@ -151,9 +149,6 @@ pub trait IdPolicy: Send + Sync {
 }
 
 impl IdPolicy for IdDealPolicy {
-    fn id_name(&self) -> &str {
-        "id-deal"
-    }
     fn allocate_roster(
         &self,
         scn: &ScenarioData,
@@ -180,7 +175,7 @@ impl<P> WithRoster<P> {
 
 impl<P: IdPolicy> Policy for WithRoster<P> {
     fn name(&self) -> &str {
-        self.inner.id_name()
+        self.inner.name()
     }
     fn communication_free(&self) -> bool {
         true
@@ -201,7 +196,7 @@ impl<P: IdPolicy> Policy for WithRoster<P> {
                 seconds: start.elapsed().as_secs_f64(),
                 status: Some(format!(
                     "{}: the given roster; {fallbacks} robots fell back to greedy",
-                    self.inner.id_name()
+                    self.inner.name()
                 )),
                 ..RunInfo::default()
             },

@@ -32,7 +32,7 @@ use std::path::PathBuf;
 /// [`MethodError::Model`] naming the file (once).
 /// An ID method as a policy: with the options' roster when one is given, else numbering
 /// robots by index (its own `Policy`).
-fn with_roster<P: crate::ids::IdPolicy + Policy + 'static>(
+fn with_roster<P: crate::ids::IdPolicy + 'static>(
     inner: P,
     opts: &MethodOptions,
 ) -> Box<dyn Policy> {
