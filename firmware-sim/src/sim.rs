@@ -35,7 +35,7 @@ use formica_core::quant::Activation;
 use formica_core::{decide_prepared, Choice, CompetitionModel, DensitySource, Scratch, Task};
 use formica_host::checkpoint::Checkpoint;
 use formica_host::formica::{model_from_checkpoint, PerTaskDensity};
-use formica_host::metrics::evaluate;
+use formica_host::metrics::{disagreements, evaluate};
 use formica_host::policy::Allocation;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
 use rand::seq::index::sample;
@@ -305,25 +305,6 @@ pub fn execute_within_capacity(
         })
         .collect();
     (executed, over, dropped)
-}
-
-fn disagreements(a: &[Vec<u16>], b: &[Vec<u16>], tasks: usize) -> (usize, usize) {
-    let mut pairs = 0;
-    let mut robots = 0;
-    let mut mark = vec![0u8; tasks];
-    for (x, y) in a.iter().zip(b) {
-        mark.iter_mut().for_each(|m| *m = 0);
-        for &j in x {
-            mark[usize::from(j)] |= 1;
-        }
-        for &j in y {
-            mark[usize::from(j)] |= 2;
-        }
-        let d = mark.iter().filter(|&&m| m == 1 || m == 2).count();
-        pairs += d;
-        robots += usize::from(d > 0);
-    }
-    (pairs, robots)
 }
 
 fn chosen(decisions: &[Decision]) -> Vec<Vec<u16>> {

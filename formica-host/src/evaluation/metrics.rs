@@ -217,9 +217,41 @@ pub fn evaluate(
     Ok(m)
 }
 
+/// How two allocations of one scenario with `tasks` tasks differ, robot by robot (`a[i]`
+/// against `b[i]`): the (robot, task) pairs taken in one and not the other, and the robots
+/// with at least one such pair. Task indices ≥ `tasks` are ignored.
+pub fn disagreements(a: &[Vec<u16>], b: &[Vec<u16>], tasks: usize) -> (usize, usize) {
+    let (mut pairs, mut robots) = (0, 0);
+    let mut mark = vec![0u8; tasks];
+    for (x, y) in a.iter().zip(b) {
+        mark.iter_mut().for_each(|m| *m = 0);
+        for (list, bit) in [(x, 1u8), (y, 2u8)] {
+            for &j in list {
+                if let Some(m) = mark.get_mut(usize::from(j)) {
+                    *m |= bit;
+                }
+            }
+        }
+        let d = mark.iter().filter(|&&m| m == 1 || m == 2).count();
+        pairs += d;
+        robots += usize::from(d > 0);
+    }
+    (pairs, robots)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn disagreements_count_pairs_and_robots() {
+        let a = vec![vec![0, 2], vec![1], vec![]];
+        let b = vec![vec![2, 0], vec![3], vec![9]];
+        // robot 0 alike (order does not matter), robot 1 differs on tasks 1 and 3, robot 2's
+        // task 9 is beyond the 4 tasks and ignored
+        assert_eq!(disagreements(&a, &b, 4), (2, 1));
+        assert_eq!(disagreements(&a, &a, 4), (0, 0));
+    }
 
     /// Two robots at x = 0 and x = 10 on a line, three tasks of reward 1 at x = 0.5, 4.5, 9.5
     /// (ε = 0.5). Bids: robot 0 → 1/1 = 1, 1/5 = 0.2, 1/10 = 0.1; robot 1 → 1/10 = 0.1,

@@ -1230,16 +1230,7 @@ impl SelectionSet {
             };
             let mut best = (0usize, f64::NEG_INFINITY);
             for (k, rule) in rules.iter().enumerate() {
-                let ckpt = Checkpoint {
-                    shape: cfg.shape,
-                    config: TrainConfig {
-                        deploy: *rule,
-                        ..cfg.clone()
-                    },
-                    seed: cfg.seed,
-                    weights: params.to_vec(),
-                    summary: TrainSummary::default(),
-                };
+                let ckpt = candidate(cfg, params, *rule);
                 let policy = crate::formica::policy_from_checkpoint(&ckpt)
                     .map_err(|e| TrainError::InvalidConfig(format!("selection: {e}")))?;
                 let objs: Vec<f64> = scns
@@ -1302,16 +1293,7 @@ impl SelectionSet {
         rule: DeployRule,
         export: &crate::export::ExportConfig,
     ) -> Result<Parity, TrainError> {
-        let ckpt = Checkpoint {
-            shape: cfg.shape,
-            config: TrainConfig {
-                deploy: rule,
-                ..cfg.clone()
-            },
-            seed: cfg.seed,
-            weights: params.to_vec(),
-            summary: TrainSummary::default(),
-        };
+        let ckpt = candidate(cfg, params, rule);
         let (blob, _) =
             crate::export::export_checkpoint(&ckpt, &[], export).map_err(|e| parity_error(&e))?;
         let float = crate::formica::policy_from_checkpoint(&ckpt).map_err(|e| parity_error(&e))?;
@@ -1346,7 +1328,7 @@ impl SelectionSet {
                     let tasks = scn.tasks.len();
                     let pairs = tasks * scn.robots.len();
                     Ok((
-                        pairs_differing(&a, &b, tasks),
+                        crate::metrics::disagreements(&a.per_robot, &b.per_robot, tasks).0,
                         pairs,
                         crate::formica::objective(scn, &a).0,
                         crate::formica::objective(scn, &b).0,
@@ -1368,30 +1350,22 @@ impl SelectionSet {
     }
 }
 
-fn parity_error(e: &dyn std::fmt::Display) -> TrainError {
-    TrainError::InvalidConfig(format!("int8 parity: {e}"))
+/// A restart's weights deployed with `rule`, as a checkpoint (for scoring and the int8 gate).
+fn candidate(cfg: &TrainConfig, params: &[f32], rule: DeployRule) -> Checkpoint {
+    Checkpoint {
+        shape: cfg.shape,
+        config: TrainConfig {
+            deploy: rule,
+            ..cfg.clone()
+        },
+        seed: cfg.seed,
+        weights: params.to_vec(),
+        summary: TrainSummary::default(),
+    }
 }
 
-/// The (robot, task) pairs on which two allocations of a scenario with `tasks` tasks differ.
-fn pairs_differing(
-    a: &crate::policy::Allocation,
-    b: &crate::policy::Allocation,
-    tasks: usize,
-) -> usize {
-    let mut differ = 0;
-    let mut mark = vec![0u8; tasks];
-    for (x, y) in a.per_robot.iter().zip(&b.per_robot) {
-        mark.iter_mut().for_each(|m| *m = 0);
-        for (list, bit) in [(x, 1u8), (y, 2u8)] {
-            for &j in list {
-                if let Some(m) = mark.get_mut(usize::from(j)) {
-                    *m |= bit;
-                }
-            }
-        }
-        differ += mark.iter().filter(|&&m| m == 1 || m == 2).count();
-    }
-    differ
+fn parity_error(e: &dyn std::fmt::Display) -> TrainError {
+    TrainError::InvalidConfig(format!("int8 parity: {e}"))
 }
 
 /// The int8 parity of a checkpoint's model exported with `export`, on the selection
