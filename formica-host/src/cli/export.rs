@@ -91,8 +91,9 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         }
         cfg
     };
-    let cfg = match args.act_bits {
-        ActWidth::Bits(b) => config(b),
+    // the parity of the blob exported, when the width choice has already measured it
+    let (cfg, checked) = match args.act_bits {
+        ActWidth::Bits(b) => (config(b), None),
         ActWidth::Auto => {
             anyhow::ensure!(
                 args.rule_level.is_none(),
@@ -101,8 +102,8 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
             let eight = config(8);
             eight.validate()?;
             match crate::train::int8_parity(&ckpt, &eight)? {
-                Some(p) if p.holds() => eight,
-                Some(_) => config(16),
+                Some(p) if p.holds() => (eight, Some(p)),
+                Some(_) => (config(16), None),
                 None => anyhow::bail!(
                     "--act-bits auto: checkpoint {} has no selection scenarios to check int8 parity on (give 8 or 16)",
                     args.model.display()
@@ -141,7 +142,11 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         }
     );
     if cfg.rule.is_none() {
-        if let Some(p) = crate::train::int8_parity(&ckpt, &cfg)? {
+        let parity = match checked {
+            Some(p) => Some(p),
+            None => crate::train::int8_parity(&ckpt, &cfg)?,
+        };
+        if let Some(p) = parity {
             println!(
                 "int8 parity on the checkpoint's selection scenarios: agreement {:.3} %, objective difference {:.3} % ({})",
                 100.0 * p.agreement,
