@@ -6,8 +6,8 @@
 //! The file is the postcard encoding of a [`Frame`]: the magic `FMWQ` (4 raw bytes), the format
 //! version (varint u16, [`VERSION`]), the payload (varint length + bytes) and the CRC-32
 //! ([`crate::crc`]) of the payload bytes (4 bytes, little-endian). The payload is the postcard
-//! encoding of a [`Payload`]: the model shape, the activation width, the deployment rule, the
-//! input and activation scales, then per linear map its int8 weights and its per-channel i32
+//! encoding of a [`Payload`]: the model shape, the activation width, the deployment rule (for
+//! `formica-id`: the ID tag, its correction and the anonymous rule), the input and activation scales, then per linear map its int8 weights and its per-channel i32
 //! biases, requantisation multipliers, shifts and residual multipliers, then per ISAB block its
 //! inducing queries and the scalar requantisations of its attentions, then the provenance.
 //! Per-channel arrays are byte strings of little-endian words, so the view borrows them from
@@ -21,8 +21,8 @@
 //! 2. CRC-32 of the payload (so every single-bit error is refused here at the latest);
 //! 3. payload decoding (canonical, complete);
 //! 4. content: a shape the model supports and within the core's limits ([`MAX_DIM`] …), an
-//!    activation width of 8 or 16 bits, a known and valid deployment rule, finite positive
-//!    scales, every
+//!    activation width of 8 or 16 bits, a known and valid deployment rule (and for a blob of
+//!    the ID rule, [`ID_TAG`], a valid [`IdCorrection`]), finite positive scales, every
 //!    section of the exact length its shape calls for, every linear row's requantisation in
 //!    range (multipliers below 2^31, shift n in 1..=32, [`crate::fixed::RowRequant`]) with its
 //!    pre-activation bounded, `Σ_i |w_oi| · A_max + |b_o| < 2^(n−1)` (and `A_max < 2^(n−1)`
@@ -38,9 +38,10 @@ use core::fmt;
 
 use crate::crc::crc32;
 use crate::fixed::{Requant, Requant2, RowRequant, RowRequant2};
+use crate::id_rule::{Anchor, IdCorrection};
 use crate::model::{Shape, INPUTS, LAYERS};
 use crate::quant::layout::{linear_spec, tensor_name, ACT_TENSORS, LINEARS};
-use crate::quant::rule::BlobRule;
+use crate::quant::rule::{BlobRule, ID_TAG};
 
 /// The file magic.
 pub const MAGIC: [u8; 4] = *b"FMWQ";
@@ -60,6 +61,23 @@ pub const MAX_INDUCING: u32 = 64;
 pub const MAX_FF: u32 = 256;
 /// Largest head width G.
 pub const MAX_HEAD_HIDDEN: u32 = 256;
+
+/// [`Payload::id`] of an anonymous blob: both anchors at N = 0, which no valid correction has
+/// ([`IdCorrection::is_valid`] needs N ≥ 2).
+pub const NO_ID: IdCorrection = {
+    let none = Anchor {
+        robots: 0,
+        own: 0.0,
+        floor: 0.0,
+        anon: 0.0,
+        bid: 0.0,
+        free: 0.0,
+    };
+    IdCorrection {
+        small: none,
+        large: none,
+    }
+};
 
 /// The outer structure of the file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -165,15 +183,25 @@ pub struct Provenance {
 }
 
 /// Everything the CRC protects.
+///
+/// On the wire `rule` and `id` are one field: without an ID correction the rule's own tag and
+/// fields (tags 0–3, unchanged since before the ID rule existed); with one, the tag
+/// [`ID_TAG`] (4), the correction (two anchors: varint N, then `own`, `floor`, `anon`, `bid`,
+/// `free` as f32) and then the anonymous rule's tag and fields.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Payload<'a> {
     /// The model shape.
     pub shape: Shape,
     /// Activation width: 8 (i8) or 16 (i16) bits.
     pub act_bits: u8,
-    /// The deployment rule ([`crate::quant::rule`]).
+    /// The deployment rule ([`crate::quant::rule`]): for a blob with an ID correction, the
+    /// anonymous rule it corrects.
     pub rule: BlobRule,
+    /// `formica-id`'s correction ([`crate::id_rule::IdCorrection`]): the rule then needs the
+    /// robot's ID and N ([`crate::roster::Roster`]); [`NO_ID`] for an anonymous blob (a plain
+    /// value, not an `Option`: the payload lives inside every model, and an enum tag in it made
+    /// the optimiser copy models field by field). Read it with [`Blob::id_correction`].
+    pub id: IdCorrection,
     /// `1 / s_i` of each input feature: `φ_q = round(φ · inv)` (the one float step before
     /// the integer path, docs/quantization.md).
     pub input_inv_scale: [f32; INPUTS],
@@ -181,13 +209,151 @@ pub struct Payload<'a> {
     /// only to dequantise for reports).
     pub act_scale: [f32; ACT_TENSORS],
     /// The linear maps, by id.
-    #[cfg_attr(feature = "serde", serde(borrow))]
     pub linears: [QLinear<'a>; LINEARS],
     /// The ISAB blocks.
-    #[cfg_attr(feature = "serde", serde(borrow))]
     pub blocks: [QBlock<'a>; LAYERS],
     /// Provenance.
     pub provenance: Provenance,
+}
+
+/// The serde form of a [`Payload`] (module `wire`): the same fields with `rule` and `id`
+/// merged into one enum, so that an anonymous blob's bytes are exactly those of the format
+/// before the ID rule.
+#[cfg(feature = "serde")]
+mod wire {
+    use super::{BlobRule, IdCorrection, Payload, Provenance, QBlock, QLinear, Shape};
+    use crate::model::{INPUTS, LAYERS};
+    use crate::quant::layout::{ACT_TENSORS, LINEARS};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    /// [`BlobRule`]'s variants with the same tags and fields, and tag 4 for the ID rule.
+    #[derive(Serialize, Deserialize)]
+    enum RuleWire {
+        Quantile {
+            level: f32,
+            shift: f32,
+        },
+        Marginal {
+            sigma: f32,
+            seed: u64,
+        },
+        RandomisedMarginal {
+            beta: f32,
+            seed: u64,
+        },
+        ScaledRandomisedMarginal {
+            beta: f32,
+            robots: u32,
+            exponent: f32,
+            seed: u64,
+        },
+        Id {
+            correction: IdCorrection,
+            base: BlobRule,
+        },
+    }
+
+    impl RuleWire {
+        fn of(rule: BlobRule, id: Option<IdCorrection>) -> Self {
+            if let Some(correction) = id {
+                return RuleWire::Id {
+                    correction,
+                    base: rule,
+                };
+            }
+            match rule {
+                BlobRule::Quantile { level, shift } => RuleWire::Quantile { level, shift },
+                BlobRule::Marginal { sigma, seed } => RuleWire::Marginal { sigma, seed },
+                BlobRule::RandomisedMarginal { beta, seed } => {
+                    RuleWire::RandomisedMarginal { beta, seed }
+                }
+                BlobRule::ScaledRandomisedMarginal {
+                    beta,
+                    robots,
+                    exponent,
+                    seed,
+                } => RuleWire::ScaledRandomisedMarginal {
+                    beta,
+                    robots,
+                    exponent,
+                    seed,
+                },
+            }
+        }
+
+        fn split(self) -> (BlobRule, Option<IdCorrection>) {
+            match self {
+                RuleWire::Quantile { level, shift } => (BlobRule::Quantile { level, shift }, None),
+                RuleWire::Marginal { sigma, seed } => (BlobRule::Marginal { sigma, seed }, None),
+                RuleWire::RandomisedMarginal { beta, seed } => {
+                    (BlobRule::RandomisedMarginal { beta, seed }, None)
+                }
+                RuleWire::ScaledRandomisedMarginal {
+                    beta,
+                    robots,
+                    exponent,
+                    seed,
+                } => (
+                    BlobRule::ScaledRandomisedMarginal {
+                        beta,
+                        robots,
+                        exponent,
+                        seed,
+                    },
+                    None,
+                ),
+                RuleWire::Id { correction, base } => (base, Some(correction)),
+            }
+        }
+    }
+
+    #[derive(Serialize, Deserialize)]
+    struct PayloadWire<'a> {
+        shape: Shape,
+        act_bits: u8,
+        rule: RuleWire,
+        input_inv_scale: [f32; INPUTS],
+        act_scale: [f32; ACT_TENSORS],
+        #[serde(borrow)]
+        linears: [QLinear<'a>; LINEARS],
+        #[serde(borrow)]
+        blocks: [QBlock<'a>; LAYERS],
+        provenance: Provenance,
+    }
+
+    impl Serialize for Payload<'_> {
+        fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            PayloadWire {
+                shape: self.shape,
+                act_bits: self.act_bits,
+                rule: RuleWire::of(self.rule, Some(self.id).filter(|c| *c != super::NO_ID)),
+                input_inv_scale: self.input_inv_scale,
+                act_scale: self.act_scale,
+                linears: self.linears,
+                blocks: self.blocks,
+                provenance: self.provenance,
+            }
+            .serialize(s)
+        }
+    }
+
+    impl<'de: 'a, 'a> Deserialize<'de> for Payload<'a> {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            let w = PayloadWire::deserialize(d)?;
+            let (rule, id) = w.rule.split();
+            Ok(Payload {
+                shape: w.shape,
+                act_bits: w.act_bits,
+                rule,
+                id: id.unwrap_or(super::NO_ID),
+                input_inv_scale: w.input_inv_scale,
+                act_scale: w.act_scale,
+                linears: w.linears,
+                blocks: w.blocks,
+                provenance: w.provenance,
+            })
+        }
+    }
 }
 
 /// Every way [`Blob::parse`] and [`crate::quant::QuantWeights::new`] can refuse a blob.
@@ -309,6 +475,11 @@ pub enum BlobError {
         /// Bits of the model.
         expected: u8,
     },
+    /// The ID section ([`ID_TAG`]) is out of range: a correction that
+    /// [`IdCorrection::is_valid`] refuses, or an ID rule nested in another.
+    InvalidIdSection,
+    /// `formica-id` asked of a blob without an ID correction (an anonymous blob).
+    NoIdSection,
 }
 
 impl fmt::Display for BlobError {
@@ -398,6 +569,12 @@ impl fmt::Display for BlobError {
                 f,
                 "blob has {found}-bit activations, this model runs {expected}-bit ones"
             ),
+            BlobError::InvalidIdSection => {
+                f.write_str("blob ID correction is out of range (or nested)")
+            }
+            BlobError::NoIdSection => f.write_str(
+                "blob has no ID correction (an anonymous blob: export one from `train --ids`)",
+            ),
         }
     }
 }
@@ -410,6 +587,7 @@ enum ReadError {
     Eof(usize),
     Varint(usize),
     Rule(u32),
+    BadId,
 }
 
 /// A strict postcard reader over borrowed bytes.
@@ -538,11 +716,34 @@ fn read_requant2(r: &mut Reader<'_>) -> Result<Requant2, ReadError> {
     })
 }
 
+fn read_anchor(r: &mut Reader<'_>) -> Result<Anchor, ReadError> {
+    Ok(Anchor {
+        robots: r.u32()?,
+        own: r.f32()?,
+        floor: r.f32()?,
+        anon: r.f32()?,
+        bid: r.f32()?,
+        free: r.f32()?,
+    })
+}
+
 /// Reads a payload into `p` field by field (in place: no copies of the whole struct).
 fn read_payload<'a>(r: &mut Reader<'a>, p: &mut Payload<'a>) -> Result<(), ReadError> {
     p.shape = read_shape(r)?;
     p.act_bits = r.u8()?;
-    p.rule = match r.u32()? {
+    let mut tag = r.u32()?;
+    if tag == ID_TAG {
+        p.id = IdCorrection {
+            small: read_anchor(r)?,
+            large: read_anchor(r)?,
+        };
+        tag = r.u32()?;
+        // a present section is a valid one (so it never reads as [`NO_ID`]), not nested
+        if tag == ID_TAG || !p.id.is_valid() {
+            return Err(ReadError::BadId);
+        }
+    }
+    p.rule = match tag {
         0 => BlobRule::Quantile {
             level: r.f32()?,
             shift: r.f32()?,
@@ -600,6 +801,7 @@ const EMPTY_PAYLOAD: Payload<'static> = Payload {
     },
     act_bits: 0,
     rule: BlobRule::PAPER,
+    id: NO_ID,
     input_inv_scale: [0.0; INPUTS],
     act_scale: [0.0; ACT_TENSORS],
     linears: [QLinear { data: &[] }; LINEARS],
@@ -716,6 +918,9 @@ fn check_payload(p: &Payload<'_>) -> Result<(), BlobError> {
     if !p.rule.is_valid() {
         return Err(BlobError::InvalidRule);
     }
+    if p.id != NO_ID && !p.id.is_valid() {
+        return Err(BlobError::InvalidIdSection);
+    }
     let usable = |v: f32| v.is_finite() && v > 0.0;
     for (i, v) in p.input_inv_scale.iter().enumerate() {
         if !usable(*v) {
@@ -799,6 +1004,7 @@ impl<'a> Blob<'a> {
                 offset: sat_u32(at),
             },
             ReadError::Rule(tag) => BlobError::UnknownRule { tag },
+            ReadError::BadId => BlobError::InvalidIdSection,
         };
         let magic = r.array::<4>().map_err(frame_err)?;
         if magic != MAGIC {
@@ -833,6 +1039,7 @@ impl<'a> Blob<'a> {
                 offset: sat_u32(at),
             },
             ReadError::Rule(tag) => BlobError::UnknownRule { tag },
+            ReadError::BadId => BlobError::InvalidIdSection,
         })?;
         if pr.rest() > 0 {
             return Err(BlobError::PayloadTrailing {
@@ -861,6 +1068,12 @@ impl<'a> Blob<'a> {
     /// The deployment rule (validated).
     pub fn rule(&self) -> BlobRule {
         self.payload.rule
+    }
+
+    /// `formica-id`'s correction (validated), `None` for an anonymous blob. A blob with one
+    /// needs the robot's roster: [`crate::quant::QuantModel::deployed_id`].
+    pub fn id_correction(&self) -> Option<IdCorrection> {
+        Some(self.payload.id).filter(|c| *c != NO_ID)
     }
 
     /// The payload's CRC-32 (identifies the blob).
@@ -903,6 +1116,257 @@ mod tests {
         let mut r = Reader::new(&[3, 7, 8, 9, 1]);
         assert_eq!(r.bytes(), Ok(&[7u8, 8, 9][..]));
         assert_eq!(r.rest(), 1);
+    }
+
+    const GOLDEN: &[u8] = include_bytes!("../../tests/golden/robot-w8a8.fmw");
+    type Bytes = heapless::Vec<u8, 8192>;
+
+    fn anchor_wire(a: &Anchor, out: &mut Bytes) {
+        let mut n = a.robots;
+        loop {
+            let b = (n & 0x7F) as u8;
+            n >>= 7;
+            out.push(if n > 0 { b | 0x80 } else { b }).unwrap();
+            if n == 0 {
+                break;
+            }
+        }
+        for v in [a.own, a.floor, a.anon, a.bid, a.free] {
+            out.extend_from_slice(&v.to_le_bytes()).unwrap();
+        }
+    }
+
+    /// The ID section of `c`: the tag and both anchors (the anonymous rule follows it).
+    fn section(c: &IdCorrection) -> Bytes {
+        let mut s = Bytes::new();
+        s.push(ID_TAG as u8).unwrap();
+        anchor_wire(&c.small, &mut s);
+        anchor_wire(&c.large, &mut s);
+        s
+    }
+
+    /// `blob` (a valid anonymous blob) with `insert` spliced in before its rule tag and the
+    /// payload cut to `keep` bytes (all: `usize::MAX`), framed again with a correct CRC.
+    fn spliced(blob: &[u8], insert: &[u8], keep: usize) -> Bytes {
+        let mut r = Reader::new(blob);
+        let frame = read_frame(&mut r).unwrap();
+        let mut pr = Reader::new(frame.payload);
+        read_shape(&mut pr).unwrap();
+        pr.u8().unwrap();
+        let at = pr.pos;
+        let mut body = Bytes::new();
+        body.extend_from_slice(&frame.payload[..at]).unwrap();
+        body.extend_from_slice(insert).unwrap();
+        body.extend_from_slice(&frame.payload[at..]).unwrap();
+        body.truncate(keep.min(body.len()));
+        let mut out = Bytes::new();
+        out.extend_from_slice(&MAGIC).unwrap();
+        out.push(VERSION as u8).unwrap();
+        let mut n = body.len();
+        loop {
+            let b = (n & 0x7F) as u8;
+            n >>= 7;
+            out.push(if n > 0 { b | 0x80 } else { b }).unwrap();
+            if n == 0 {
+                break;
+            }
+        }
+        out.extend_from_slice(&body).unwrap();
+        out.extend_from_slice(&crc32(&body).to_le_bytes()).unwrap();
+        out
+    }
+
+    fn correction() -> IdCorrection {
+        IdCorrection {
+            small: Anchor {
+                robots: 16,
+                own: 1.0,
+                floor: 0.0,
+                anon: 0.3,
+                bid: 0.1,
+                free: 0.0,
+            },
+            large: Anchor {
+                robots: 64,
+                own: 0.25,
+                floor: 0.0,
+                anon: 1.0,
+                bid: 0.01,
+                free: 0.1,
+            },
+        }
+    }
+
+    #[test]
+    fn the_id_section_parses_beside_the_anonymous_rule() {
+        let old = Blob::parse(GOLDEN).unwrap();
+        assert_eq!(old.id_correction(), None);
+        let c = correction();
+        let bytes = spliced(GOLDEN, &section(&c), usize::MAX);
+        let id = Blob::parse(&bytes).unwrap();
+        assert_eq!(id.id_correction(), Some(c));
+        assert_eq!(id.rule(), old.rule());
+        assert_eq!(id.shape(), old.shape());
+        assert_eq!(id.payload().linears, old.payload().linears);
+        assert_ne!(id.crc(), old.crc());
+        // splicing nothing gives the golden bytes back (the framing helper is exact)
+        assert_eq!(spliced(GOLDEN, &[], usize::MAX).as_slice(), GOLDEN);
+    }
+
+    #[test]
+    fn a_bad_id_section_is_a_typed_error() {
+        let c = correction();
+        let sec = section(&c);
+        // cut inside the ID section, or just after it (the anonymous rule missing), with a
+        // correct CRC: the payload ends inside a field
+        let mut pr = Reader::new(GOLDEN);
+        let f = read_frame(&mut pr).unwrap();
+        let mut p = Reader::new(f.payload);
+        read_shape(&mut p).unwrap();
+        p.u8().unwrap();
+        let at = p.pos;
+        for keep in at + 1..=at + sec.len() {
+            let b = spliced(GOLDEN, &sec, keep);
+            assert!(
+                matches!(Blob::parse(&b), Err(BlobError::PayloadTruncated { .. })),
+                "{keep}: {:?}",
+                Blob::parse(&b)
+            );
+        }
+        // every truncation of the file is refused by the framing
+        let full = spliced(GOLDEN, &sec, usize::MAX);
+        for n in [0, 5, 40, full.len() / 2, full.len() - 1] {
+            assert!(Blob::parse(&full[..n]).is_err(), "{n}");
+        }
+        // every bit flip inside the ID section: the CRC
+        let mut b = full.clone();
+        let start = full.len() - 4 - (f.payload.len() + sec.len()) + at;
+        for bit in 0..sec.len() * 8 {
+            b[start + bit / 8] ^= 1 << (bit % 8);
+            assert!(
+                matches!(Blob::parse(&b), Err(BlobError::CrcMismatch { .. })),
+                "bit {bit}"
+            );
+            b[start + bit / 8] ^= 1 << (bit % 8);
+        }
+        assert!(Blob::parse(&b).is_ok());
+        // out-of-range corrections and a nested ID tag
+        let mut bad = c;
+        bad.small.own = -1.0;
+        let b = spliced(GOLDEN, &section(&bad), usize::MAX);
+        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+        let mut bad = c;
+        bad.large.anon = f32::NAN;
+        let b = spliced(GOLDEN, &section(&bad), usize::MAX);
+        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+        let mut bad = c;
+        bad.small.robots = 1;
+        let b = spliced(GOLDEN, &section(&bad), usize::MAX);
+        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+        let b = spliced(GOLDEN, &section(&NO_ID), usize::MAX);
+        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+        let mut twice = sec.clone();
+        twice.extend_from_slice(&sec).unwrap();
+        let b = spliced(GOLDEN, &twice, usize::MAX);
+        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+        // an unknown anonymous rule after the ID section
+        let mut unknown = sec.clone();
+        unknown.push(9).unwrap();
+        let b = spliced(GOLDEN, &unknown, usize::MAX);
+        assert_eq!(Blob::parse(&b), Err(BlobError::UnknownRule { tag: 9 }));
+    }
+
+    #[test]
+    fn an_id_blob_needs_a_roster_and_falls_back_without_one() {
+        use crate::decide::{decide, Choice, CompetitionModel, Scratch};
+        use crate::id_rule::{decide_or_anonymous, Decided};
+        use crate::problem::{Robot, Scenario, Task, World};
+        use crate::quant::RobotQuantModel;
+        use crate::roster::{Roster, RosterError};
+        use crate::Error;
+        let mut tasks = [Task {
+            x: 0.0,
+            y: 0.0,
+            reward: 1.0,
+        }; 24];
+        let mut z = 7u32;
+        for t in tasks.iter_mut() {
+            z = z.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            t.x = ((z >> 8) % 300) as f32;
+            z = z.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            t.y = ((z >> 8) % 200) as f32;
+            t.reward = 0.5 + ((z >> 4) % 50) as f32 / 100.0;
+        }
+        let world = World {
+            width: 300.0,
+            height: 200.0,
+            robots: 4,
+            eps: 0.5,
+        };
+        let scn = Scenario::new(&tasks, world).unwrap();
+        let me = Robot {
+            x: 100.0,
+            y: 50.0,
+            capacity: 0.5,
+        };
+        let anon_only = IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0);
+        let bytes = spliced(GOLDEN, &section(&anon_only), usize::MAX);
+        let (mut s, mut o) = (Scratch::<32>::new(), Choice::<32>::new());
+        // deployed without a roster: a typed refusal, never a decision
+        let mut m = RobotQuantModel::<i8>::from_bytes(&bytes)
+            .unwrap()
+            .deployed();
+        assert_eq!(m.prepare(&scn), Err(Error::RosterRequired));
+        assert_eq!(
+            decide(&scn, &me, &mut m, &mut s, &mut o),
+            Err(Error::RosterRequired)
+        );
+        // the anonymous blob has no ID rule
+        assert!(matches!(
+            RobotQuantModel::<i8>::from_bytes(GOLDEN)
+                .unwrap()
+                .deployed_id::<32>(Roster { id: 0, robots: 4 }),
+            Err(BlobError::NoIdSection)
+        ));
+        // the anonymous decision of the same weights
+        let mut anon = RobotQuantModel::<i8>::from_bytes(GOLDEN)
+            .unwrap()
+            .deployed();
+        let mut want = Choice::<32>::new();
+        decide(&scn, &me, &mut anon, &mut s, &mut want).unwrap();
+        assert!(!want.is_empty());
+        // `anon` alone is the anonymous order; a refused roster falls back to it
+        for (roster, decided) in [
+            (Roster { id: 1, robots: 4 }, Decided::Id),
+            (
+                Roster { id: 9, robots: 4 },
+                Decided::Anonymous(RosterError::IdOutOfRange { id: 9, robots: 4 }),
+            ),
+        ] {
+            let mut id = RobotQuantModel::<i8>::from_bytes(&bytes)
+                .unwrap()
+                .deployed_id::<32>(roster)
+                .unwrap();
+            assert_eq!(
+                decide_or_anonymous(&scn, &me, &mut id, &mut s, &mut o),
+                Ok(decided)
+            );
+            assert_eq!(o.as_slice(), want.as_slice(), "{roster:?}");
+        }
+        // with an own-task bonus the robot takes its own tasks first
+        let bonus = IdCorrection::constant(2.0, 0.5, 0.0, 0.1, 0.0);
+        let bytes = spliced(GOLDEN, &section(&bonus), usize::MAX);
+        let roster = Roster { id: 2, robots: 4 };
+        let mut id = RobotQuantModel::<i8>::from_bytes(&bytes)
+            .unwrap()
+            .deployed_id::<32>(roster)
+            .unwrap();
+        assert_eq!(
+            decide_or_anonymous(&scn, &me, &mut id, &mut s, &mut o),
+            Ok(Decided::Id)
+        );
+        let first = o.first().copied().unwrap();
+        assert!(id.is_own(usize::from(first)));
     }
 
     #[test]

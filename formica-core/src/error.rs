@@ -88,6 +88,9 @@ pub enum Error {
     /// area |Ω| = W·H, the characteristic length ℓ = sqrt(|Ω| / N), or the normalisation
     /// factor ℓ / R̄ or its inverse overflows to ∞ or underflows to 0 (extreme magnitudes).
     DegenerateScale,
+    /// The model's rule needs the robot's ID and N (a weight blob of `formica-id`, decided
+    /// without a roster: [`crate::quant::QuantModel::deployed_id`]).
+    RosterRequired,
 }
 
 /// The core's result type.
@@ -138,6 +141,9 @@ impl fmt::Display for Error {
             Error::InvalidParameter => f.write_str("a model parameter is out of range"),
             Error::DegenerateScale => f.write_str(
                 "workspace area, swarm size and rewards give a zero or infinite bid scale",
+            ),
+            Error::RosterRequired => f.write_str(
+                "the weight blob's rule (formica-id) needs the robot's ID and N (a roster)",
             ),
         }
     }

@@ -43,8 +43,16 @@
 //! roster N that differs from the world's) is [`IdError::Roster`] from [`IdOwned::begin`] and
 //! [`IdOwned::set_roster`] ([`Error::InvalidParameter`] through
 //! [`CompetitionModel::prepare`]); a correction out of range is [`Error::InvalidParameter`].
+//! [`decide_or_anonymous`] is the robot's whole decision with its fallback: a refused roster
+//! entry makes it decide with the anonymous inner model alone.
+//!
+//! # From the weight blob
+//! A blob exported from a `formica-id` model carries the correction beside the anonymous rule
+//! ([`crate::blob::Blob::id_correction`]); [`crate::quant::QuantModel::deployed_id`] builds
+//! this rule over the int8 model, and the anonymous `deployed()` of such a blob refuses to
+//! decide ([`Error::RosterRequired`]).
 
-use crate::decide::CompetitionModel;
+use crate::decide::{decide, decide_prepared, Choice, CompetitionModel, Scratch};
 use crate::error::{Error, Result};
 use crate::id_deal::{deal_order, owner, DealScratch, IdError};
 use crate::problem::{Robot, Scenario, World};
@@ -385,10 +393,49 @@ impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
     }
 }
 
+/// Which rule decided in [`decide_or_anonymous`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decided {
+    /// `formica-id`, with the robot's roster entry.
+    Id,
+    /// The anonymous inner model alone, because the core refused the roster entry (why).
+    Anonymous(crate::roster::RosterError),
+}
+
+/// One robot's decision with `formica-id`, and the robot's fallback: with a roster entry the
+/// core refuses (ID ≥ N, N < 2, a roster N that differs from the world's) the robot decides
+/// with the anonymous inner model alone (for a weight blob: the anonymous rule it was
+/// exported with) and keeps working. The robot assumes its own capacity of the others
+/// ([`IdOwned::assume_capacity`]).
+///
+/// # Errors
+/// The core's refusal of the scenario, the robot or the correction ([`IdError::Core`]'s
+/// error); the choice is then not usable (keep the previous one).
+pub fn decide_or_anonymous<M: CompetitionModel, const T: usize, const C: usize>(
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    rule: &mut IdOwned<M, T>,
+    scratch: &mut Scratch<C>,
+    out: &mut Choice<C>,
+) -> Result<Decided> {
+    rule.assume_capacity(robot.capacity);
+    match rule.begin(scn) {
+        Ok(()) => {
+            decide_prepared(scn, robot, &*rule, scratch, out)?;
+            Ok(Decided::Id)
+        }
+        Err(IdError::Roster(why)) => {
+            decide(scn, robot, &mut rule.inner, scratch, out)?;
+            Ok(Decided::Anonymous(why))
+        }
+        Err(IdError::Core(e)) => Err(e),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::decide::{decide_prepared, Choice, Greedy, Scratch};
+    use crate::decide::Greedy;
     use crate::id_deal::{id_deal, DealConfig};
     use crate::problem::Task;
     use crate::roster::RosterError;

@@ -1277,6 +1277,10 @@ pub struct QuantModel<
 > {
     weights: QuantWeights<'a, A, D, M, H, F, G>,
     state: QState<A, D, M, C>,
+    /// The blob carries the ID rule and no roster was given: `prepare` refuses
+    /// ([`crate::Error::RosterRequired`]; cleared by [`Self::deployed_id`] and
+    /// [`Self::deployed_anonymous`]).
+    needs_roster: bool,
 }
 
 /// The quantised model robots run ([`crate::model::ROBOT_SHAPE`]: D = 8, M = 8, H = 2, F = 16,
@@ -1316,6 +1320,7 @@ impl<
     /// A model with fresh (zeroed) state.
     pub fn new(weights: QuantWeights<'a, A, D, M, H, F, G>) -> Self {
         Self {
+            needs_roster: weights.blob().id_correction().is_some(),
             weights,
             state: QState::new(),
         }
@@ -1345,10 +1350,43 @@ impl<
         self.weights.rule()
     }
 
-    /// This model under the blob's rule: the robot's competition model.
+    /// This model under the blob's rule: the robot's competition model. A blob of the ID
+    /// rule (`formica-id`) needs the robot's roster: here its model refuses to prepare
+    /// ([`crate::Error::RosterRequired`]); use [`Self::deployed_id`] (or, without a roster,
+    /// [`Self::deployed_anonymous`]).
     pub fn deployed(self) -> Deployed<Self> {
         let rule = self.rule();
         Deployed::new(self, rule)
+    }
+
+    /// This model under the blob's anonymous rule, ignoring an ID correction the blob may
+    /// carry (the fallback of a `formica-id` robot without a usable roster).
+    pub fn deployed_anonymous(mut self) -> Deployed<Self> {
+        self.needs_roster = false;
+        self.deployed()
+    }
+
+    /// `formica-id` (docs/ids.md §3b): the model under the blob's anonymous rule, corrected
+    /// by the deal's ownership with the blob's [`crate::id_rule::IdCorrection`], for the
+    /// robot with roster entry `roster` over at most `T` tasks (the roster is checked
+    /// against each scenario in [`crate::id_rule::IdOwned::begin`]).
+    ///
+    /// # Errors
+    /// [`BlobError::NoIdSection`] for an anonymous blob.
+    pub fn deployed_id<const T: usize>(
+        self,
+        roster: crate::roster::Roster,
+    ) -> core::result::Result<crate::id_rule::IdOwned<Deployed<Self>, T>, BlobError> {
+        let correction = self
+            .weights
+            .blob()
+            .id_correction()
+            .ok_or(BlobError::NoIdSection)?;
+        Ok(crate::id_rule::IdOwned::new(
+            self.deployed_anonymous(),
+            correction,
+            roster,
+        ))
     }
 
     /// See [`QuantWeights::trace`].
@@ -1373,6 +1411,9 @@ impl<
     > DensitySource for QuantModel<'_, A, D, M, H, F, G, C>
 {
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        if self.needs_roster {
+            return Err(crate::Error::RosterRequired);
+        }
         self.weights.prepare(scn, &mut self.state);
         Ok(())
     }

@@ -22,6 +22,13 @@
 //!   swarm grows, fitted on validation scenarios at two swarm sizes by formica-host's
 //!   trainer (docs/training.md, "The deployed β").
 //!
+//! - the ID rule (wire tag [`ID_TAG`], `formica-id`, docs/ids.md §3b): one of the rules above
+//!   corrected by the deal's ownership ([`crate::id_rule::IdOwned`]); the blob carries the
+//!   correction beside the anonymous rule ([`crate::blob::Payload::id`]). Such a blob needs
+//!   the robot's roster ([`crate::quant::QuantModel::deployed_id`]); deployed without one
+//!   ([`crate::quant::QuantModel::deployed`]) its model refuses to prepare with
+//!   [`Error::RosterRequired`].
+//!
 //! Cost per task: one density (the source's) plus O(B) for the rule.
 
 use crate::decide::{CompetitionModel, DensityCompetition, DensitySource};
@@ -29,6 +36,9 @@ use crate::error::{Error, Result};
 use crate::marginal::{robot_seed, MarginalValue, Noise};
 use crate::problem::{Robot, Scenario};
 use crate::quantile::QuantileRule;
+
+/// The wire tag of the ID rule (`formica-id`): the correction, then the anonymous rule.
+pub const ID_TAG: u32 = 4;
 
 /// The rule a blob deploys.
 #[derive(Debug, Clone, Copy, PartialEq)]

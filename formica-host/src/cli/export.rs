@@ -10,7 +10,8 @@ use std::path::PathBuf;
 /// Arguments of `export`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ExportArgs {
-    /// The float checkpoint (`formica-host train --out`).
+    /// The float checkpoint (`formica-host train --out`), or a `formica-id` model
+    /// (`train --ids --out`): its blob then also carries the ID correction.
     #[arg(long, value_name = "PATH")]
     pub model: PathBuf,
     /// Where to write the blob.
@@ -70,8 +71,16 @@ fn act_width(s: &str) -> Result<ActWidth, String> {
 pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
     let bytes =
         std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
-    let ckpt = Checkpoint::from_bytes(&bytes)
-        .with_context(|| format!("checkpoint {}", args.model.display()))?;
+    // a formica-id model (`train --ids`): its anonymous checkpoint, plus the ID section
+    let (ckpt, id) = if bytes.starts_with(&crate::ids::learn::MAGIC) {
+        let m = crate::ids::learn::IdModel::from_bytes(&bytes)
+            .with_context(|| format!("model {}", args.model.display()))?;
+        (m.base, Some(m.correction))
+    } else {
+        let c = Checkpoint::from_bytes(&bytes)
+            .with_context(|| format!("checkpoint {}", args.model.display()))?;
+        (c, None)
+    };
     // the export settings at `bits`-bit activations, with every option given
     let config = |bits: u8| {
         let mut cfg = ExportConfig::for_bits(bits);
@@ -117,7 +126,9 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         .as_ref()
         .map(|path| (path, crate::atomic::Pending::new(path)));
     cfg.validate()?;
-    let (blob, report) = export_checkpoint(&ckpt, &bytes, &cfg)?;
+    // the parity checks below run the anonymous rule (the ID rule's is firmware-sim's)
+    let export_cfg = ExportConfig { id, ..cfg.clone() };
+    let (blob, report) = export_checkpoint(&ckpt, &bytes, &export_cfg)?;
     if let Some((path, p)) = &pending {
         std::fs::write(p.path(), serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;
@@ -129,7 +140,7 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     println!(
-        "{}: {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios{}",
+        "{}: {} bytes, int8 weights, {}-bit activations, CRC-32 {:#010x}, calibrated on {} scenarios{}{}",
         args.out.display(),
         report.bytes,
         report.act_bits,
@@ -139,6 +150,11 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
             format!(", {} biases clamped", report.clamped_biases)
         } else {
             String::new()
+        },
+        if id.is_some() {
+            ", with formica-id's ID section (decide with a roster: firmware-sim checks its parity)"
+        } else {
+            ""
         }
     );
     if cfg.rule.is_none() {
@@ -148,7 +164,8 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
         };
         if let Some(p) = parity {
             println!(
-                "int8 parity on the checkpoint's selection scenarios: agreement {:.3} %, objective difference {:.3} % ({})",
+                "int8 parity{} on the checkpoint's selection scenarios: agreement {:.3} %, objective difference {:.3} % ({})",
+                if id.is_some() { " of the anonymous rule" } else { "" },
                 100.0 * p.agreement,
                 100.0 * p.objective,
                 if p.holds() {

@@ -38,6 +38,7 @@ use formica_core::fixed::{
     Requant, Requant2, RowRequant, RowRequant2, ATT_FRAC, LOG2_FRAC, MULT_BITS, PROB_FRAC,
     ROW_MULT_BITS, ROW_SHIFT_MAX, SHIFT_MAX,
 };
+use formica_core::id_rule::IdCorrection;
 use formica_core::model::{Shape, INPUTS, LAYERS};
 use formica_core::quant::layout::{
     act, block_tensor, float_source, linear_name, linear_spec, tensor_name, Kind, ACT_TENSORS,
@@ -61,6 +62,9 @@ pub struct ExportConfig {
     /// A quantile rule to write instead of the checkpoint's deployment rule (`None`: the
     /// checkpoint's own, whichever kind).
     pub rule: Option<QuantileRule>,
+    /// `formica-id`'s correction to write beside the rule (the blob's ID section,
+    /// docs/weights-format.md; `None`: an anonymous blob). [`export_id_model`] sets it.
+    pub id: Option<IdCorrection>,
 }
 
 impl ExportConfig {
@@ -75,6 +79,7 @@ impl ExportConfig {
             headroom: if wide { 2.0 } else { 1.0 },
             input_headroom: if wide { 2.0 } else { 1.25 },
             rule: None,
+            id: None,
         }
     }
 
@@ -102,6 +107,11 @@ impl ExportConfig {
                 "--calib-scenarios must be at least 1 (of at least one preset), got {}",
                 self.calib.scenarios
             ));
+        }
+        if let Some(c) = self.id {
+            if !c.is_valid() {
+                return bad(format!("ID correction out of range: {c:?}"));
+            }
         }
         if let Some(r) = self.rule {
             if !(0.0..=1.0).contains(&r.level) {
@@ -146,6 +156,9 @@ pub enum ExportError {
     /// The core refused the blob just written (a bug in the exporter).
     #[error("the core refuses the exported blob: {0}")]
     SelfCheck(BlobError),
+    /// The `formica-id` model file is unusable.
+    #[error("{0}")]
+    IdModel(#[from] crate::ids::learn::IdModelError),
 }
 
 /// What an export did.
@@ -544,6 +557,7 @@ pub fn export_with_ranges(
         shape: *shape,
         act_bits: cfg.act_bits,
         rule,
+        id: cfg.id.unwrap_or(formica_core::blob::NO_ID),
         input_inv_scale: q.input_inv,
         act_scale,
         linears,
@@ -671,7 +685,28 @@ pub fn export_checkpoint(
     )
 }
 
-/// Reads the checkpoint at `model`, exports it and writes the blob to `out`.
+/// Exports a `formica-id` model ([`crate::ids::learn::IdModel`], `train --ids`): the
+/// anonymous checkpoint inside it as [`export_checkpoint`] does, plus its correction in the
+/// blob's ID section (docs/weights-format.md, "Rule"). `file_bytes` are the ID model file's
+/// bytes (their CRC-32 is recorded). The anonymous part of the blob is byte-identical to the
+/// export of the anonymous checkpoint alone except for the ID section and that CRC.
+///
+/// # Errors
+/// As [`export_checkpoint`].
+pub fn export_id_model(
+    model: &crate::ids::learn::IdModel,
+    file_bytes: &[u8],
+    cfg: &ExportConfig,
+) -> Result<(Vec<u8>, ExportReport), ExportError> {
+    let cfg = ExportConfig {
+        id: Some(model.correction),
+        ..cfg.clone()
+    };
+    export_checkpoint(&model.base, file_bytes, &cfg)
+}
+
+/// Reads the checkpoint (or the `formica-id` model) at `model`, exports it and writes the
+/// blob to `out`.
 ///
 /// # Errors
 /// As [`export_checkpoint`], and [`ExportError::Io`].
@@ -686,8 +721,12 @@ pub fn export_file(
     };
     cfg.validate()?;
     let bytes = std::fs::read(model).map_err(io(model))?;
-    let ckpt = Checkpoint::from_bytes(&bytes)?;
-    let (blob, report) = export_checkpoint(&ckpt, &bytes, cfg)?;
+    let (blob, report) = if bytes.starts_with(&crate::ids::learn::MAGIC) {
+        let m = crate::ids::learn::IdModel::from_bytes(&bytes)?;
+        export_id_model(&m, &bytes, cfg)?
+    } else {
+        export_checkpoint(&Checkpoint::from_bytes(&bytes)?, &bytes, cfg)?
+    };
     crate::atomic::write(out, &blob).map_err(io(out))?;
     Ok(report)
 }

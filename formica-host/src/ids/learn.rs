@@ -235,6 +235,25 @@ impl FormicaIdPolicy {
         })
     }
 
+    /// The method of an anonymous checkpoint under another deployment rule than its own (a
+    /// blob's, for the int8-vs-float comparison) and a correction.
+    ///
+    /// # Errors
+    /// As [`Self::new`] ([`IdModelError::Rule`] for a rule out of range).
+    pub fn with_rule(
+        base: &Checkpoint,
+        rule: BlobRule,
+        correction: IdCorrection,
+    ) -> Result<Self, IdModelError> {
+        if !rule.is_valid() {
+            return Err(IdModelError::Rule);
+        }
+        Ok(Self {
+            rule,
+            ..Self::new(base, correction)?
+        })
+    }
+
     /// The method of an [`IdModel`].
     ///
     /// # Errors
