@@ -6,6 +6,8 @@
 //! firmware-sim --weights weights.fmw --model model.ckpt --scale small|large --scenarios N
 //!              --seed S [--json PATH] [--dropout F,..] [--believed-robots N',..]
 //!              [--position-noise S,..] [--plots DIR]
+//! firmware-sim --weights id.fmw --model id.ckpt ...   (formica-id: a blob with an ID section
+//!              and its `train --ids` model; robot k has ID k; no faults)
 //! firmware-sim report --weights weights.fmw [--act-bits 8|16] [--capacity 64|4096] INPUT.bin...
 //! firmware-sim bench --weights weights.fmw --model model.ckpt --scale small --impl int8|f32
 //! firmware-sim memory --weights weights.fmw
@@ -14,6 +16,7 @@
 use anyhow::{bail, Context};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use firmware_sim::bench::{decision_marker_f32, decision_marker_int8};
+use firmware_sim::id::simulate_id;
 use firmware_sim::plot::fault_svg;
 use firmware_sim::report::{report_text, Image};
 use firmware_sim::sim::{simulate, SimConfig, SimReport};
@@ -26,6 +29,7 @@ use formica_core::{Choice, Robot, Scenario, Scratch};
 use formica_host::checkpoint::Checkpoint;
 use formica_host::cli::parse;
 use formica_host::formica::model_from_checkpoint;
+use formica_host::ids::learn::{is_id_model, IdModel};
 use formica_host::scenario::{generate, Domain, Preset, ScenarioParams};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -60,7 +64,8 @@ struct CompareArgs {
     /// The int8 weight blob (`formica-host export`).
     #[arg(long, value_name = "PATH")]
     weights: Option<PathBuf>,
-    /// The float checkpoint it was exported from.
+    /// The float checkpoint it was exported from (for a blob with formica-id's ID section:
+    /// the `train --ids` model).
     #[arg(long, value_name = "PATH")]
     model: Option<PathBuf>,
     /// Scenario preset.
@@ -231,6 +236,30 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
     };
     cfg.validate()?;
     let blob = read(weights)?;
+    let id_blob = Blob::parse(&blob)
+        .map_err(|e| anyhow::anyhow!("weights {}: {e}", weights.display()))?
+        .id_correction()
+        .is_some();
+    match (id_blob, is_id_model(model)) {
+        (true, true) => {
+            anyhow::ensure!(
+                args.plots.is_none(),
+                "--plots: the formica-id comparison runs no fault curves"
+            );
+            return compare_id(args.json.as_deref(), &cfg, &blob, weights, model);
+        }
+        (true, false) => bail!(
+            "weights {} carry formica-id's ID section: give the formica-id model it was exported from (`train --ids`) as --model",
+            weights.display()
+        ),
+        (false, true) => bail!(
+            "model {} is a formica-id model but weights {} are an anonymous blob: export the model again (`formica-host export --model {}`)",
+            model.display(),
+            weights.display(),
+            model.display()
+        ),
+        (false, false) => {}
+    }
     let ckpt = Checkpoint::load(model).with_context(|| format!("model {}", model.display()))?;
     if let Some(dir) = &args.plots {
         // before the run, so an unusable directory fails at once
@@ -274,6 +303,57 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
             fault_svg(&path, &format!("{scale}: {title}"), x, pts).map_err(anyhow::Error::msg)?;
             println!("wrote {}", path.display());
         }
+    }
+    Ok(())
+}
+
+/// The comparison of a blob with an ID section against the float `formica-id` of its model.
+fn compare_id(
+    json: Option<&Path>,
+    cfg: &SimConfig,
+    blob: &[u8],
+    weights: &Path,
+    model: &Path,
+) -> anyhow::Result<()> {
+    let m = IdModel::load(model).with_context(|| format!("model {}", model.display()))?;
+    let r = match act_bits(blob, weights)? {
+        8 => simulate_id::<i8>(blob, &m, cfg)?,
+        _ => simulate_id::<i16>(blob, &m, cfg)?,
+    };
+    println!(
+        "formica-id, {} x {} ({}, {} scenarios, seed {}), int8 weights / {}-bit activations, robot k has ID k:",
+        r.robots, r.tasks, r.scale, r.scenarios, r.seed, r.act_bits
+    );
+    println!(
+        "  decision agreement {:.4}% ({} of {} (robot, task) pairs differ, {} robots chose otherwise)",
+        100.0 * r.decision_agreement,
+        r.pair_disagreements,
+        u64::from(r.scenarios) * u64::from(r.robots) * r.tasks as u64,
+        r.robots_with_other_choice
+    );
+    println!(
+        "  objective float {:.4}, int8 {:.4}: rel. diff {:.4}% (max per scenario {:.4}%)",
+        r.objective_float_mean,
+        r.objective_quant_mean,
+        100.0 * r.objective_rel_diff,
+        100.0 * r.objective_rel_diff_max
+    );
+    println!(
+        "  parity (agreement >= {}%, objective within {}%): {}; {} int8 robots fell back to the anonymous rule{}",
+        100.0 * formica_host::train::PARITY_AGREEMENT,
+        100.0 * formica_host::train::PARITY_OBJECTIVE,
+        if r.holds() { "holds" } else { "MISSED" },
+        r.anonymous_fallbacks,
+        if r.correction_is_models && r.rule_is_models {
+            ""
+        } else {
+            " (the blob's rule or correction differs from the model file's: the float side runs the blob's)"
+        }
+    );
+    println!("  round wall time: mean {:.3} s", r.round_seconds_mean);
+    if let Some(path) = json {
+        formica_host::atomic::write(path, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

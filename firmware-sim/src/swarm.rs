@@ -148,6 +148,11 @@ impl BlobCopies {
     pub fn new(blob: &[u8], n: usize) -> Self {
         Self((0..n).map(|_| blob.to_vec()).collect())
     }
+
+    /// The copies, by robot.
+    pub fn iter(&self) -> impl Iterator<Item = &[u8]> {
+        self.0.iter().map(Vec::as_slice)
+    }
 }
 
 /// N cores.
