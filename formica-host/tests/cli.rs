@@ -494,3 +494,60 @@ fn rosters_are_read_and_bad_ones_refused_with_their_reason() {
     assert!(a.is_array() && b.is_array());
     assert_ne!(a, b, "another roster deals the tasks otherwise");
 }
+
+#[test]
+fn export_of_an_id_model_writes_its_id_section() {
+    use formica_core::blob::Blob;
+    use formica_core::id_rule::IdCorrection;
+    use formica_host::checkpoint::Checkpoint;
+    use formica_host::ids::learn::IdModel;
+    let dir = tmp("export-id");
+    fixtures(&dir);
+    let correction = IdCorrection::constant(1.0, 0.0, 0.1, 0.5, 0.0);
+    let m = IdModel {
+        base: Checkpoint::load(&dir.join("model.ckpt")).unwrap(),
+        correction,
+        validation: [0.0, 0.0],
+    };
+    let (id, out) = (dir.join("id.ckpt"), dir.join("id.fmw"));
+    m.save(&id).unwrap();
+    let o = run(
+        EXE,
+        &[
+            "export",
+            "--model",
+            id.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--calib-scenarios",
+            "1",
+        ],
+    );
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    assert!(o.stdout.contains("ID section"), "{}", o.stdout);
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(
+        Blob::parse(&bytes).unwrap().id_correction(),
+        Some(correction)
+    );
+    // a damaged ID model: one error line naming the file, nothing written
+    let mut bad = std::fs::read(&id).unwrap();
+    bad.truncate(bad.len() / 2);
+    std::fs::write(&id, &bad).unwrap();
+    let out2 = dir.join("id2.fmw");
+    let o = run(
+        EXE,
+        &[
+            "export",
+            "--model",
+            id.to_str().unwrap(),
+            "--out",
+            out2.to_str().unwrap(),
+            "--calib-scenarios",
+            "1",
+        ],
+    );
+    let name = id.to_str().unwrap();
+    assert_eq!(bad_outcome(&o, name), None, "{o:?}");
+    assert!(!out2.exists());
+}
