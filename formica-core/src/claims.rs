@@ -3,8 +3,9 @@
 //! hears. The radio itself (who hears whom, losses) is the host's network model.
 //!
 //! # Protocol
-//! A robot starts from its communication-free decision (FORMICA's rule, or greedy) and holds
-//! those tasks as its *claims*. Then, in each of K synchronous rounds:
+//! A robot starts from a decision of its own (greedy's knapsack by bid, or FORMICA's
+//! communication-free rule) and holds those tasks as its *claims*. Then, in each of K
+//! synchronous rounds:
 //! 1. it broadcasts one claim message ([`Claims::encode`]): its robot index and up to
 //!    [`claims_per_packet`] `(task, bid)` pairs in one packet, in the caller's priority order
 //!    when it holds more than fit (the host: highest bid for greedy, highest competing
@@ -17,8 +18,20 @@
 //!    does not hold, on which it heard no better claim, and that still fits its capacity
 //!    (the tasks nobody was heard claiming first, [`Claims::free_first`]).
 //!
-//! Two options turn this into the protocol `formica-claims` runs (both off by default, the
-//! protocol `greedy-claims` runs):
+//! # Last round
+//! [`Claims::end_last_round`] ends the last round of a known budget (method
+//! `formica-claims`, which claims greedy's decision so that each task goes to its highest
+//! bidder). What it adds there is never announced, so it refills by the communication-free
+//! rule's values instead of by bid ([`Claims::end_round_valued`]: `b − c` on a task with a
+//! heard lower claim c, the rule's `b − ĥ` on one nobody claimed). And a robot that read
+//! fewer messages than the caller's threshold ([`Claims::received`]; the host's rule is
+//! `formica_host::claims::min_heard`) cannot trust its claims: it holds the rule's
+//! communication-free decision instead before that refill. With K = 0 the caller executes
+//! that decision.
+//!
+//! # Repacking and releases
+//! Two options, both off by default (the protocol `greedy-claims` runs), used by
+//! `formica-claims-repack` and by `formica-claims` without a budget:
 //! - **Releases** ([`Claims::releases`]). A message that lists every claim its sender holds
 //!   carries the *complete* flag. A receiver whose best heard claim on a task is that
 //!   sender's, and whose message no longer lists it, forgets it: the task was released.
@@ -34,12 +47,10 @@
 //! Without releases, the best heard claim of a task never needs to be forgotten: a robot
 //! drops a task only when it hears a better claim on it, so the robot with the best claim on
 //! a task keeps it, and a task's best claim in the swarm only grows. A repacking robot may
-//! release a task it held best; its complete message says so. With K = 0 nothing is sent and
-//! the robot executes its starting decision.
+//! release a task it held best; its complete message says so.
 //!
-//! [`Claims::end_round_valued`] is another refill (method `formica-claims-heard`): it ranks
-//! the tasks by their value given what the robot heard (`b − c` on a task with a heard lower
-//! claim c, the rule's `b − ĥ` on one nobody claimed).
+//! [`Claims::end_round_valued`] is also a refill for every round (method
+//! `formica-claims-heard`).
 //!
 //! # Wire format (little-endian, one packet)
 //! | bytes | field |
@@ -249,6 +260,7 @@ pub struct Claims<const T: usize> {
     /// others learn exactly what it released (default [`MAX_CLAIMS`]).
     pub repack_room: usize,
     round: u32,
+    received: u32,
 }
 
 /// Whether claim `(b1, r1)` beats claim `(b2, r2)`: a higher bid, or an equal bid from a lower
@@ -306,6 +318,7 @@ impl<const T: usize> Claims<T> {
             repack_until: 0,
             repack_room: MAX_CLAIMS,
             round: 0,
+            received: 0,
         })
     }
 
@@ -321,10 +334,19 @@ impl<const T: usize> Claims<T> {
         self.heard_robot = [NO_ROBOT; T];
         self.load = 0.0;
         self.round = 0;
+        self.received = 0;
+        self.hold(initial, bids)
+    }
+
+    /// Holds `decision` (task indices) instead of the current claims; what was heard and
+    /// counted is kept. The errors and the empty state on error are [`Claims::start`]'s.
+    fn hold(&mut self, decision: &[u16], bids: &[f32]) -> Result<(), ClaimsError> {
+        self.held = [false; T];
+        self.load = 0.0;
         if bids.len() < usize::from(self.tasks) {
             return Err(ClaimsError::Bids);
         }
-        for &j in initial {
+        for &j in decision {
             if j >= self.tasks {
                 self.held = [false; T];
                 self.load = 0.0;
@@ -377,6 +399,11 @@ impl<const T: usize> Claims<T> {
     /// Messages dropped so far, per reason.
     pub fn drops(&self) -> DropCounts {
         self.drops
+    }
+
+    /// Messages read since [`Claims::start`] (the dropped ones not counted).
+    pub fn received(&self) -> u32 {
+        self.received
     }
 
     /// Whether a better claim than this robot's own bid `bid` was heard on task `j`.
@@ -474,6 +501,7 @@ impl<const T: usize> Claims<T> {
     pub fn receive(&mut self, msg: &[u8]) -> Result<usize, DropReason> {
         match self.check(msg) {
             Ok((robot, n)) => {
+                self.received = self.received.saturating_add(1);
                 for k in 0..n {
                     let (j, b) = claim_at(msg, k);
                     let j = usize::from(j);
@@ -638,7 +666,7 @@ impl<const T: usize> Claims<T> {
     fn repack(&mut self, bids: &[f32], order: &[u16], dropped: u16) -> RoundChange {
         let (before, before_load) = (self.held, self.load);
         let before_count = self.held().count();
-        let (free_first, tasks) = (self.free_first, usize::from(self.tasks));
+        let free_first = self.free_first;
         self.held = [false; T];
         self.load = 0.0;
         self.free_first = false;
@@ -654,8 +682,17 @@ impl<const T: usize> Claims<T> {
             let added = self.fill(bids, order);
             return RoundChange { dropped, added };
         }
+        self.changes_since(&before, dropped)
+    }
+
+    /// What differs between `before` and the held set, on top of `dropped` drops.
+    fn changes_since(&self, before: &[bool; T], dropped: u16) -> RoundChange {
         let mut change = RoundChange { dropped, added: 0 };
-        for (&was, &now) in before.iter().zip(self.held.iter()).take(tasks) {
+        for (&was, &now) in before
+            .iter()
+            .zip(self.held.iter())
+            .take(usize::from(self.tasks))
+        {
             if was && !now {
                 change.dropped = change.dropped.saturating_add(1);
             } else if now && !was {
@@ -708,6 +745,36 @@ impl<const T: usize> Claims<T> {
         let order = scratch.order.get(..k).unwrap_or_default();
         let added = self.fill(bids, order);
         RoundChange { dropped, added }
+    }
+}
+
+impl<const T: usize> Claims<T> {
+    /// Ends the last round of a budget (method `formica-claims`, module header "Last
+    /// round"): if fewer than `min_heard` messages were read since the start, the robot
+    /// holds its communication-free decision `fallback` instead of its claims (the radio
+    /// told it too little to trust them); then it drops and refills as
+    /// [`Claims::end_round_valued`] does, with `values` the communication-free rule's
+    /// values `b − ĥ`. No claim made here is ever announced, so the refill's ranking by
+    /// value is what keeps it from the tasks every robot would take.
+    ///
+    /// # Errors
+    /// [`ClaimsError::StartTask`] if `fallback` names a task outside the task list (the
+    /// robot then holds nothing, and the refill fills its knapsack).
+    pub fn end_last_round(
+        &mut self,
+        bids: &[f32],
+        values: &[f32],
+        fallback: &[u16],
+        min_heard: u32,
+        scratch: &mut RefillScratch<T>,
+    ) -> Result<RoundChange, ClaimsError> {
+        if self.received >= min_heard {
+            return Ok(self.end_round_valued(bids, values, scratch));
+        }
+        let before = self.held;
+        let held = self.hold(fallback, bids);
+        self.end_round_valued(bids, values, scratch);
+        held.map(|()| self.changes_since(&before, 0))
     }
 }
 
@@ -995,6 +1062,63 @@ mod tests {
         d.end_round_valued(&bids, &values, &mut s);
         assert!(d.holds(0) && d.holds(3) && !d.holds(2) && !d.holds(1));
         assert_eq!(d.load(), 0.5);
+    }
+
+    #[test]
+    fn the_last_round_keeps_the_claims_of_a_robot_that_heard_enough() {
+        // robot 1 of 3 claims task 0 (its largest bid); the rule's decision is task 2
+        let bids = [0.25, 0.25, 0.125, 0.25];
+        let values = [0.05, 0.2, 0.1, 0.2];
+        let mut c = Claims::<4>::new(1, 3, 4, 0.5).unwrap();
+        c.start(&[0], &bids).unwrap();
+        assert_eq!(c.received(), 0);
+        c.receive(&msg(0, &[(1, 0.5)])).unwrap();
+        // a refused message is not counted
+        assert!(c.receive(&msg(7, &[(1, 0.5)])).is_err());
+        assert_eq!(c.received(), 1);
+        let mut s = RefillScratch::<4>::new();
+        // one message read, one needed: the claims stay and the refill adds 3 (free, 0.8)
+        let change = c.end_last_round(&bids, &values, &[2], 1, &mut s).unwrap();
+        assert_eq!(
+            change,
+            RoundChange {
+                dropped: 0,
+                added: 1
+            }
+        );
+        assert!(c.holds(0) && c.holds(3) && !c.holds(1) && !c.holds(2));
+    }
+
+    #[test]
+    fn the_last_round_falls_back_on_the_rule_when_the_radio_said_too_little() {
+        let bids = [0.25, 0.25, 0.125, 0.25];
+        let values = [0.05, 0.2, 0.1, 0.2];
+        let mut c = Claims::<4>::new(1, 3, 4, 0.5).unwrap();
+        c.start(&[0], &bids).unwrap();
+        c.receive(&msg(0, &[(1, 0.5)])).unwrap();
+        let mut s = RefillScratch::<4>::new();
+        // two messages needed: it holds the rule's decision {1, 2} instead; 1 is beaten
+        // (dropped), then the valued refill takes 3 (ratio 0.8, free); 0 no longer fits
+        let change = c
+            .end_last_round(&bids, &values, &[1, 2], 2, &mut s)
+            .unwrap();
+        assert_eq!(
+            change,
+            RoundChange {
+                dropped: 1,
+                added: 2
+            }
+        );
+        assert!(c.holds(2) && c.holds(3) && !c.holds(0) && !c.holds(1));
+        assert_eq!(c.load(), 0.375);
+        // a fallback naming an unknown task: typed error, and the robot still fills
+        let mut d = Claims::<4>::new(1, 3, 4, 0.5).unwrap();
+        d.start(&[0], &bids).unwrap();
+        assert_eq!(
+            d.end_last_round(&bids, &values, &[9], 1, &mut s),
+            Err(ClaimsError::StartTask)
+        );
+        assert!(d.load() > 0.0 && d.load() <= 0.5);
     }
 
     #[test]

@@ -15,8 +15,9 @@
 //! | `formica-id` | robots know their IDs: the learned anonymous rule corrected by the deal's ownership, `--model PATH` from `train --ids` ([`crate::ids::learn`]) | no |
 //! | `id-br`   | robots know their IDs: per-ID best-response equilibrium on a shared virtual swarm ([`crate::ids::br`]) | no |
 //! | `cbba`    | CBBA (Choi, Brunet, How 2009) over the `--net-*` radio ([`crate::cbba`]) | radio |
-//! | `formica-claims` | `formica`'s decision, then rounds of one claims packet per robot (`--model PATH`, [`crate::claims`]) | radio |
-//! | `formica-claims-bid` | the same without repacking or releases (refill by bid only) | radio |
+//! | `formica-claims` | rounds of one claims packet per robot from the robot's own bids; in the last round `formica`'s rule (`--model PATH`) refills, and is the decision of a robot that heard too little ([`crate::claims`]) | radio |
+//! | `formica-claims-repack` | `formica`'s decision, then the rounds, with repacking and releases | radio |
+//! | `formica-claims-bid` | `formica-claims-repack` without repacking or releases (refill by bid only) | radio |
 //! | `formica-claims-rule` | `formica-claims-bid` refilled in the rule's own order instead of by bid | radio |
 //! | `formica-claims-heard` | `formica-claims-bid` refilled by the value given what was heard (b − c, or b − ĥ) | radio |
 //! | `greedy-claims` | `formica-claims-bid`'s protocol started from greedy | radio |
@@ -67,6 +68,7 @@ pub const METHODS: &[&str] = &[
     "formica-id",
     "cbba",
     "formica-claims",
+    "formica-claims-repack",
     "formica-claims-bid",
     "formica-claims-rule",
     "formica-claims-heard",
@@ -215,17 +217,10 @@ pub fn policy_by_name(name: &str, opts: &MethodOptions) -> Result<Box<dyn Policy
         }
         "cbba" => Ok(Box::new(crate::cbba::CbbaPolicy::new(opts.net)?)),
         "greedy-claims" => Ok(crate::claims::greedy_claims(opts.net)?),
-        "formica-claims"
-        | "formica-claims-bid"
-        | "formica-claims-rule"
-        | "formica-claims-heard" => {
+        name if crate::claims::Refill::of_method(name).is_some() => {
             let path = opts.model.as_ref().ok_or(MethodError::ModelRequired)?;
-            let refill = match name {
-                "formica-claims" => crate::claims::Refill::Repack,
-                "formica-claims-bid" => crate::claims::Refill::Bid,
-                "formica-claims-heard" => crate::claims::Refill::Heard,
-                _ => crate::claims::Refill::Rule,
-            };
+            let refill =
+                crate::claims::Refill::of_method(name).unwrap_or(crate::claims::Refill::Budgeted);
             match crate::claims::formica_claims(path, opts.net, refill) {
                 Ok(p) => Ok(p),
                 Err(crate::claims::FormicaClaimsError::Net(n)) => Err(MethodError::Net(n)),

@@ -1,21 +1,31 @@
-//! Methods `formica-claims` and `greedy-claims` (and the variants `formica-claims-bid`,
-//! `-rule`, `-heard`): a communication-free decision, then K rounds of the core's claims
+//! Methods `formica-claims` and `greedy-claims` (and the variants `formica-claims-repack`,
+//! `-bid`, `-rule`, `-heard`): each robot's own decision, then K rounds of the core's claims
 //! protocol ([`formica_core::claims`]) over the radio of [`crate::network`] (issue 17,
 //! docs/network.md).
 //!
 //! Every robot runs `formica_core::decide_prepared` with the method's competition model (the
-//! checkpoint's deployment rule for `formica-claims*`, ĥ = 0 for `greedy-claims`) and holds
-//! that decision as its claims. The refill ([`Refill`]) is by bid
-//! (`formica_core::knapsack::preference_order` with values = bids) for `greedy-claims`
-//! (the baseline issue 17 defines) and `formica-claims-bid`; `formica-claims` refills by bid
-//! too and also reads releases and repacks until W·m rounds before the budget ends
-//! ([`Refill::Repack`]; W is the radio's settle window, m = [`swarm_factor`]), where every
-//! robot hears every other (a complete graph). Then, in each round, every working
-//! robot that holds a claim broadcasts one packet
+//! checkpoint's deployment rule for `formica-claims*`, ĥ = 0 for `greedy-claims`). The
+//! methods ([`Refill`]):
+//! - `greedy-claims` (the baseline issue 17 defines) claims greedy's decision and refills by
+//!   bid (`formica_core::knapsack::preference_order` with values = bids).
+//! - `formica-claims` with a budget K claims greedy's decision too (true bids: the protocol
+//!   then gives each task to its highest bidder) and refills by bid; in round K it ends with
+//!   [`formica_core::claims::Claims::end_last_round`]: a robot that read fewer than
+//!   [`min_heard`] messages holds the rule's decision instead, and the refill ranks by the
+//!   rule's values. It repacks while the budget leaves [`BUDGETED_REPACK_WINDOWS`] settle
+//!   windows. Without a budget it is `formica-claims-repack`; with K = 0 it executes the
+//!   rule's decision.
+//! - `formica-claims-repack` claims the rule's decision, refills by bid, reads releases and
+//!   repacks until W·m rounds before the budget ends ([`Refill::Repack`]; W is the radio's
+//!   settle window, m = [`swarm_factor`]), where every robot hears every other (a complete
+//!   graph); `-bid`, `-rule` and `-heard` claim the rule's decision with the plain refill
+//!   by bid, in the rule's order, or by heard value.
+//!
+//! In each round, every working robot that holds a claim broadcasts one packet
 //! ([`formica_core::claims::Claims::encode`]), every receiver reads it through the core, and
 //! every working robot drops what it lost and refills (free tasks first). With K = 0 the
-//! result is the starting rule's own allocation (tested); without a budget the rounds go on
-//! until settled ([`crate::network`]). Failed robots execute nothing.
+//! result is the rule's own allocation (tested); without a budget the rounds go on until
+//! settled ([`crate::network`]). Failed robots execute nothing.
 //!
 //! The core state is const-sized for [`crate::policy::HOST_MAX_TASKS`] tasks (7 bytes per
 //! task per robot: 14.7 MB for 256 robots), with one [`RefillScratch`] per run.
@@ -26,7 +36,7 @@ use crate::network::{NetConfig, NetCounts, NetError, Network, NET_ROUND_CAP};
 use crate::policy::{Allocation, Policy, PolicyError, RunInfo, HOST_MAX_TASKS};
 use crate::scenario::ScenarioData;
 use formica_core::claims::{claims_per_packet, Claims, RefillScratch, CLAIM_BYTES, HEADER_BYTES};
-use formica_core::knapsack::preference_order;
+use formica_core::knapsack::{greedy_fill_into, preference_order};
 use formica_core::marginal::{MarginalValue, Noise};
 use formica_core::quant::rule::RandomisedMarginal;
 use formica_core::{
@@ -48,14 +58,37 @@ fn has_competition(v: &[f32], b: &[f32]) -> bool {
     v.iter().zip(b).any(|(&v, &b)| v != b && b > 0.0)
 }
 
-/// The refill's preference order.
+/// `formica-claims` falls back to its communication-free decision in the last round of a
+/// budget when it estimates that it heard fewer than this share of the other robots at
+/// least once ([`min_heard`]). Chosen among 0.3, 0.5 and 0.7 on 100 small-preset
+/// scenarios of seed 2 (docs/network.md), never on reported ones.
+pub const FALLBACK_SHARE: f64 = 0.3;
+
+/// `formica-claims` with a budget K repacks (and reads releases) up to round
+/// K − 3·W·m (W the settle window, m = [`swarm_factor`]), `formica-claims-repack` up to
+/// K − W·m: its claims are greedy's, whose conflicts take more rounds to clear after a
+/// repack. Chosen among 1, 2 and 3 on 100 small-preset scenarios of seed 2
+/// (docs/network.md).
+pub const BUDGETED_REPACK_WINDOWS: u32 = 3;
+
+/// How a claims method starts and refills.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refill {
+    /// `formica-claims`: the robot claims its own knapsack by bid (greedy's decision: true
+    /// bids, so the protocol resolves each task to its highest bidder) and refills by bid;
+    /// in the last round of a budget it holds the rule's communication-free decision instead
+    /// if it heard too little ([`FALLBACK_SHARE`]) and refills by the rule's values
+    /// ([`formica_core::claims::Claims::end_last_round`]); it repacks and reads releases
+    /// while the budget leaves [`BUDGETED_REPACK_WINDOWS`] settle windows. Without a budget
+    /// it is [`Refill::Repack`] (the rule's decision, repacking, releases: what settles best).
+    /// With K = 0 it executes the rule's decision.
+    Budgeted,
     /// By bid, descending (ties: lower task): `greedy-claims` and `formica-claims-bid`.
     Bid,
     /// By bid, and the robot also repacks while the budget leaves the rounds to settle
-    /// (`Claims::repack_until` = K − W, W the settle window; every round without a budget)
-    /// and forgets claims their senders released (`Claims::releases`): `formica-claims`.
+    /// (`Claims::repack_until` = K − W·m, W the settle window; every round without a budget)
+    /// and forgets claims their senders released (`Claims::releases`):
+    /// `formica-claims-repack`, started from the rule's decision.
     Repack,
     /// The starting rule's own knapsack ranking (value / weight), then the other tasks that
     /// fit by bid: `formica-claims-rule`.
@@ -67,11 +100,12 @@ pub enum Refill {
 }
 
 impl Refill {
-    /// The refill of a `formica-claims*` method name (`formica-claims`, `-bid`, `-rule`,
-    /// `-heard`); `None` for any other name.
+    /// The refill of a `formica-claims*` method name (`formica-claims`, `-repack`, `-bid`,
+    /// `-rule`, `-heard`); `None` for any other name.
     pub fn of_method(name: &str) -> Option<Self> {
         match name {
-            "formica-claims" => Some(Refill::Repack),
+            "formica-claims" => Some(Refill::Budgeted),
+            "formica-claims-repack" => Some(Refill::Repack),
             "formica-claims-bid" => Some(Refill::Bid),
             "formica-claims-rule" => Some(Refill::Rule),
             "formica-claims-heard" => Some(Refill::Heard),
@@ -92,6 +126,8 @@ pub struct Start {
     priority: Vec<Vec<f32>>,
     orders: Vec<Vec<u16>>,
     initial: Vec<Vec<u16>>,
+    /// The rule's own decision ([`Refill::Budgeted`]'s fallback; the initial one otherwise).
+    fallback: Vec<Vec<u16>>,
     capacities: Vec<f32>,
     tasks: usize,
 }
@@ -117,19 +153,20 @@ impl Start {
             bids: Vec::with_capacity(n),
             values: Vec::with_capacity(n),
             refill,
-            repack: refill == Refill::Repack,
+            repack: matches!(refill, Refill::Repack | Refill::Budgeted),
             priority: Vec::with_capacity(n),
             orders: Vec::with_capacity(n),
             initial: Vec::with_capacity(n),
+            fallback: Vec::with_capacity(n),
             capacities: scn.robots.iter().map(|r| r.capacity).collect(),
             tasks: t,
         };
-        let mut order = vec![0u16; t];
+        let (mut order, mut claim) = (vec![0u16; t], vec![0u16; t]);
         for robot in &scn.robots {
             decide_prepared(&core, robot, &model, &mut scratch, &mut choice)?;
             let (v, b) = (&scratch.values()[..t], &scratch.bids()[..t]);
             let k = match refill {
-                Refill::Bid | Refill::Repack | Refill::Heard => {
+                Refill::Budgeted | Refill::Bid | Refill::Repack | Refill::Heard => {
                     preference_order(b, b, robot.capacity, &mut order)
                 }
                 Refill::Rule => preference_order(v, b, robot.capacity, &mut order),
@@ -144,14 +181,26 @@ impl Start {
             } else {
                 b.to_vec()
             });
-            start.initial.push(choice.to_vec());
+            start.fallback.push(choice.to_vec());
+            start.initial.push(if refill == Refill::Budgeted {
+                // greedy's decision: the knapsack by bid
+                let (k, _) = greedy_fill_into(b, b, robot.capacity, &mut order, &mut claim);
+                claim[..k].to_vec()
+            } else {
+                choice.to_vec()
+            });
         }
         Ok(start)
     }
 
-    /// The starting decisions (what K = 0 executes).
+    /// The starting claims (what K = 0 executes, but for [`Refill::Budgeted`]).
     pub fn initial(&self) -> &[Vec<u16>] {
         &self.initial
+    }
+
+    /// The rule's communication-free decisions (what K = 0 executes).
+    pub fn fallback(&self) -> &[Vec<u16>] {
+        &self.fallback
     }
 }
 
@@ -172,6 +221,20 @@ pub fn run<M: CompetitionModel + Clone>(
         rounds,
         packet_bytes,
     )
+}
+
+/// The fewest messages a `formica-claims` robot of a swarm of `robots` must have read in
+/// `rounds` rounds to keep its claims in the last round: with p̂ the share of the
+/// (N − 1)·K messages it could have read, it estimates that it heard each other robot at
+/// least once with probability 1 − (1 − p̂)^K, and falls back below [`FALLBACK_SHARE`]. So
+/// p̂ must reach 1 − (1 − share)^(1/K).
+pub fn min_heard(robots: usize, rounds: u32) -> u32 {
+    if rounds == 0 {
+        return 0;
+    }
+    let k = f64::from(rounds);
+    let p = 1.0 - (1.0 - FALLBACK_SHARE).powf(1.0 / k);
+    (p * robots.saturating_sub(1) as f64 * k).ceil() as u32
 }
 
 /// The smallest m ≥ 1 with 16^m ≥ `robots`: 1 up to 16 robots, 2 up to 256, 3 up to 4096.
@@ -208,15 +271,31 @@ pub fn rounds_from(
     // neighbours only leaves the rest of the swarm with a stale claim)
     let repack_until = match rounds {
         _ if (0..n).any(|i| net.neighbours(i).len() + 1 < n) => 0,
-        Some(k) => k.saturating_sub(net.settle_window(full).saturating_mul(swarm_factor(n))),
+        Some(k) => {
+            let windows = match start.refill {
+                Refill::Budgeted => BUDGETED_REPACK_WINDOWS,
+                _ => 1,
+            };
+            let w = net.settle_window(full).saturating_mul(swarm_factor(n));
+            k.saturating_sub(w.saturating_mul(windows))
+        }
         None => u32::MAX,
     };
+    // Refill::Budgeted's fallback: fewer messages read than this share of (N − 1)·K
+    let min_heard = rounds.map_or(0, |k| min_heard(n, k));
     let mut states: Vec<Box<Claims<HOST_MAX_TASKS>>> = Vec::with_capacity(n);
     for (i, (initial, &cap)) in start.initial.iter().zip(&start.capacities).enumerate() {
         let mut st = Box::new(
             Claims::<HOST_MAX_TASKS>::new(i as u16, robots, t, cap)
                 .map_err(|e| PolicyError::Other(e.to_string()))?,
         );
+        // no round, or no budget: the rule's own decision (Refill::Budgeted's claims are for
+        // a budget; the others start from it anyway)
+        let initial = if rounds.is_none_or(|k| k == 0) {
+            &start.fallback[i]
+        } else {
+            initial
+        };
         st.start(initial, &bids[i])
             .map_err(|e| PolicyError::Other(e.to_string()))?;
         if start.repack && repack_until > 0 {
@@ -260,9 +339,19 @@ pub fn rounds_from(
         let mut changed = false;
         for (i, st) in states.iter_mut().enumerate() {
             if net.alive(i, round) {
+                let last = rounds == Some(round);
                 let c = match start.refill {
+                    Refill::Budgeted if last => st
+                        .end_last_round(
+                            &bids[i],
+                            &start.values[i],
+                            &start.fallback[i],
+                            min_heard,
+                            &mut scratch,
+                        )
+                        .map_err(|e| PolicyError::Other(e.to_string()))?,
                     Refill::Heard => st.end_round_valued(&bids[i], &start.values[i], &mut scratch),
-                    Refill::Bid | Refill::Repack | Refill::Rule => {
+                    Refill::Budgeted | Refill::Bid | Refill::Repack | Refill::Rule => {
                         st.end_round(&bids[i], &orders[i])
                     }
                 };
@@ -400,8 +489,8 @@ pub enum FormicaClaimsError {
     Net(#[from] NetError),
 }
 
-/// `formica-claims` (refill by bid) or `formica-claims-rule` (refill in the rule's order)
-/// from a checkpoint's deployment rule (the same competition models as
+/// A `formica-claims*` method (`refill` says which, [`Refill::of_method`]) with a
+/// checkpoint's deployment rule as its rule (the same competition models as
 /// `crate::formica::policy_from_checkpoint`), over `net`.
 ///
 /// # Errors
@@ -413,7 +502,8 @@ pub fn formica_claims_from(
 ) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
     let model = model_from_checkpoint(ckpt)?;
     let name = match refill {
-        Refill::Repack => "formica-claims",
+        Refill::Budgeted => "formica-claims",
+        Refill::Repack => "formica-claims-repack",
         Refill::Bid => "formica-claims-bid",
         Refill::Heard => "formica-claims-heard",
         Refill::Rule => "formica-claims-rule",
@@ -558,7 +648,13 @@ mod tests {
         for s in 0..n {
             let scn = generate(&p, Domain::Eval, 6, s);
             let mut got = Vec::new();
-            for refill in [Refill::Bid, Refill::Rule, Refill::Repack, Refill::Heard] {
+            for refill in [
+                Refill::Bid,
+                Refill::Rule,
+                Refill::Repack,
+                Refill::Heard,
+                Refill::Budgeted,
+            ] {
                 let m = ClaimsPolicy::new("m", Share, cfg, refill).unwrap();
                 let (a, _) = m.allocate(&scn).unwrap();
                 let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
@@ -589,7 +685,13 @@ mod tests {
             let scn = generate(&p, Domain::Eval, 3, s);
             let (mut b, _) = rule.allocate(&scn).unwrap();
             b.per_robot.iter_mut().for_each(|t| t.sort_unstable());
-            for refill in [Refill::Bid, Refill::Rule, Refill::Repack, Refill::Heard] {
+            for refill in [
+                Refill::Bid,
+                Refill::Rule,
+                Refill::Repack,
+                Refill::Heard,
+                Refill::Budgeted,
+            ] {
                 let m = ClaimsPolicy::new("m", Share, net, refill).unwrap();
                 let (a, info) = m.allocate(&scn).unwrap();
                 assert_eq!(a, b, "{refill:?}, scenario {s}");
@@ -620,6 +722,49 @@ mod tests {
         let m = ClaimsPolicy::new("m", Share, lossy, Refill::Repack).unwrap();
         let scn = generate(&p, Domain::Eval, 5, 0);
         assert_eq!(m.allocate(&scn).unwrap().0, m.allocate(&scn).unwrap().0);
+    }
+
+    /// `formica-claims` claims greedy's decision; a robot that hears (almost) nothing holds
+    /// the rule's decision at the end, one that hears everything keeps its claims' outcome.
+    #[test]
+    fn formica_claims_falls_back_on_the_rule_when_deaf() {
+        let p = ScenarioParams::preset(Preset::Small);
+        let rule = CorePolicy::new("share", Share);
+        let deaf = NetConfig {
+            loss: 0.999,
+            rounds: Some(1),
+            ..NetConfig::default()
+        };
+        for s in 0..5 {
+            let scn = generate(&p, Domain::Eval, 7, s);
+            let start = Start::new(&scn, &Share, Refill::Budgeted).unwrap();
+            let greedy = CorePolicy::new("greedy", Greedy).allocate(&scn).unwrap().0;
+            for (mine, g) in start.initial().iter().zip(&greedy.per_robot) {
+                let (mut mine, mut g) = (mine.clone(), g.clone());
+                mine.sort_unstable();
+                g.sort_unstable();
+                assert_eq!(mine, g, "scenario {s}: the claims are greedy's decision");
+            }
+            let (a, info) = ClaimsPolicy::new("m", Share, deaf, Refill::Budgeted)
+                .unwrap()
+                .allocate(&scn)
+                .unwrap();
+            let (r, _) = rule.allocate(&scn).unwrap();
+            for (held, ruled) in a.per_robot.iter().zip(&r.per_robot) {
+                assert!(ruled.iter().all(|j| held.contains(j)), "scenario {s}");
+            }
+            assert!(info.net.unwrap().messages > 0);
+        }
+    }
+
+    #[test]
+    fn min_heard_is_the_share_of_robots_heard_once() {
+        // K = 1: 0.3 of the 15 others; K = 10: p = 1 − 0.7^0.1 = 0.0351 of 150 messages
+        assert_eq!(min_heard(16, 1), 5);
+        assert_eq!(min_heard(16, 10), 6);
+        assert_eq!(min_heard(16, 0), 0);
+        assert_eq!(min_heard(1, 3), 0);
+        assert!((1..20).all(|k| min_heard(256, k) <= min_heard(256, k + 1)));
     }
 
     #[test]

@@ -284,8 +284,8 @@ pub fn run(cfg: &SweepConfig) -> Result<SweepReport, SweepError> {
             "cbba" => net_impls.push(NetMethod::Cbba),
             "greedy-claims" => net_impls.push(NetMethod::Claims(greedy_claims(cfg.base)?)),
             name if crate::claims::Refill::of_method(name).is_some() => {
-                let refill =
-                    crate::claims::Refill::of_method(name).unwrap_or(crate::claims::Refill::Repack);
+                let refill = crate::claims::Refill::of_method(name)
+                    .unwrap_or(crate::claims::Refill::Budgeted);
                 let path = cfg
                     .model
                     .as_ref()
