@@ -15,9 +15,10 @@
 //! - bare-metal targets (`target_os = "none"`: the robots' Cortex-M) compare the products as
 //!   integers (a positive finite f32 is `m · 2^e` with an integer `m < 2^24`, so a product is
 //!   `(m_1 m_2) · 2^(e_1 + e_2)` with a 48-bit `m_1 m_2`: one 32 × 32 → 64 multiply,
-//!   `cmp_products`) where two f32 quotients do not already decide
-//!   (`cmp_products_quick`), and sort with a heapsort: no software double arithmetic on a
-//!   single-precision FPU, 0.4 KB of code where `sort_unstable_by` takes 6 KB;
+//!   `cmp_products`) where the two candidates' rounded f32 quotients `v/w` do not already
+//!   decide (`ratio_before`), and sort with a bottom-up heapsort: no software double
+//!   arithmetic on a single-precision FPU, 1.4 KB of code where `sort_unstable_by` takes
+//!   6 KB;
 //! - hosted targets multiply in f64 (exact: 48-bit significands) and use the library's
 //!   `sort_unstable_by`, faster where doubles are hardware.
 //!
@@ -52,7 +53,8 @@ fn candidate(v: f32, w: f32, capacity: f32) -> bool {
 }
 
 /// Orders candidate `a` before `b` (SPEC.md §4): ratio descending (exact cross products,
-/// compared by `cmp`: [`cmp_products_quick`] on bare metal, [`cmp_products_f64`] on hosts),
+/// compared by `cmp`: [`cmp_products`] on bare metal, behind [`ratio_before`]'s quotients,
+/// [`cmp_products_f64`] on hosts),
 /// then value descending, then index ascending.
 #[inline]
 fn before(
@@ -76,27 +78,35 @@ fn before(
 #[inline]
 fn sort_candidates(cands: &mut [u16], values: &[f32], weights: &[f32]) {
     #[cfg(target_os = "none")]
-    heap_sort(cands, |a, b| {
-        before(values, weights, a, b, cmp_products_quick) == Ordering::Less
-    });
+    heap_sort(cands, |a, b| ratio_before(values, weights, a, b));
     #[cfg(not(target_os = "none"))]
     cands.sort_unstable_by(|&a, &b| before(values, weights, a, b, cmp_products_f64));
 }
 
-/// [`cmp_products`], decided by two f32 divisions where they suffice: `a·b` vs `c·d` is
-/// `a/d` vs `c/b`, and correctly rounded division is monotone, so two different rounded
-/// quotients are in the order of the exact ones (equal exact quotients round alike); the
-/// bit patterns of non-negative floats, 0 and ∞ included, are ordered as their values. Only
-/// equal rounded quotients go to the exact integer comparison. The same order (tested).
+/// `before(..) == Less`, the heapsort's comparison on bare metal, with its fast path
+/// inline: `v_a·w_b` vs `v_b·w_a` is `v_a/w_a` vs `v_b/w_b`, and correctly rounded division
+/// is monotone, so two different rounded quotients are in the order of the exact ratios
+/// (equal exact ratios round alike; the bit patterns of non-negative floats, ∞ included,
+/// are ordered as their values). Only equal quotients go to the exact comparison and the
+/// ties ([`before`] with [`cmp_products`], out of line). The same answer (tested).
 #[cfg_attr(not(target_os = "none"), allow(dead_code))]
-#[inline]
-fn cmp_products_quick(a: f32, b: f32, c: f32, d: f32) -> Ordering {
-    let (p, q) = ((a / d).to_bits(), (c / b).to_bits());
-    if p == q {
-        cmp_products(a, b, c, d)
+#[inline(always)]
+fn ratio_before(values: &[f32], weights: &[f32], a: u16, b: u16) -> bool {
+    let qa = (get(values, a) / get(weights, a)).to_bits();
+    let qb = (get(values, b) / get(weights, b)).to_bits();
+    if qa == qb {
+        ratio_tie_before(values, weights, a, b)
     } else {
-        p.cmp(&q)
+        qa > qb
     }
+}
+
+/// [`ratio_before`] for equal rounded quotients: the exact order of [`before`].
+#[cfg_attr(not(target_os = "none"), allow(dead_code))]
+#[inline(never)]
+#[cold]
+fn ratio_tie_before(values: &[f32], weights: &[f32], a: u16, b: u16) -> bool {
+    before(values, weights, a, b, cmp_products) == Ordering::Less
 }
 
 /// The order of the products `a·b` and `c·d` of positive finite f32, in f64 (exact).
@@ -133,18 +143,22 @@ fn get(s: &[f32], i: u16) -> f32 {
 /// Sorts `v` ascending under `less`, a strict total order (so every correct sort gives the
 /// same permutation): in-place heapsort, O(K log K) comparisons, no recursion, no
 /// allocation, and a few hundred bytes of code where `sort_unstable_by` takes 6 KB on a
-/// Cortex-M4 (docs/firmware.md, "int8 measurements").
+/// Cortex-M4 (docs/firmware.md, "int8 measurements"). The sift is Floyd's bottom-up one
+/// ([`sift_down`]): about half the comparisons of the classic sift, and the same heap after
+/// every step, so the same permutation even for an order with ties (tested against the
+/// classic heapsort).
 pub(crate) fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
     let n = v.len();
     for root in (0..n / 2).rev() {
-        sift_down(v, root, n, &mut less);
+        if let Some(&top) = v.get(root) {
+            sift_down(v, root, top, n, &mut less);
+        }
     }
     for end in (1..n).rev() {
         if let (Some(&first), Some(&last)) = (v.first(), v.get(end)) {
-            set(v, 0, last);
             set(v, end, first);
+            sift_down(v, 0, last, end, &mut less);
         }
-        sift_down(v, 0, end, &mut less);
     }
 }
 
@@ -157,26 +171,46 @@ fn set(v: &mut [u16], i: usize, x: u16) {
     }
 }
 
-/// Moves `v[root]` down the max-heap `v[..end]` to its place.
+/// Puts `top` into the max-heap `v[root..end]` whose slot `root` it leaves free, where the
+/// classic sift would (Floyd): the free slot goes down to a leaf along the larger child
+/// (one comparison a level, each child moved up), then `top` climbs back while its parent
+/// is not above it (usually a level or two: `top` came from the bottom). The classic sift
+/// stops at the first child not above `top`; the slots below it are moved up and back down
+/// here, so the heap is the same.
 #[inline]
-fn sift_down(v: &mut [u16], mut root: usize, end: usize, less: &mut impl FnMut(u16, u16) -> bool) {
+fn sift_down(
+    v: &mut [u16],
+    root: usize,
+    top: u16,
+    end: usize,
+    less: &mut impl FnMut(u16, u16) -> bool,
+) {
     let end = end.min(v.len());
+    let mut hole = root;
     loop {
-        let left = 2 * root + 1;
-        let (Some(&l), Some(&top)) = (v.get(left).filter(|_| left < end), v.get(root)) else {
-            return;
+        let left = 2 * hole + 1;
+        let Some(&l) = v.get(left).filter(|_| left < end) else {
+            break;
         };
         let (child, c) = match v.get(left + 1) {
             Some(&r) if left + 1 < end && less(l, r) => (left + 1, r),
             _ => (left, l),
         };
-        if !less(top, c) {
-            return;
-        }
-        set(v, root, c);
-        set(v, child, top);
-        root = child;
+        set(v, hole, c);
+        hole = child;
     }
+    while hole > root {
+        let parent = (hole - 1) / 2;
+        let Some(&p) = v.get(parent) else {
+            break;
+        };
+        if less(top, p) {
+            break;
+        }
+        set(v, hole, p);
+        hole = parent;
+    }
+    set(v, hole, top);
 }
 
 /// A finite capacity and the unit `u = 2^(e − 52)` of the running bound (module header).
@@ -482,9 +516,12 @@ mod tests {
             };
             let want = cmp_products_f64(a, b, c, d);
             assert_eq!(cmp_products(a, b, c, d), want, "{a:e} {b:e} {c:e} {d:e}");
+            // the bare-metal comparison of candidates (value, weight) = (c, b) and (a, d):
+            // c·d vs a·b by their quotients c/b and a/d, then the exact products and ties
+            let (values, weights) = ([c, a], [b, d]);
             assert_eq!(
-                cmp_products_quick(a, b, c, d),
-                want,
+                ratio_before(&values, &weights, 0, 1),
+                before(&values, &weights, 0, 1, cmp_products_f64) == Ordering::Less,
                 "{a:e} {b:e} {c:e} {d:e}"
             );
         }
@@ -557,6 +594,162 @@ mod tests {
                 assert_eq!(v, want, "n {n}");
             }
         }
+    }
+
+    /// The classic heapsort (the sift stops at the first child not above the moving
+    /// element), as the core had it before the bottom-up sift: the reference order.
+    fn classic_heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
+        fn sift(
+            v: &mut [u16],
+            mut root: usize,
+            end: usize,
+            less: &mut impl FnMut(u16, u16) -> bool,
+        ) {
+            loop {
+                let left = 2 * root + 1;
+                if left >= end {
+                    return;
+                }
+                let child = if left + 1 < end && less(v[left], v[left + 1]) {
+                    left + 1
+                } else {
+                    left
+                };
+                if !less(v[root], v[child]) {
+                    return;
+                }
+                v.swap(root, child);
+                root = child;
+            }
+        }
+        let n = v.len();
+        for root in (0..n / 2).rev() {
+            sift(v, root, n, &mut less);
+        }
+        for end in (1..n).rev() {
+            v.swap(0, end);
+            sift(v, 0, end, &mut less);
+        }
+    }
+
+    /// A shuffled `0..n` and `n` keys of `distinct` values (1: all equal).
+    fn shuffled_with_keys(
+        n: usize,
+        distinct: u32,
+        next: &mut impl FnMut() -> u32,
+    ) -> (std::vec::Vec<u16>, std::vec::Vec<u32>) {
+        let keys = (0..n).map(|_| next() % distinct).collect();
+        let mut v: std::vec::Vec<u16> = (0..n).map(|i| i as u16).collect();
+        for i in (1..v.len()).rev() {
+            v.swap(i, next() as usize % (i + 1));
+        }
+        (v, keys)
+    }
+
+    #[test]
+    fn bottom_up_heap_sort_equals_the_classic_one() {
+        let mut z = 23u64;
+        let mut next = move || {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (z >> 33) as u32
+        };
+        // orders with ties (keys alone, not broken by index: the permutation depends on the
+        // algorithm, and must be the classic one), all keys equal, strict orders; T = 0, 1,
+        // the small sizes, the firmware's T = 64 and 4096, and the largest T (65535)
+        let sizes = (0..70).chain([127, 128, 129, 1000, 4096]);
+        for n in sizes {
+            for distinct in [1, 2, 7, 1 << 20] {
+                let (v, keys) = shuffled_with_keys(n, distinct, &mut next);
+                let key = |i: u16| keys[usize::from(i)];
+                let (mut got, mut want) = (v.clone(), v);
+                heap_sort(&mut got, |a, b| key(a) < key(b));
+                classic_heap_sort(&mut want, |a, b| key(a) < key(b));
+                assert_eq!(got, want, "n {n}, {distinct} keys");
+                assert!(got.windows(2).all(|w| key(w[0]) <= key(w[1])));
+            }
+        }
+        for distinct in [1, 3, u32::MAX] {
+            let (v, keys) = shuffled_with_keys(65535, distinct, &mut next);
+            let key = |i: u16| keys[usize::from(i)];
+            let (mut got, mut want) = (v.clone(), v);
+            heap_sort(&mut got, |a, b| key(a) < key(b));
+            classic_heap_sort(&mut want, |a, b| key(a) < key(b));
+            assert_eq!(got, want, "T = 65535, {distinct} keys");
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn bottom_up_heap_sort_equals_the_classic_one_on_any_keys(
+            keys in proptest::collection::vec(0u8..4, 0..300),
+        ) {
+            let key = |i: u16| keys[usize::from(i)];
+            let mut got: std::vec::Vec<u16> = (0..keys.len() as u16).rev().collect();
+            let mut want = got.clone();
+            heap_sort(&mut got, |a, b| key(a) < key(b));
+            classic_heap_sort(&mut want, |a, b| key(a) < key(b));
+            proptest::prop_assert_eq!(got, want);
+        }
+    }
+
+    /// Random candidates with many exact ratio ties (the same ratio from different
+    /// factorisations, equal values, equal pairs) and some no-candidates.
+    fn tied_candidates(
+        n: usize,
+        next: &mut impl FnMut() -> u32,
+    ) -> (std::vec::Vec<f32>, std::vec::Vec<f32>) {
+        let ratios = [1.0f32, 0.5, 0.75, 1.0 / 3.0, 0.1, 2.0];
+        let mut values = std::vec::Vec::with_capacity(n);
+        let mut weights = std::vec::Vec::with_capacity(n);
+        for _ in 0..n {
+            let (v, w) = match next() % 6 {
+                0 => (0.0, 0.25),
+                1 => {
+                    let w = (1 + next() % 8) as f32 / 16.0;
+                    (w * ratios[next() as usize % ratios.len()], w)
+                }
+                2 => (0.125, 0.25),
+                3 => {
+                    let w = f32::from_bits(0x3c00_0000 + next() % 0x0300_0000);
+                    (w * f32::from_bits(0x3e00_0000 + next() % 0x0100_0000), w)
+                }
+                4 => (f32::from_bits(1 + next() % 0x00ff_ffff), 0.5),
+                _ => ((next() % 5) as f32 / 8.0, (1 + next() % 4) as f32 / 8.0),
+            };
+            values.push(v);
+            weights.push(w);
+        }
+        (values, weights)
+    }
+
+    #[test]
+    fn bare_metal_candidate_sort_equals_the_host_sort() {
+        let mut z = 31u64;
+        let mut next = move || {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (z >> 33) as u32
+        };
+        for n in (1..70).chain([200, 4096]) {
+            for _ in 0..10 {
+                let (values, weights) = tied_candidates(n, &mut next);
+                let cands: std::vec::Vec<u16> = (0..n as u16)
+                    .filter(|&j| candidate(values[usize::from(j)], weights[usize::from(j)], 1.0))
+                    .collect();
+                let (mut got, mut want) = (cands.clone(), cands);
+                heap_sort(&mut got, |a, b| ratio_before(&values, &weights, a, b));
+                want.sort_unstable_by(|&a, &b| before(&values, &weights, a, b, cmp_products_f64));
+                assert_eq!(got, want, "n {n}");
+            }
+        }
+        // all equal: the index decides
+        let (values, weights) = ([0.25f32; 64], [0.5f32; 64]);
+        let mut all: std::vec::Vec<u16> = (0..64).rev().collect();
+        heap_sort(&mut all, |a, b| ratio_before(&values, &weights, a, b));
+        assert!(all.iter().copied().eq(0..64));
     }
 
     #[test]

@@ -538,7 +538,13 @@ fn logit_layer<A: Activation, const I: usize>(l: Lin<'_, '_>, x: &[A; I]) -> [i3
 /// T = 64 decision: the flash margin was 108 bytes).
 #[inline(never)]
 fn max_of(v: &[i32; BINS]) -> i32 {
-    v.iter().copied().max().unwrap_or(0)
+    // eight at a time (two `LDM`s and eight compare-and-selects a step; the same maximum)
+    let (eights, rest) = v.as_chunks::<8>();
+    let m = eights.iter().fold(i32::MIN, |m, c| {
+        let [a, b, c, d, e, f, g, h] = *c;
+        m.max(a).max(b).max(c).max(d).max(e).max(f).max(g).max(h)
+    });
+    rest.iter().fold(m, |m, &x| m.max(x))
 }
 /// Softmax of Q.12 log2 logits into Q0.16 masses: `w_k = 2^(l_k − max)` in Q0.15
 /// ([`exp2_neg`](crate::fixed::exp2_neg)), `S = Σ w_k`, `p_k = round(w_k · floor(2^46 / S) · 2^−30)` (one reciprocal,
