@@ -157,7 +157,32 @@ pub fn hypot(x: f32, y: f32) -> f32 {
     } else {
         (1.0, big, small)
     };
-    z * libm::sqrtf(sum_of_squares(big, small))
+    z * sqrt(sum_of_squares(big, small))
+}
+
+/// `√x` of [`hypot`]'s sum of squares (positive, finite and normal after its scaling),
+/// correctly rounded: `libm::sqrtf`, or on a Cortex-M4F/M7F (Arm hard-float targets) the
+/// FPU's `VSQRT.F32`, one instruction where `libm::sqrtf` runs an integer square root (76
+/// instructions; 4.9 k of a T = 64 decision). IEEE 754 rounds a square root correctly and so
+/// does `libm::sqrtf`: the same bits (the firmware's reports are unchanged).
+#[inline(always)]
+fn sqrt(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    #[allow(unsafe_code)]
+    {
+        let r: u32;
+        // SAFETY: FPU register moves and one FPU instruction (every hard-float Arm target
+        // has them) on s0, which the block declares it clobbers: no memory, no stack; it may
+        // set FPSCR's cumulative exception bits, which no code reads.
+        unsafe {
+            core::arch::asm!("vmov s0, {x}", "vsqrt.f32 s0, s0", "vmov {r}, s0",
+                             r = lateout(reg) r, x = in(reg) x.to_bits(), out("s0") _,
+                             options(pure, nomem, nostack));
+        }
+        f32::from_bits(r)
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    libm::sqrtf(x)
 }
 
 // The constants of libm's (FreeBSD's) e_expf.c, by their bits.
