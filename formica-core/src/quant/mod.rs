@@ -949,15 +949,17 @@ impl<
             let mut acc = [[0i64; D]; M];
             let score_parts = score_l.linear.parts(D, M * H, false);
             let score_rows = score_parts.weight.as_chunks::<D>().0;
+            // the M·H scores of a task, Q.12 log2 units (row o = m·H + h); cleared once a
+            // layer, not once a task: the DSP rows write every score of every task
+            let mut scores = [[0i32; H]; M];
             for (j, task) in scn.tasks().iter().enumerate() {
                 let x = self.pass_input(state, layer, scn, j, task);
                 if let Some(c) = state.cache.get_mut(j).and_then(|c| c.get_mut(layer)) {
                     *c = x;
                 }
                 let v: [A; D] = linear(value_l, &x, false);
-                // the M·H scores of this task, Q.12 log2 units (row o = m·H + h)
-                let mut scores = [[0i32; H]; M];
                 if !score_rows8(score_l, &x, &mut scores) {
+                    scores = [[0i32; H]; M];
                     row_dots(score_rows, &x, |o, dot| {
                         let (Some(b), Some(mult), Some(&shift), Some(s)) = (
                             score_parts.bias.as_chunks::<4>().0.get(o),
