@@ -17,7 +17,7 @@
 //!   `(m_1 m_2) · 2^(e_1 + e_2)` with a 48-bit `m_1 m_2`: one 32 × 32 → 64 multiply,
 //!   `cmp_products`) where the two candidates' rounded f32 quotients `v/w` do not already
 //!   decide (`ratio_before`), and sort with a bottom-up heapsort: no software double
-//!   arithmetic on a single-precision FPU, 1.4 KB of code where `sort_unstable_by` takes
+//!   arithmetic on a single-precision FPU, 1.3 KB of code where `sort_unstable_by` takes
 //!   6 KB;
 //! - hosted targets multiply in f64 (exact: 48-bit significands) and use the library's
 //!   `sort_unstable_by`, faster where doubles are hardware.
@@ -597,7 +597,7 @@ mod tests {
     }
 
     /// The classic heapsort (the sift stops at the first child not above the moving
-    /// element), as the core had it before the bottom-up sift: the reference order.
+    /// element): the reference order of [`heap_sort`].
     fn classic_heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
         fn sift(
             v: &mut [u16],
