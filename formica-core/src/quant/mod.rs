@@ -538,7 +538,13 @@ fn logit_layer<A: Activation, const I: usize>(l: Lin<'_, '_>, x: &[A; I]) -> [i3
 /// T = 64 decision: the flash margin was 108 bytes).
 #[inline(never)]
 fn max_of(v: &[i32; BINS]) -> i32 {
-    v.iter().copied().max().unwrap_or(0)
+    // eight at a time (two `LDM`s and eight compare-and-selects a step; the same maximum)
+    let (eights, rest) = v.as_chunks::<8>();
+    let m = eights.iter().fold(i32::MIN, |m, c| {
+        let [a, b, c, d, e, f, g, h] = *c;
+        m.max(a).max(b).max(c).max(d).max(e).max(f).max(g).max(h)
+    });
+    rest.iter().fold(m, |m, &x| m.max(x))
 }
 /// Softmax of Q.12 log2 logits into Q0.16 masses: `w_k = 2^(l_k − max)` in Q0.15
 /// ([`exp2_neg`](crate::fixed::exp2_neg)), `S = Σ w_k`, `p_k = round(w_k · floor(2^46 / S) · 2^−30)` (one reciprocal,
@@ -943,15 +949,17 @@ impl<
             let mut acc = [[0i64; D]; M];
             let score_parts = score_l.linear.parts(D, M * H, false);
             let score_rows = score_parts.weight.as_chunks::<D>().0;
+            // the M·H scores of a task, Q.12 log2 units (row o = m·H + h); cleared once a
+            // layer, not once a task: the DSP rows write every score of every task
+            let mut scores = [[0i32; H]; M];
             for (j, task) in scn.tasks().iter().enumerate() {
                 let x = self.pass_input(state, layer, scn, j, task);
                 if let Some(c) = state.cache.get_mut(j).and_then(|c| c.get_mut(layer)) {
                     *c = x;
                 }
                 let v: [A; D] = linear(value_l, &x, false);
-                // the M·H scores of this task, Q.12 log2 units (row o = m·H + h)
-                let mut scores = [[0i32; H]; M];
                 if !score_rows8(score_l, &x, &mut scores) {
+                    scores = [[0i32; H]; M];
                     row_dots(score_rows, &x, |o, dot| {
                         let (Some(b), Some(mult), Some(&shift), Some(s)) = (
                             score_parts.bias.as_chunks::<4>().0.get(o),
