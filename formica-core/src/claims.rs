@@ -1064,15 +1064,23 @@ mod tests {
         assert_eq!(d.load(), 0.5);
     }
 
-    #[test]
-    fn the_last_round_keeps_the_claims_of_a_robot_that_heard_enough() {
-        // robot 1 of 3 claims task 0 (its largest bid); the rule's decision is task 2
-        let bids = [0.25, 0.25, 0.125, 0.25];
-        let values = [0.05, 0.2, 0.1, 0.2];
+    /// The bids and rule values of the last-round tests.
+    const LAST_BIDS: [f32; 4] = [0.25, 0.25, 0.125, 0.25];
+    const LAST_VALUES: [f32; 4] = [0.05, 0.2, 0.1, 0.2];
+
+    /// Robot 1 of 3 claiming task 0, having read robot 0's claim on task 1 at 0.5.
+    fn claiming_task_0() -> Claims<4> {
         let mut c = Claims::<4>::new(1, 3, 4, 0.5).unwrap();
-        c.start(&[0], &bids).unwrap();
+        c.start(&[0], &LAST_BIDS).unwrap();
         assert_eq!(c.received(), 0);
         c.receive(&msg(0, &[(1, 0.5)])).unwrap();
+        c
+    }
+
+    #[test]
+    fn the_last_round_keeps_the_claims_of_a_robot_that_heard_enough() {
+        let (bids, values) = (LAST_BIDS, LAST_VALUES);
+        let mut c = claiming_task_0();
         // a refused message is not counted
         assert!(c.receive(&msg(7, &[(1, 0.5)])).is_err());
         assert_eq!(c.received(), 1);
@@ -1091,11 +1099,8 @@ mod tests {
 
     #[test]
     fn the_last_round_falls_back_on_the_rule_when_the_radio_said_too_little() {
-        let bids = [0.25, 0.25, 0.125, 0.25];
-        let values = [0.05, 0.2, 0.1, 0.2];
-        let mut c = Claims::<4>::new(1, 3, 4, 0.5).unwrap();
-        c.start(&[0], &bids).unwrap();
-        c.receive(&msg(0, &[(1, 0.5)])).unwrap();
+        let (bids, values) = (LAST_BIDS, LAST_VALUES);
+        let mut c = claiming_task_0();
         let mut s = RefillScratch::<4>::new();
         // two messages needed: it holds the rule's decision {1, 2} instead; 1 is beaten
         // (dropped), then the valued refill takes 3 (ratio 0.8, free); 0 no longer fits

@@ -616,6 +616,15 @@ mod tests {
         }
     }
 
+    /// Every refill.
+    const REFILLS: [Refill; 5] = [
+        Refill::Bid,
+        Refill::Rule,
+        Refill::Repack,
+        Refill::Heard,
+        Refill::Budgeted,
+    ];
+
     /// A competition model whose ĥ is a task-dependent share of the bid, so that the
     /// rule's value/weight order differs from the bid order.
     #[derive(Debug, Clone, Copy)]
@@ -648,13 +657,7 @@ mod tests {
         for s in 0..n {
             let scn = generate(&p, Domain::Eval, 6, s);
             let mut got = Vec::new();
-            for refill in [
-                Refill::Bid,
-                Refill::Rule,
-                Refill::Repack,
-                Refill::Heard,
-                Refill::Budgeted,
-            ] {
+            for refill in REFILLS {
                 let m = ClaimsPolicy::new("m", Share, cfg, refill).unwrap();
                 let (a, _) = m.allocate(&scn).unwrap();
                 let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
@@ -685,13 +688,7 @@ mod tests {
             let scn = generate(&p, Domain::Eval, 3, s);
             let (mut b, _) = rule.allocate(&scn).unwrap();
             b.per_robot.iter_mut().for_each(|t| t.sort_unstable());
-            for refill in [
-                Refill::Bid,
-                Refill::Rule,
-                Refill::Repack,
-                Refill::Heard,
-                Refill::Budgeted,
-            ] {
+            for refill in REFILLS {
                 let m = ClaimsPolicy::new("m", Share, net, refill).unwrap();
                 let (a, info) = m.allocate(&scn).unwrap();
                 assert_eq!(a, b, "{refill:?}, scenario {s}");
