@@ -41,7 +41,9 @@ use crate::fixed::{Requant, Requant2, RowRequant, RowRequant2};
 use crate::id_rule::{Anchor, IdCorrection};
 use crate::model::{Shape, INPUTS, LAYERS};
 use crate::quant::layout::{linear_spec, tensor_name, ACT_TENSORS, LINEARS};
-use crate::quant::rule::{BlobRule, ID_TAG};
+use crate::quant::rule::BlobRule;
+#[cfg(any(feature = "id-blob", test))]
+use crate::quant::rule::ID_TAG;
 
 /// The file magic.
 pub const MAGIC: [u8; 4] = *b"FMWQ";
@@ -188,7 +190,14 @@ pub struct Provenance {
 /// fields (tags 0–3, unchanged since before the ID rule existed); with one, the tag
 /// [`ID_TAG`] (4), the correction (two anchors: varint N, then `own`, `floor`, `anon`, `bid`,
 /// `free` as f32) and then the anonymous rule's tag and fields.
+///
+/// Without the feature `id-blob` (the robot image of firmware/ leaves it out) the payload has
+/// no `id` and a blob with an ID section is refused as [`BlobError::UnknownRule`] (tag 4).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    all(feature = "serde", not(feature = "id-blob")),
+    derive(serde::Serialize, serde::Deserialize)
+)]
 pub struct Payload<'a> {
     /// The model shape.
     pub shape: Shape,
@@ -201,6 +210,7 @@ pub struct Payload<'a> {
     /// robot's ID and N ([`crate::roster::Roster`]); [`NO_ID`] for an anonymous blob (a plain
     /// value, not an `Option`: the payload lives inside every model, and an enum tag in it made
     /// the optimiser copy models field by field). Read it with [`Blob::id_correction`].
+    #[cfg(feature = "id-blob")]
     pub id: IdCorrection,
     /// `1 / s_i` of each input feature: `φ_q = round(φ · inv)` (the one float step before
     /// the integer path, docs/quantization.md).
@@ -209,8 +219,10 @@ pub struct Payload<'a> {
     /// only to dequantise for reports).
     pub act_scale: [f32; ACT_TENSORS],
     /// The linear maps, by id.
+    #[cfg_attr(all(feature = "serde", not(feature = "id-blob")), serde(borrow))]
     pub linears: [QLinear<'a>; LINEARS],
     /// The ISAB blocks.
+    #[cfg_attr(all(feature = "serde", not(feature = "id-blob")), serde(borrow))]
     pub blocks: [QBlock<'a>; LAYERS],
     /// Provenance.
     pub provenance: Provenance,
@@ -219,7 +231,7 @@ pub struct Payload<'a> {
 /// The serde form of a [`Payload`] (module `wire`): the same fields with `rule` and `id`
 /// merged into one enum, so that an anonymous blob's bytes are exactly those of the format
 /// before the ID rule.
-#[cfg(feature = "serde")]
+#[cfg(all(feature = "serde", feature = "id-blob"))]
 mod wire {
     use super::{BlobRule, IdCorrection, Payload, Provenance, QBlock, QLinear, Shape};
     use crate::model::{INPUTS, LAYERS};
@@ -587,6 +599,7 @@ enum ReadError {
     Eof(usize),
     Varint(usize),
     Rule(u32),
+    #[cfg(feature = "id-blob")]
     BadId,
 }
 
@@ -716,6 +729,7 @@ fn read_requant2(r: &mut Reader<'_>) -> Result<Requant2, ReadError> {
     })
 }
 
+#[cfg(feature = "id-blob")]
 fn read_anchor(r: &mut Reader<'_>) -> Result<Anchor, ReadError> {
     Ok(Anchor {
         robots: r.u32()?,
@@ -731,7 +745,9 @@ fn read_anchor(r: &mut Reader<'_>) -> Result<Anchor, ReadError> {
 fn read_payload<'a>(r: &mut Reader<'a>, p: &mut Payload<'a>) -> Result<(), ReadError> {
     p.shape = read_shape(r)?;
     p.act_bits = r.u8()?;
+    #[cfg_attr(not(feature = "id-blob"), allow(unused_mut))]
     let mut tag = r.u32()?;
+    #[cfg(feature = "id-blob")]
     if tag == ID_TAG {
         p.id = IdCorrection {
             small: read_anchor(r)?,
@@ -801,6 +817,7 @@ const EMPTY_PAYLOAD: Payload<'static> = Payload {
     },
     act_bits: 0,
     rule: BlobRule::PAPER,
+    #[cfg(feature = "id-blob")]
     id: NO_ID,
     input_inv_scale: [0.0; INPUTS],
     act_scale: [0.0; ACT_TENSORS],
@@ -918,6 +935,7 @@ fn check_payload(p: &Payload<'_>) -> Result<(), BlobError> {
     if !p.rule.is_valid() {
         return Err(BlobError::InvalidRule);
     }
+    #[cfg(feature = "id-blob")]
     if p.id != NO_ID && !p.id.is_valid() {
         return Err(BlobError::InvalidIdSection);
     }
@@ -1004,6 +1022,7 @@ impl<'a> Blob<'a> {
                 offset: sat_u32(at),
             },
             ReadError::Rule(tag) => BlobError::UnknownRule { tag },
+            #[cfg(feature = "id-blob")]
             ReadError::BadId => BlobError::InvalidIdSection,
         };
         let magic = r.array::<4>().map_err(frame_err)?;
@@ -1039,6 +1058,7 @@ impl<'a> Blob<'a> {
                 offset: sat_u32(at),
             },
             ReadError::Rule(tag) => BlobError::UnknownRule { tag },
+            #[cfg(feature = "id-blob")]
             ReadError::BadId => BlobError::InvalidIdSection,
         })?;
         if pr.rest() > 0 {
@@ -1073,7 +1093,10 @@ impl<'a> Blob<'a> {
     /// `formica-id`'s correction (validated), `None` for an anonymous blob. A blob with one
     /// needs the robot's roster: [`crate::quant::QuantModel::deployed_id`].
     pub fn id_correction(&self) -> Option<IdCorrection> {
-        Some(self.payload.id).filter(|c| *c != NO_ID)
+        #[cfg(feature = "id-blob")]
+        return Some(self.payload.id).filter(|c| *c != NO_ID);
+        #[cfg(not(feature = "id-blob"))]
+        None
     }
 
     /// The payload's CRC-32 (identifies the blob).
@@ -1118,257 +1141,275 @@ mod tests {
         assert_eq!(r.rest(), 1);
     }
 
-    const GOLDEN: &[u8] = include_bytes!("../../tests/golden/robot-w8a8.fmw");
-    type Bytes = heapless::Vec<u8, 8192>;
+    /// The ID section (rule tag 4): read with the feature `id-blob`, an unknown rule without.
+    mod id_section {
+        use super::*;
 
-    fn anchor_wire(a: &Anchor, out: &mut Bytes) {
-        let mut n = a.robots;
-        loop {
-            let b = (n & 0x7F) as u8;
-            n >>= 7;
-            out.push(if n > 0 { b | 0x80 } else { b }).unwrap();
-            if n == 0 {
-                break;
+        const GOLDEN: &[u8] = include_bytes!("../../tests/golden/robot-w8a8.fmw");
+        type Bytes = heapless::Vec<u8, 8192>;
+
+        fn anchor_wire(a: &Anchor, out: &mut Bytes) {
+            let mut n = a.robots;
+            loop {
+                let b = (n & 0x7F) as u8;
+                n >>= 7;
+                out.push(if n > 0 { b | 0x80 } else { b }).unwrap();
+                if n == 0 {
+                    break;
+                }
+            }
+            for v in [a.own, a.floor, a.anon, a.bid, a.free] {
+                out.extend_from_slice(&v.to_le_bytes()).unwrap();
             }
         }
-        for v in [a.own, a.floor, a.anon, a.bid, a.free] {
-            out.extend_from_slice(&v.to_le_bytes()).unwrap();
+
+        /// The ID section of `c`: the tag and both anchors (the anonymous rule follows it).
+        fn section(c: &IdCorrection) -> Bytes {
+            let mut s = Bytes::new();
+            s.push(ID_TAG as u8).unwrap();
+            anchor_wire(&c.small, &mut s);
+            anchor_wire(&c.large, &mut s);
+            s
         }
-    }
 
-    /// The ID section of `c`: the tag and both anchors (the anonymous rule follows it).
-    fn section(c: &IdCorrection) -> Bytes {
-        let mut s = Bytes::new();
-        s.push(ID_TAG as u8).unwrap();
-        anchor_wire(&c.small, &mut s);
-        anchor_wire(&c.large, &mut s);
-        s
-    }
+        /// `blob` (a valid anonymous blob) with `insert` spliced in before its rule tag and the
+        /// payload cut to `keep` bytes (all: `usize::MAX`), framed again with a correct CRC.
+        fn spliced(blob: &[u8], insert: &[u8], keep: usize) -> Bytes {
+            let mut r = Reader::new(blob);
+            let frame = read_frame(&mut r).unwrap();
+            let mut pr = Reader::new(frame.payload);
+            read_shape(&mut pr).unwrap();
+            pr.u8().unwrap();
+            let at = pr.pos;
+            let mut body = Bytes::new();
+            body.extend_from_slice(&frame.payload[..at]).unwrap();
+            body.extend_from_slice(insert).unwrap();
+            body.extend_from_slice(&frame.payload[at..]).unwrap();
+            body.truncate(keep.min(body.len()));
+            let mut out = Bytes::new();
+            out.extend_from_slice(&MAGIC).unwrap();
+            out.push(VERSION as u8).unwrap();
+            let mut n = body.len();
+            loop {
+                let b = (n & 0x7F) as u8;
+                n >>= 7;
+                out.push(if n > 0 { b | 0x80 } else { b }).unwrap();
+                if n == 0 {
+                    break;
+                }
+            }
+            out.extend_from_slice(&body).unwrap();
+            out.extend_from_slice(&crc32(&body).to_le_bytes()).unwrap();
+            out
+        }
 
-    /// `blob` (a valid anonymous blob) with `insert` spliced in before its rule tag and the
-    /// payload cut to `keep` bytes (all: `usize::MAX`), framed again with a correct CRC.
-    fn spliced(blob: &[u8], insert: &[u8], keep: usize) -> Bytes {
-        let mut r = Reader::new(blob);
-        let frame = read_frame(&mut r).unwrap();
-        let mut pr = Reader::new(frame.payload);
-        read_shape(&mut pr).unwrap();
-        pr.u8().unwrap();
-        let at = pr.pos;
-        let mut body = Bytes::new();
-        body.extend_from_slice(&frame.payload[..at]).unwrap();
-        body.extend_from_slice(insert).unwrap();
-        body.extend_from_slice(&frame.payload[at..]).unwrap();
-        body.truncate(keep.min(body.len()));
-        let mut out = Bytes::new();
-        out.extend_from_slice(&MAGIC).unwrap();
-        out.push(VERSION as u8).unwrap();
-        let mut n = body.len();
-        loop {
-            let b = (n & 0x7F) as u8;
-            n >>= 7;
-            out.push(if n > 0 { b | 0x80 } else { b }).unwrap();
-            if n == 0 {
-                break;
+        fn correction() -> IdCorrection {
+            IdCorrection {
+                small: Anchor {
+                    robots: 16,
+                    own: 1.0,
+                    floor: 0.0,
+                    anon: 0.3,
+                    bid: 0.1,
+                    free: 0.0,
+                },
+                large: Anchor {
+                    robots: 64,
+                    own: 0.25,
+                    floor: 0.0,
+                    anon: 1.0,
+                    bid: 0.01,
+                    free: 0.1,
+                },
             }
         }
-        out.extend_from_slice(&body).unwrap();
-        out.extend_from_slice(&crc32(&body).to_le_bytes()).unwrap();
-        out
-    }
 
-    fn correction() -> IdCorrection {
-        IdCorrection {
-            small: Anchor {
-                robots: 16,
-                own: 1.0,
-                floor: 0.0,
-                anon: 0.3,
-                bid: 0.1,
-                free: 0.0,
-            },
-            large: Anchor {
-                robots: 64,
-                own: 0.25,
-                floor: 0.0,
-                anon: 1.0,
-                bid: 0.01,
-                free: 0.1,
-            },
-        }
-    }
-
-    #[test]
-    fn the_id_section_parses_beside_the_anonymous_rule() {
-        let old = Blob::parse(GOLDEN).unwrap();
-        assert_eq!(old.id_correction(), None);
-        let c = correction();
-        let bytes = spliced(GOLDEN, &section(&c), usize::MAX);
-        let id = Blob::parse(&bytes).unwrap();
-        assert_eq!(id.id_correction(), Some(c));
-        assert_eq!(id.rule(), old.rule());
-        assert_eq!(id.shape(), old.shape());
-        assert_eq!(id.payload().linears, old.payload().linears);
-        assert_ne!(id.crc(), old.crc());
-        // splicing nothing gives the golden bytes back (the framing helper is exact)
-        assert_eq!(spliced(GOLDEN, &[], usize::MAX).as_slice(), GOLDEN);
-    }
-
-    #[test]
-    fn a_bad_id_section_is_a_typed_error() {
-        let c = correction();
-        let sec = section(&c);
-        // cut inside the ID section, or just after it (the anonymous rule missing), with a
-        // correct CRC: the payload ends inside a field
-        let mut pr = Reader::new(GOLDEN);
-        let f = read_frame(&mut pr).unwrap();
-        let mut p = Reader::new(f.payload);
-        read_shape(&mut p).unwrap();
-        p.u8().unwrap();
-        let at = p.pos;
-        for keep in at + 1..=at + sec.len() {
-            let b = spliced(GOLDEN, &sec, keep);
-            assert!(
-                matches!(Blob::parse(&b), Err(BlobError::PayloadTruncated { .. })),
-                "{keep}: {:?}",
-                Blob::parse(&b)
+        #[cfg(not(feature = "id-blob"))]
+        #[test]
+        fn without_the_feature_an_id_section_is_an_unknown_rule() {
+            let bytes = spliced(GOLDEN, &section(&correction()), usize::MAX);
+            assert_eq!(
+                Blob::parse(&bytes).err(),
+                Some(BlobError::UnknownRule { tag: ID_TAG })
             );
+            assert_eq!(Blob::parse(GOLDEN).map(|b| b.id_correction()), Ok(None));
         }
-        // every truncation of the file is refused by the framing
-        let full = spliced(GOLDEN, &sec, usize::MAX);
-        for n in [0, 5, 40, full.len() / 2, full.len() - 1] {
-            assert!(Blob::parse(&full[..n]).is_err(), "{n}");
-        }
-        // every bit flip inside the ID section: the CRC
-        let mut b = full.clone();
-        let start = full.len() - 4 - (f.payload.len() + sec.len()) + at;
-        for bit in 0..sec.len() * 8 {
-            b[start + bit / 8] ^= 1 << (bit % 8);
-            assert!(
-                matches!(Blob::parse(&b), Err(BlobError::CrcMismatch { .. })),
-                "bit {bit}"
-            );
-            b[start + bit / 8] ^= 1 << (bit % 8);
-        }
-        assert!(Blob::parse(&b).is_ok());
-        // out-of-range corrections and a nested ID tag
-        let mut bad = c;
-        bad.small.own = -1.0;
-        let b = spliced(GOLDEN, &section(&bad), usize::MAX);
-        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
-        let mut bad = c;
-        bad.large.anon = f32::NAN;
-        let b = spliced(GOLDEN, &section(&bad), usize::MAX);
-        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
-        let mut bad = c;
-        bad.small.robots = 1;
-        let b = spliced(GOLDEN, &section(&bad), usize::MAX);
-        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
-        let b = spliced(GOLDEN, &section(&NO_ID), usize::MAX);
-        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
-        let mut twice = sec.clone();
-        twice.extend_from_slice(&sec).unwrap();
-        let b = spliced(GOLDEN, &twice, usize::MAX);
-        assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
-        // an unknown anonymous rule after the ID section
-        let mut unknown = sec.clone();
-        unknown.push(9).unwrap();
-        let b = spliced(GOLDEN, &unknown, usize::MAX);
-        assert_eq!(Blob::parse(&b), Err(BlobError::UnknownRule { tag: 9 }));
-    }
 
-    #[test]
-    fn an_id_blob_needs_a_roster_and_falls_back_without_one() {
-        use crate::decide::{decide, Choice, CompetitionModel, Scratch};
-        use crate::id_rule::{decide_or_anonymous, Decided};
-        use crate::problem::{Robot, Scenario, Task, World};
-        use crate::quant::RobotQuantModel;
-        use crate::roster::{Roster, RosterError};
-        use crate::Error;
-        let mut tasks = [Task {
-            x: 0.0,
-            y: 0.0,
-            reward: 1.0,
-        }; 24];
-        let mut z = 7u32;
-        for t in tasks.iter_mut() {
-            z = z.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            t.x = ((z >> 8) % 300) as f32;
-            z = z.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            t.y = ((z >> 8) % 200) as f32;
-            t.reward = 0.5 + ((z >> 4) % 50) as f32 / 100.0;
+        #[cfg(feature = "id-blob")]
+        #[test]
+        fn the_id_section_parses_beside_the_anonymous_rule() {
+            let old = Blob::parse(GOLDEN).unwrap();
+            assert_eq!(old.id_correction(), None);
+            let c = correction();
+            let bytes = spliced(GOLDEN, &section(&c), usize::MAX);
+            let id = Blob::parse(&bytes).unwrap();
+            assert_eq!(id.id_correction(), Some(c));
+            assert_eq!(id.rule(), old.rule());
+            assert_eq!(id.shape(), old.shape());
+            assert_eq!(id.payload().linears, old.payload().linears);
+            assert_ne!(id.crc(), old.crc());
+            // splicing nothing gives the golden bytes back (the framing helper is exact)
+            assert_eq!(spliced(GOLDEN, &[], usize::MAX).as_slice(), GOLDEN);
         }
-        let world = World {
-            width: 300.0,
-            height: 200.0,
-            robots: 4,
-            eps: 0.5,
-        };
-        let scn = Scenario::new(&tasks, world).unwrap();
-        let me = Robot {
-            x: 100.0,
-            y: 50.0,
-            capacity: 0.5,
-        };
-        let anon_only = IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0);
-        let bytes = spliced(GOLDEN, &section(&anon_only), usize::MAX);
-        let (mut s, mut o) = (Scratch::<32>::new(), Choice::<32>::new());
-        // deployed without a roster: a typed refusal, never a decision
-        let mut m = RobotQuantModel::<i8>::from_bytes(&bytes)
-            .unwrap()
-            .deployed();
-        assert_eq!(m.prepare(&scn), Err(Error::RosterRequired));
-        assert_eq!(
-            decide(&scn, &me, &mut m, &mut s, &mut o),
-            Err(Error::RosterRequired)
-        );
-        // the anonymous blob has no ID rule
-        assert!(matches!(
-            RobotQuantModel::<i8>::from_bytes(GOLDEN)
+
+        #[cfg(feature = "id-blob")]
+        #[test]
+        fn a_bad_id_section_is_a_typed_error() {
+            let c = correction();
+            let sec = section(&c);
+            // cut inside the ID section, or just after it (the anonymous rule missing), with a
+            // correct CRC: the payload ends inside a field
+            let mut pr = Reader::new(GOLDEN);
+            let f = read_frame(&mut pr).unwrap();
+            let mut p = Reader::new(f.payload);
+            read_shape(&mut p).unwrap();
+            p.u8().unwrap();
+            let at = p.pos;
+            for keep in at + 1..=at + sec.len() {
+                let b = spliced(GOLDEN, &sec, keep);
+                assert!(
+                    matches!(Blob::parse(&b), Err(BlobError::PayloadTruncated { .. })),
+                    "{keep}: {:?}",
+                    Blob::parse(&b)
+                );
+            }
+            // every truncation of the file is refused by the framing
+            let full = spliced(GOLDEN, &sec, usize::MAX);
+            for n in [0, 5, 40, full.len() / 2, full.len() - 1] {
+                assert!(Blob::parse(&full[..n]).is_err(), "{n}");
+            }
+            // every bit flip inside the ID section: the CRC
+            let mut b = full.clone();
+            let start = full.len() - 4 - (f.payload.len() + sec.len()) + at;
+            for bit in 0..sec.len() * 8 {
+                b[start + bit / 8] ^= 1 << (bit % 8);
+                assert!(
+                    matches!(Blob::parse(&b), Err(BlobError::CrcMismatch { .. })),
+                    "bit {bit}"
+                );
+                b[start + bit / 8] ^= 1 << (bit % 8);
+            }
+            assert!(Blob::parse(&b).is_ok());
+            // out-of-range corrections and a nested ID tag
+            let mut bad = c;
+            bad.small.own = -1.0;
+            let b = spliced(GOLDEN, &section(&bad), usize::MAX);
+            assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+            let mut bad = c;
+            bad.large.anon = f32::NAN;
+            let b = spliced(GOLDEN, &section(&bad), usize::MAX);
+            assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+            let mut bad = c;
+            bad.small.robots = 1;
+            let b = spliced(GOLDEN, &section(&bad), usize::MAX);
+            assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+            let b = spliced(GOLDEN, &section(&NO_ID), usize::MAX);
+            assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+            let mut twice = sec.clone();
+            twice.extend_from_slice(&sec).unwrap();
+            let b = spliced(GOLDEN, &twice, usize::MAX);
+            assert_eq!(Blob::parse(&b), Err(BlobError::InvalidIdSection));
+            // an unknown anonymous rule after the ID section
+            let mut unknown = sec.clone();
+            unknown.push(9).unwrap();
+            let b = spliced(GOLDEN, &unknown, usize::MAX);
+            assert_eq!(Blob::parse(&b), Err(BlobError::UnknownRule { tag: 9 }));
+        }
+
+        #[cfg(feature = "id-blob")]
+        #[test]
+        fn an_id_blob_needs_a_roster_and_falls_back_without_one() {
+            use crate::decide::{decide, Choice, CompetitionModel, Scratch};
+            use crate::id_rule::{decide_or_anonymous, Decided};
+            use crate::problem::{Robot, Scenario, Task, World};
+            use crate::quant::RobotQuantModel;
+            use crate::roster::{Roster, RosterError};
+            use crate::Error;
+            let mut tasks = [Task {
+                x: 0.0,
+                y: 0.0,
+                reward: 1.0,
+            }; 24];
+            let mut z = 7u32;
+            for t in tasks.iter_mut() {
+                z = z.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                t.x = ((z >> 8) % 300) as f32;
+                z = z.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                t.y = ((z >> 8) % 200) as f32;
+                t.reward = 0.5 + ((z >> 4) % 50) as f32 / 100.0;
+            }
+            let world = World {
+                width: 300.0,
+                height: 200.0,
+                robots: 4,
+                eps: 0.5,
+            };
+            let scn = Scenario::new(&tasks, world).unwrap();
+            let me = Robot {
+                x: 100.0,
+                y: 50.0,
+                capacity: 0.5,
+            };
+            let anon_only = IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0);
+            let bytes = spliced(GOLDEN, &section(&anon_only), usize::MAX);
+            let (mut s, mut o) = (Scratch::<32>::new(), Choice::<32>::new());
+            // deployed without a roster: a typed refusal, never a decision
+            let mut m = RobotQuantModel::<i8>::from_bytes(&bytes)
                 .unwrap()
-                .deployed_id::<32>(Roster { id: 0, robots: 4 }),
-            Err(BlobError::NoIdSection)
-        ));
-        // the anonymous decision of the same weights
-        let mut anon = RobotQuantModel::<i8>::from_bytes(GOLDEN)
-            .unwrap()
-            .deployed();
-        let mut want = Choice::<32>::new();
-        decide(&scn, &me, &mut anon, &mut s, &mut want).unwrap();
-        assert!(!want.is_empty());
-        // `anon` alone is the anonymous order; a refused roster falls back to it
-        for (roster, decided) in [
-            (Roster { id: 1, robots: 4 }, Decided::Id),
-            (
-                Roster { id: 9, robots: 4 },
-                Decided::Anonymous(RosterError::IdOutOfRange { id: 9, robots: 4 }),
-            ),
-        ] {
+                .deployed();
+            assert_eq!(m.prepare(&scn), Err(Error::RosterRequired));
+            assert_eq!(
+                decide(&scn, &me, &mut m, &mut s, &mut o),
+                Err(Error::RosterRequired)
+            );
+            // the anonymous blob has no ID rule
+            assert!(matches!(
+                RobotQuantModel::<i8>::from_bytes(GOLDEN)
+                    .unwrap()
+                    .deployed_id::<32>(Roster { id: 0, robots: 4 }),
+                Err(BlobError::NoIdSection)
+            ));
+            // the anonymous decision of the same weights
+            let mut anon = RobotQuantModel::<i8>::from_bytes(GOLDEN)
+                .unwrap()
+                .deployed();
+            let mut want = Choice::<32>::new();
+            decide(&scn, &me, &mut anon, &mut s, &mut want).unwrap();
+            assert!(!want.is_empty());
+            // `anon` alone is the anonymous order; a refused roster falls back to it
+            for (roster, decided) in [
+                (Roster { id: 1, robots: 4 }, Decided::Id),
+                (
+                    Roster { id: 9, robots: 4 },
+                    Decided::Anonymous(RosterError::IdOutOfRange { id: 9, robots: 4 }),
+                ),
+            ] {
+                let mut id = RobotQuantModel::<i8>::from_bytes(&bytes)
+                    .unwrap()
+                    .deployed_id::<32>(roster)
+                    .unwrap();
+                assert_eq!(
+                    decide_or_anonymous(&scn, &me, &mut id, &mut s, &mut o),
+                    Ok(decided)
+                );
+                assert_eq!(o.as_slice(), want.as_slice(), "{roster:?}");
+            }
+            // with an own-task bonus the robot takes its own tasks first
+            let bonus = IdCorrection::constant(2.0, 0.5, 0.0, 0.1, 0.0);
+            let bytes = spliced(GOLDEN, &section(&bonus), usize::MAX);
+            let roster = Roster { id: 2, robots: 4 };
             let mut id = RobotQuantModel::<i8>::from_bytes(&bytes)
                 .unwrap()
                 .deployed_id::<32>(roster)
                 .unwrap();
             assert_eq!(
                 decide_or_anonymous(&scn, &me, &mut id, &mut s, &mut o),
-                Ok(decided)
+                Ok(Decided::Id)
             );
-            assert_eq!(o.as_slice(), want.as_slice(), "{roster:?}");
+            let first = o.first().copied().unwrap();
+            assert!(id.is_own(usize::from(first)));
         }
-        // with an own-task bonus the robot takes its own tasks first
-        let bonus = IdCorrection::constant(2.0, 0.5, 0.0, 0.1, 0.0);
-        let bytes = spliced(GOLDEN, &section(&bonus), usize::MAX);
-        let roster = Roster { id: 2, robots: 4 };
-        let mut id = RobotQuantModel::<i8>::from_bytes(&bytes)
-            .unwrap()
-            .deployed_id::<32>(roster)
-            .unwrap();
-        assert_eq!(
-            decide_or_anonymous(&scn, &me, &mut id, &mut s, &mut o),
-            Ok(Decided::Id)
-        );
-        let first = o.first().copied().unwrap();
-        assert!(id.is_own(usize::from(first)));
     }
-
     #[test]
     fn framing_errors() {
         assert_eq!(Blob::parse(b""), Err(BlobError::Truncated { offset: 0 }));

@@ -1287,7 +1287,9 @@ pub struct QuantModel<
     state: QState<A, D, M, C>,
     /// The blob carries the ID rule and no roster was given: `prepare` refuses
     /// ([`crate::Error::RosterRequired`]; cleared by [`Self::deployed_id`] and
-    /// [`Self::deployed_anonymous`]).
+    /// [`Self::deployed_anonymous`]). Only with the feature `id-blob` (the check costs the
+    /// firmware's decision 319 instructions: `prepare` is no longer inlined).
+    #[cfg(feature = "id-blob")]
     needs_roster: bool,
 }
 
@@ -1328,6 +1330,7 @@ impl<
     /// A model with fresh (zeroed) state.
     pub fn new(weights: QuantWeights<'a, A, D, M, H, F, G>) -> Self {
         Self {
+            #[cfg(feature = "id-blob")]
             needs_roster: weights.blob().id_correction().is_some(),
             weights,
             state: QState::new(),
@@ -1369,8 +1372,12 @@ impl<
 
     /// This model under the blob's anonymous rule, ignoring an ID correction the blob may
     /// carry (the fallback of a `formica-id` robot without a usable roster).
+    #[cfg_attr(not(feature = "id-blob"), allow(unused_mut))]
     pub fn deployed_anonymous(mut self) -> Deployed<Self> {
-        self.needs_roster = false;
+        #[cfg(feature = "id-blob")]
+        {
+            self.needs_roster = false;
+        }
         self.deployed()
     }
 
@@ -1419,6 +1426,7 @@ impl<
     > DensitySource for QuantModel<'_, A, D, M, H, F, G, C>
 {
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        #[cfg(feature = "id-blob")]
         if self.needs_roster {
             return Err(crate::Error::RosterRequired);
         }
