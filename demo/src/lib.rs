@@ -700,10 +700,10 @@ fn sim_scale(
     )?;
     ctx.say(&format!(
         "   firmware-sim {name}: decision agreement {:.4}%, objective float {:.4} vs int8 {:.4} ({:+.4}%)",
-        100.0 * report.decision_agreement,
-        report.objective_float_mean,
-        report.objective_quant_mean,
-        100.0 * report.objective_rel_diff
+        100.0 * report.agreement.decision_agreement,
+        report.agreement.objective_float_mean,
+        report.agreement.objective_quant_mean,
+        100.0 * report.agreement.objective_rel_diff
     ));
     Ok(report)
 }
@@ -1151,12 +1151,12 @@ fn summary(
                 r.robots,
                 r.tasks,
                 r.scenarios,
-                pct(r.decision_agreement),
-                r.pair_disagreements,
-                r.objective_float_mean,
-                r.objective_quant_mean,
-                pct(r.objective_rel_diff),
-                pct(r.objective_rel_diff_max),
+                pct(r.agreement.decision_agreement),
+                r.agreement.pair_disagreements,
+                r.agreement.objective_float_mean,
+                r.agreement.objective_quant_mean,
+                pct(r.agreement.objective_rel_diff),
+                pct(r.agreement.objective_rel_diff_max),
                 r.h_max_abs_err_lsb,
                 r.h_mean_abs_err_lsb,
                 r.round_seconds_mean,
@@ -1165,12 +1165,12 @@ fn summary(
             );
         }
         for r in &o.sims {
-            if r.objective_float_mean == 0.0 || r.h_max_abs_err_lsb == 0.0 {
+            if r.agreement.objective_float_mean == 0.0 || r.h_max_abs_err_lsb == 0.0 {
                 let _ = writeln!(
                     s,
                     "\n**Caveat ({}):** {} — this check compares two trivial decisions and says little about the int8 path.",
                     r.scale,
-                    if r.objective_float_mean == 0.0 {
+                    if r.agreement.objective_float_mean == 0.0 {
                         "the exported model takes no task at all (objective 0)"
                     } else {
                         "ĥ is identical in float and int8 on every task (typically every ĥ clamps to 0, so both sides are greedy)"

@@ -184,8 +184,8 @@ fn same_seed_same_models_blob_and_objectives() {
         assert_eq!(ja[m]["objective"], jb[m]["objective"], "{m}");
     }
     assert_eq!(
-        ra.sims[0].objective_quant_mean,
-        rb.sims[0].objective_quant_mean
+        ra.sims[0].agreement.objective_quant_mean,
+        rb.sims[0].agreement.objective_quant_mean
     );
     assert!(ra.omitted.iter().any(|w| w.contains("large evaluation")));
     let _ = std::fs::remove_dir_all(&a);

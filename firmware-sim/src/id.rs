@@ -15,7 +15,7 @@
 //! objective; [`IdSimReport::holds`] applies the trainer's bounds
 //! ([`formica_host::train::PARITY_AGREEMENT`], [`formica_host::train::PARITY_OBJECTIVE`]).
 
-use crate::sim::{SimConfig, SimError};
+use crate::sim::{Agreement, SimConfig, SimError};
 use crate::swarm::{BlobCopies, CAPACITY};
 use formica_core::id_rule::{decide_or_anonymous, Decided, IdCorrection, IdOwned};
 use formica_core::quant::rule::Deployed;
@@ -123,34 +123,15 @@ pub struct IdSimReport {
     pub correction_is_models: bool,
     /// Whether the model file's anonymous rule is the blob's.
     pub rule_is_models: bool,
-    /// Share of (robot, task) pairs decided alike.
-    pub decision_agreement: f64,
-    /// (robot, task) pairs that differ, over all scenarios.
-    pub pair_disagreements: usize,
-    /// Robots whose chosen set differs, over all scenarios.
-    pub robots_with_other_choice: usize,
-    /// Mean float objective.
-    pub objective_float_mean: f64,
-    /// Mean int8 objective.
-    pub objective_quant_mean: f64,
-    /// `|mean_q − mean_f| / mean_f`.
-    pub objective_rel_diff: f64,
-    /// Largest per-scenario `|q − f| / f`.
-    pub objective_rel_diff_max: f64,
+    /// Decisions and objective, int8 against float (flattened: the same JSON keys).
+    #[serde(flatten)]
+    pub agreement: Agreement,
     /// Int8 robots that decided with the anonymous rule (roster refused), over all scenarios.
     pub anonymous_fallbacks: usize,
     /// Mean wall time of one int8 round, seconds.
     pub round_seconds_mean: f64,
     /// Per scenario.
     pub per_scenario: Vec<IdScenarioRow>,
-}
-
-impl IdSimReport {
-    /// Whether the trainer's int8 parity bounds hold (agreement and objective).
-    pub fn holds(&self) -> bool {
-        self.decision_agreement >= formica_host::train::PARITY_AGREEMENT
-            && self.objective_rel_diff <= formica_host::train::PARITY_OBJECTIVE
-    }
 }
 
 fn objective(data: &ScenarioData, per_robot: &[Vec<u16>]) -> Result<f64, SimError> {
@@ -234,9 +215,7 @@ pub fn simulate_id<A: Activation>(
     let mean = |f: &dyn Fn(&IdScenarioRow) -> f64| {
         rows.iter().map(f).sum::<f64>() / rows.len().max(1) as f64
     };
-    let (mf, mq) = (mean(&|r| r.objective_float), mean(&|r| r.objective_quant));
-    let rel = |q: f64, f: f64| if f > 0.0 { (q - f).abs() / f } else { 0.0 };
-    let total_pairs = (cfg.scenarios as usize * n * params.tasks).max(1);
+    let total_pairs = cfg.scenarios as usize * n * params.tasks;
     Ok(IdSimReport {
         scale: format!("{:?}", cfg.scale).to_lowercase(),
         robots: params.robots,
@@ -249,16 +228,15 @@ pub fn simulate_id<A: Activation>(
         correction,
         correction_is_models: correction == model.correction,
         rule_is_models: formica_host::export::checkpoint_rule(&model.base) == Some(parsed.rule()),
-        decision_agreement: 1.0 - pairs as f64 / total_pairs as f64,
-        pair_disagreements: pairs,
-        robots_with_other_choice: robots_diff,
-        objective_float_mean: mf,
-        objective_quant_mean: mq,
-        objective_rel_diff: rel(mq, mf),
-        objective_rel_diff_max: rows
-            .iter()
-            .map(|r| rel(r.objective_quant, r.objective_float))
-            .fold(0.0, f64::max),
+        agreement: Agreement::of(
+            &rows
+                .iter()
+                .map(|r| (r.objective_float, r.objective_quant))
+                .collect::<Vec<_>>(),
+            pairs,
+            robots_diff,
+            total_pairs,
+        ),
         anonymous_fallbacks: fallbacks,
         round_seconds_mean: mean(&|r| r.round_seconds),
         per_scenario: rows,

@@ -19,7 +19,7 @@ use firmware_sim::bench::{decision_marker_f32, decision_marker_int8};
 use firmware_sim::id::simulate_id;
 use firmware_sim::plot::fault_svg;
 use firmware_sim::report::{report_text, Image};
-use firmware_sim::sim::{simulate, SimConfig, SimReport};
+use firmware_sim::sim::{simulate, Agreement, SimConfig, SimReport};
 use firmware_sim::swarm::{BlobCopies, Swarm};
 use formica_core::blob::Blob;
 use formica_core::model::{RobotModel, RobotWeights, ROBOT_SHAPE};
@@ -175,24 +175,32 @@ fn act_bits(blob: &[u8], path: &Path) -> anyhow::Result<u8> {
         .act_bits())
 }
 
+/// The agreement lines of both modes' summaries; `pairs` the (robot, task) pairs compared.
+fn print_agreement(a: &Agreement, pairs: u64) {
+    println!(
+        "  decision agreement {:.4}% ({} of {} (robot, task) pairs differ, {} robots chose otherwise)",
+        100.0 * a.decision_agreement,
+        a.pair_disagreements,
+        pairs,
+        a.robots_with_other_choice
+    );
+    println!(
+        "  objective float {:.4}, int8 {:.4}: rel. diff {:.4}% (max per scenario {:.4}%)",
+        a.objective_float_mean,
+        a.objective_quant_mean,
+        100.0 * a.objective_rel_diff,
+        100.0 * a.objective_rel_diff_max
+    );
+}
+
 fn print_summary(r: &SimReport) {
     println!(
         "{} x {} ({}, {} scenarios, seed {}), int8 weights / {}-bit activations:",
         r.robots, r.tasks, r.scale, r.scenarios, r.seed, r.act_bits
     );
-    println!(
-        "  decision agreement {:.4}% ({} of {} (robot, task) pairs differ, {} robots chose otherwise)",
-        100.0 * r.decision_agreement,
-        r.pair_disagreements,
+    print_agreement(
+        &r.agreement,
         u64::from(r.scenarios) * u64::from(r.robots) * r.tasks as u64,
-        r.robots_with_other_choice
-    );
-    println!(
-        "  objective float {:.4}, int8 {:.4}: rel. diff {:.4}% (max per scenario {:.4}%)",
-        r.objective_float_mean,
-        r.objective_quant_mean,
-        100.0 * r.objective_rel_diff,
-        100.0 * r.objective_rel_diff_max
     );
     println!(
         "  h error: max {:.2} LSB, mean {:.3} LSB (LSB = 2^-8 normalised bid); zero/non-zero agree on {:.4}%",
@@ -324,25 +332,15 @@ fn compare_id(
         "formica-id, {} x {} ({}, {} scenarios, seed {}), int8 weights / {}-bit activations, robot k has ID k:",
         r.robots, r.tasks, r.scale, r.scenarios, r.seed, r.act_bits
     );
-    println!(
-        "  decision agreement {:.4}% ({} of {} (robot, task) pairs differ, {} robots chose otherwise)",
-        100.0 * r.decision_agreement,
-        r.pair_disagreements,
+    print_agreement(
+        &r.agreement,
         u64::from(r.scenarios) * u64::from(r.robots) * r.tasks as u64,
-        r.robots_with_other_choice
-    );
-    println!(
-        "  objective float {:.4}, int8 {:.4}: rel. diff {:.4}% (max per scenario {:.4}%)",
-        r.objective_float_mean,
-        r.objective_quant_mean,
-        100.0 * r.objective_rel_diff,
-        100.0 * r.objective_rel_diff_max
     );
     println!(
         "  parity (agreement >= {}%, objective within {}%): {}; {} int8 robots fell back to the anonymous rule{}",
         100.0 * formica_host::train::PARITY_AGREEMENT,
         100.0 * formica_host::train::PARITY_OBJECTIVE,
-        if r.holds() { "holds" } else { "MISSED" },
+        if r.agreement.holds() { "holds" } else { "MISSED" },
         r.anonymous_fallbacks,
         if r.correction_is_models && r.rule_is_models {
             ""

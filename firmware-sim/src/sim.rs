@@ -141,6 +141,60 @@ pub struct ScenarioRow {
     pub round_seconds: f64,
 }
 
+/// How far an int8 swarm's decisions and objective are from the float model's, over all
+/// scenarios of a run (`firmware-sim` and its `formica-id` mode).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Agreement {
+    /// Share of (robot, task) pairs decided alike.
+    pub decision_agreement: f64,
+    /// (robot, task) pairs that differ, over all scenarios.
+    pub pair_disagreements: usize,
+    /// Robots whose chosen set differs, over all scenarios.
+    pub robots_with_other_choice: usize,
+    /// Mean float objective.
+    pub objective_float_mean: f64,
+    /// Mean int8 objective.
+    pub objective_quant_mean: f64,
+    /// `|mean_q − mean_f| / mean_f`.
+    pub objective_rel_diff: f64,
+    /// Largest per-scenario `|q − f| / f`.
+    pub objective_rel_diff_max: f64,
+}
+
+impl Agreement {
+    /// From the per-scenario `(float, int8)` objectives, the (robot, task) pairs that differ,
+    /// the robots whose chosen set differs, and the (robot, task) pairs compared.
+    pub fn of(
+        objectives: &[(f64, f64)],
+        pairs: usize,
+        robots_diff: usize,
+        total_pairs: usize,
+    ) -> Self {
+        let n = objectives.len().max(1) as f64;
+        let mf = objectives.iter().map(|o| o.0).sum::<f64>() / n;
+        let mq = objectives.iter().map(|o| o.1).sum::<f64>() / n;
+        let rel = |f: f64, q: f64| if f > 0.0 { (q - f).abs() / f } else { 0.0 };
+        Self {
+            decision_agreement: 1.0 - pairs as f64 / total_pairs.max(1) as f64,
+            pair_disagreements: pairs,
+            robots_with_other_choice: robots_diff,
+            objective_float_mean: mf,
+            objective_quant_mean: mq,
+            objective_rel_diff: rel(mf, mq),
+            objective_rel_diff_max: objectives
+                .iter()
+                .map(|&(f, q)| rel(f, q))
+                .fold(0.0, f64::max),
+        }
+    }
+
+    /// Whether the trainer's int8 parity bounds hold (agreement and objective).
+    pub fn holds(&self) -> bool {
+        self.decision_agreement >= formica_host::train::PARITY_AGREEMENT
+            && self.objective_rel_diff <= formica_host::train::PARITY_OBJECTIVE
+    }
+}
+
 /// Everything `firmware-sim` reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SimReport {
@@ -162,20 +216,9 @@ pub struct SimReport {
     pub rule: String,
     /// Whether the checkpoint's own deployment rule is the same.
     pub rule_is_checkpoints: bool,
-    /// Share of (robot, task) pairs decided alike.
-    pub decision_agreement: f64,
-    /// (robot, task) pairs that differ, over all scenarios.
-    pub pair_disagreements: usize,
-    /// Robots whose chosen set differs, over all scenarios.
-    pub robots_with_other_choice: usize,
-    /// Mean float objective.
-    pub objective_float_mean: f64,
-    /// Mean int8 objective.
-    pub objective_quant_mean: f64,
-    /// `|mean_q − mean_f| / mean_f`.
-    pub objective_rel_diff: f64,
-    /// Largest per-scenario `|q − f| / f`.
-    pub objective_rel_diff_max: f64,
+    /// Decisions and objective, int8 against float (flattened: the same JSON keys).
+    #[serde(flatten)]
+    pub agreement: Agreement,
     /// The ĥ LSB in normalised bid units ([`H_LSB`]).
     pub h_lsb: f64,
     /// Largest |ĥ'_q − ĥ'_f| over all tasks and robots, in LSB.
@@ -490,11 +533,8 @@ pub fn simulate<A: Activation>(
         p.dropped_task_share = mean(&noise_dropped[k]);
         faults.position_noise.push(p);
     }
-    let of: Vec<f64> = rows.iter().map(|r| r.objective_float).collect();
-    let oq: Vec<f64> = rows.iter().map(|r| r.objective_quant).collect();
     let secs: Vec<f64> = rows.iter().map(|r| r.round_seconds).collect();
-    let (mf, mq) = (mean(&of), mean(&oq));
-    let total_pairs = (cfg.scenarios as usize * n * params.tasks).max(1);
+    let total_pairs = cfg.scenarios as usize * n * params.tasks;
     Ok(SimReport {
         scale: format!("{:?}", cfg.scale).to_lowercase(),
         robots: params.robots,
@@ -505,22 +545,15 @@ pub fn simulate<A: Activation>(
         weights_crc: parsed.crc(),
         rule: format!("{rule:?}"),
         rule_is_checkpoints: Some(rule) == ckpt_rule,
-        decision_agreement: 1.0 - pairs as f64 / total_pairs as f64,
-        pair_disagreements: pairs,
-        robots_with_other_choice: robots_diff,
-        objective_float_mean: mf,
-        objective_quant_mean: mq,
-        objective_rel_diff: if mf > 0.0 { (mq - mf).abs() / mf } else { 0.0 },
-        objective_rel_diff_max: rows
-            .iter()
-            .map(|r| {
-                if r.objective_float > 0.0 {
-                    (r.objective_quant - r.objective_float).abs() / r.objective_float
-                } else {
-                    0.0
-                }
-            })
-            .fold(0.0, f64::max),
+        agreement: Agreement::of(
+            &rows
+                .iter()
+                .map(|r| (r.objective_float, r.objective_quant))
+                .collect::<Vec<_>>(),
+            pairs,
+            robots_diff,
+            total_pairs,
+        ),
         h_lsb: H_LSB,
         h_max_abs_err_lsb: h_max,
         h_mean_abs_err_lsb: if h_count > 0 {

@@ -151,13 +151,19 @@ fn the_int8_swarm_decides_like_the_float_formica_id() {
     assert_eq!((r.robots, r.tasks, r.act_bits), (16, 64, 16));
     assert!(r.correction_is_models && !r.rule_is_models);
     assert_eq!(r.anonymous_fallbacks, 0);
-    assert!(r.decision_agreement >= 0.995, "{r:?}");
-    assert!(r.objective_rel_diff <= 0.005, "{r:?}");
-    assert!(r.holds());
+    assert!(r.agreement.decision_agreement >= 0.995, "{r:?}");
+    assert!(r.agreement.objective_rel_diff <= 0.005, "{r:?}");
+    assert!(r.agreement.holds());
     // same seed, same numbers
     let again = simulate_id::<i16>(&blob, &m, &cfg).unwrap();
-    assert_eq!(again.pair_disagreements, r.pair_disagreements);
-    assert_eq!(again.objective_quant_mean, r.objective_quant_mean);
+    assert_eq!(
+        again.agreement.pair_disagreements,
+        r.agreement.pair_disagreements
+    );
+    assert_eq!(
+        again.agreement.objective_quant_mean,
+        r.agreement.objective_quant_mean
+    );
     // an anonymous blob, or faults, are refused
     assert!(simulate_id::<i16>(GOLDEN[0], &m, &cfg).is_err());
     let faults = SimConfig {

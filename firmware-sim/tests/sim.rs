@@ -51,11 +51,19 @@ fn the_swarm_decides_like_the_float_model_and_repeats_itself() {
     let ckpt = checkpoint();
     let a = simulate::<i16>(BLOB, &ckpt, &config()).expect("simulation");
     assert_eq!((a.robots, a.tasks, a.act_bits), (16, 64, 16));
-    assert!(a.decision_agreement >= 0.99, "{}", a.decision_agreement);
+    assert!(
+        a.agreement.decision_agreement >= 0.99,
+        "{}",
+        a.agreement.decision_agreement
+    );
     // the seeded test model's densities are nearly flat, so its quantiles are touchy (the
     // trained model's figures are in docs/quantization.md); here only a loose bound
-    assert!(a.objective_rel_diff <= 0.1, "{}", a.objective_rel_diff);
-    assert!(a.objective_float_mean > 0.0 && a.objective_quant_mean > 0.0);
+    assert!(
+        a.agreement.objective_rel_diff <= 0.1,
+        "{}",
+        a.agreement.objective_rel_diff
+    );
+    assert!(a.agreement.objective_float_mean > 0.0 && a.agreement.objective_quant_mean > 0.0);
     assert!(a.h_max_abs_err_lsb.is_finite() && a.h_max_abs_err_lsb < 256.0);
     assert!(
         !a.rule_is_checkpoints,
@@ -84,7 +92,10 @@ fn the_swarm_decides_like_the_float_model_and_repeats_itself() {
         },
     )
     .expect("sim");
-    assert_ne!(a.objective_float_mean, c.objective_float_mean);
+    assert_ne!(
+        a.agreement.objective_float_mean,
+        c.agreement.objective_float_mean
+    );
 }
 
 #[test]

@@ -511,18 +511,21 @@ fn export_of_an_id_model_writes_its_id_section() {
     };
     let (id, out) = (dir.join("id.ckpt"), dir.join("id.fmw"));
     m.save(&id).unwrap();
-    let o = run(
-        EXE,
-        &[
-            "export",
-            "--model",
-            id.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--calib-scenarios",
-            "1",
-        ],
-    );
+    let export = |out: &std::path::Path| {
+        run(
+            EXE,
+            &[
+                "export",
+                "--model",
+                id.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--calib-scenarios",
+                "1",
+            ],
+        )
+    };
+    let o = export(&out);
     assert_eq!(o.code, Some(0), "{}", o.stderr);
     assert!(o.stdout.contains("ID section"), "{}", o.stdout);
     let bytes = std::fs::read(&out).unwrap();
@@ -535,18 +538,7 @@ fn export_of_an_id_model_writes_its_id_section() {
     bad.truncate(bad.len() / 2);
     std::fs::write(&id, &bad).unwrap();
     let out2 = dir.join("id2.fmw");
-    let o = run(
-        EXE,
-        &[
-            "export",
-            "--model",
-            id.to_str().unwrap(),
-            "--out",
-            out2.to_str().unwrap(),
-            "--calib-scenarios",
-            "1",
-        ],
-    );
+    let o = export(&out2);
     let name = id.to_str().unwrap();
     assert_eq!(bad_outcome(&o, name), None, "{o:?}");
     assert!(!out2.exists());
