@@ -12,7 +12,7 @@
 //!
 //! The metric is the anonymous parity's: the share of (robot, task) pairs decided alike
 //! ([`formica_host::metrics::disagreements`]) and the relative difference of the mean
-//! objective; [`IdSimReport::holds`] applies the trainer's bounds
+//! objective; [`crate::sim::Agreement::holds`] applies the trainer's bounds
 //! ([`formica_host::train::PARITY_AGREEMENT`], [`formica_host::train::PARITY_OBJECTIVE`]).
 
 use crate::sim::{Agreement, SimConfig, SimError};
