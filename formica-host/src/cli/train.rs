@@ -576,9 +576,27 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             if p.holds() { "kept" } else { "misses int8 parity" }
         );
     }
-    if outcome.parity.last().is_some_and(|(_, p)| !p.holds()) {
+    for (r, p) in outcome.repair.iter().enumerate() {
+        println!(
+            "int8 repair of the best-scoring restart, after {} steps: 8-bit blob agreement {:.3} %, objective difference {:.3} %, score {:.4} (before {:.4}) on the selection scenarios ({})",
+            (r as u32 + 1) * crate::train::REPAIR_STEPS,
+            100.0 * p.parity.agreement,
+            100.0 * p.parity.objective,
+            p.score,
+            p.before,
+            if p.accepted() {
+                "kept"
+            } else if p.parity.holds() {
+                "loses too much score"
+            } else {
+                "misses int8 parity"
+            }
+        );
+    }
+    let repaired = outcome.repair.last().is_some_and(|p| p.accepted());
+    if outcome.parity.last().is_some_and(|(_, p)| !p.holds()) && !repaired {
         eprintln!(
-            "warning: no restart's 8-bit blob keeps int8 parity; the best-scoring one is kept: export it with --act-bits 16 and check it with firmware-sim"
+            "warning: no restart's 8-bit blob keeps int8 parity, nor the int8 repair's; the best-scoring restart is kept: export it with --act-bits 16 and check it with firmware-sim"
         );
     }
     println!(

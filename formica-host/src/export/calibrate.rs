@@ -111,6 +111,47 @@ fn attend(q: &[f64], k: &[f64], v: &[f64], d: usize, heads: usize) -> Vec<f64> {
 /// # Panics
 /// If `weights` is shorter than `shape.params()` (callers pass validated checkpoints).
 pub fn float_trace(shape: &Shape, weights: &[f32], scn: &Scenario<'_>) -> FloatTrace {
+    float_trace_rounded(shape, weights, scn, &Rounding::default())
+}
+
+/// Activation rounding for [`float_trace_rounded`]: the input features and the tensors given a
+/// scale are rounded to that scale's grid (half away from zero) and saturated at `±amax`
+/// steps where they are computed, as the quantised model stores them; everything else stays
+/// f64. It tells which tensor's quantisation moves the decisions (the `int8_flips` example,
+/// docs/quantization.md).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Rounding {
+    /// Largest magnitude in steps (127 for 8-bit activations).
+    pub amax: f64,
+    /// Per input feature: its scale, or `None` (unrounded).
+    pub input: [Option<f64>; INPUTS],
+    /// Per activation tensor (empty: none rounded).
+    pub act: Vec<Option<f64>>,
+}
+
+impl Rounding {
+    fn round(&self, s: Option<f64>, v: &mut [f64]) {
+        if let Some(s) = s.filter(|s| *s > 0.0) {
+            for x in v {
+                *x = (*x / s).round().clamp(-self.amax, self.amax) * s;
+            }
+        }
+    }
+    fn tensor(&self, t: usize, v: &mut [f64]) {
+        self.round(self.act.get(t).copied().flatten(), v);
+    }
+}
+
+/// [`float_trace`] with the activations rounded as `rounding` says.
+///
+/// # Panics
+/// As [`float_trace`].
+pub fn float_trace_rounded(
+    shape: &Shape,
+    weights: &[f32],
+    scn: &Scenario<'_>,
+    rounding: &Rounding,
+) -> FloatTrace {
     let layout = shape.layout();
     let (d, m, heads) = (
         shape.dim as usize,
@@ -122,8 +163,18 @@ pub fn float_trace(shape: &Shape, weights: &[f32], scn: &Scenario<'_>) -> FloatT
         .iter()
         .flat_map(|t| features(scn, t).map(f64::from))
         .collect();
+    let rq = |t: usize, mut v: Vec<f64>| {
+        rounding.tensor(t, &mut v);
+        v
+    };
+    let mut fin = feats.clone();
+    for row in fin.chunks_exact_mut(INPUTS) {
+        for (i, x) in row.iter_mut().enumerate() {
+            rounding.round(rounding.input[i], core::slice::from_mut(x));
+        }
+    }
     let mut tensors = vec![Vec::new(); ACT_TENSORS];
-    tensors[X0] = lin(weights, layout.embed, &feats);
+    tensors[X0] = rq(X0, lin(weights, layout.embed, &fin));
     for (l, isab) in layout.isab.iter().enumerate() {
         let x = if l == 0 {
             tensors[X0].clone()
@@ -135,20 +186,22 @@ pub fn float_trace(shape: &Shape, weights: &[f32], scn: &Scenario<'_>) -> FloatT
             .iter()
             .map(|v| f64::from(*v))
             .collect();
-        let aq = lin(weights, isab.a.query, &points);
-        let ak = lin(weights, isab.a.key, &x);
-        let av = lin(weights, isab.a.value, &x);
-        let ah = attend(&aq, &ak, &av, d, heads);
+        let aq = rq(t(act::A_Q), lin(weights, isab.a.query, &points));
+        let ak = rq(t(act::A_K), lin(weights, isab.a.key, &x));
+        let av = rq(t(act::A_V), lin(weights, isab.a.value, &x));
+        let ah = rq(t(act::A_H), attend(&aq, &ak, &av, d, heads));
         let mut au = lin(weights, isab.a.ff1, &ah);
         relu(&mut au);
-        let aout = add(&ah, &lin(weights, isab.a.ff2, &au));
-        let bk = lin(weights, isab.b.key, &aout);
-        let bv = lin(weights, isab.b.value, &aout);
-        let bq = lin(weights, isab.b.query, &x);
-        let bh = attend(&bq, &bk, &bv, d, heads);
+        let au = rq(t(act::A_U), au);
+        let aout = rq(t(act::A_OUT), add(&ah, &lin(weights, isab.a.ff2, &au)));
+        let bk = rq(t(act::B_K), lin(weights, isab.b.key, &aout));
+        let bv = rq(t(act::B_V), lin(weights, isab.b.value, &aout));
+        let bq = rq(t(act::B_Q), lin(weights, isab.b.query, &x));
+        let bh = rq(t(act::B_H), attend(&bq, &bk, &bv, d, heads));
         let mut bu = lin(weights, isab.b.ff1, &bh);
         relu(&mut bu);
-        let bout = add(&bh, &lin(weights, isab.b.ff2, &bu));
+        let bu = rq(t(act::B_U), bu);
+        let bout = rq(t(act::B_OUT), add(&bh, &lin(weights, isab.b.ff2, &bu)));
         tensors[t(act::A_K)] = ak;
         tensors[t(act::A_V)] = av;
         tensors[t(act::A_Q)] = aq;
@@ -168,6 +221,7 @@ pub fn float_trace(shape: &Shape, weights: &[f32], scn: &Scenario<'_>) -> FloatT
         &tensors[block_tensor(LAYERS - 1, act::B_OUT)],
     );
     relu(&mut hu);
+    let hu = rq(HEAD_U, hu);
     let logits = lin(weights, layout.head2, &hu);
     tensors[HEAD_U] = hu;
     FloatTrace {

@@ -14,8 +14,15 @@
 //! parity test bounds the difference (docs/model.md).
 //!
 //! Cost per step at T = 64 and the robot shape: ≈ 0.2 M multiply-adds forward, ≈ 0.4 M backward.
+//!
+//! With an activation grid ([`Workspace::set_grid`]) the forward rounds the features and
+//! every activation tensor to the 8-bit blob's grid where the quantised model stores them,
+//! and the backward passes gradients through the rounding unchanged (a straight-through
+//! estimator): the trainer's int8 repair (docs/training.md, "int8 parity per seed").
 
+use crate::calibrate::Rounding;
 use formica_core::model::{Layout, LinearLayout, MabLayout, Shape, LAYERS};
+use formica_core::quant::layout::{act, block_tensor, HEAD_U, X0};
 use rand::Rng;
 use std::fmt::Debug;
 use std::iter::Sum;
@@ -161,6 +168,43 @@ struct MabCache<R> {
     out: Vec<R>,
 }
 
+/// The quantised model's tensor indices of one MAB's intermediates
+/// (`formica_core::quant::layout::act`).
+#[derive(Debug, Clone, Copy)]
+struct MabTensors {
+    q: usize,
+    k: usize,
+    v: usize,
+    h: usize,
+    u: usize,
+    out: usize,
+}
+
+impl MabTensors {
+    fn of(layer: usize, a: bool) -> Self {
+        let t = |k| block_tensor(layer, k);
+        if a {
+            Self {
+                q: t(act::A_Q),
+                k: t(act::A_K),
+                v: t(act::A_V),
+                h: t(act::A_H),
+                u: t(act::A_U),
+                out: t(act::A_OUT),
+            }
+        } else {
+            Self {
+                q: t(act::B_Q),
+                k: t(act::B_K),
+                v: t(act::B_V),
+                h: t(act::B_H),
+                u: t(act::B_U),
+                out: t(act::B_OUT),
+            }
+        }
+    }
+}
+
 /// Backward scratch for one MAB (reused by every block).
 #[derive(Debug, Clone, Default)]
 struct MabGrad<R> {
@@ -191,6 +235,8 @@ pub struct Workspace<R> {
     dinducing: Vec<R>,
     dhead_u: Vec<R>,
     g: MabGrad<R>,
+    /// The activation grid of the forward (`None`: plain float).
+    grid: Option<Rounding>,
 }
 
 impl<R: Real> Workspace<R> {
@@ -207,6 +253,28 @@ impl<R: Real> Workspace<R> {
     /// Task count of the last forward.
     pub fn tasks(&self) -> usize {
         self.tasks
+    }
+
+    /// Rounds the forward's features and activation tensors as `grid` says (module header;
+    /// `None`: the plain float forward). The backward treats the rounding as the identity.
+    pub fn set_grid(&mut self, grid: Option<Rounding>) {
+        self.grid = grid;
+    }
+}
+
+/// Rounds `v` to the grid of step `s` (half away from zero), saturated at `±amax` steps.
+fn snap<R: Real>(s: Option<f64>, amax: f64, v: &mut [R]) {
+    if let Some(s) = s.filter(|s| *s > 0.0) {
+        for x in v {
+            *x = R::from_f64((x.to_f64() / s).round().clamp(-amax, amax) * s);
+        }
+    }
+}
+
+/// [`snap`] with tensor `t`'s scale of `grid`, if any.
+fn snap_tensor<R: Real>(grid: Option<&Rounding>, t: usize, v: &mut [R]) {
+    if let Some(g) = grid {
+        snap(g.act.get(t).copied().flatten(), g.amax, v);
     }
 }
 
@@ -418,10 +486,19 @@ impl Net {
         self.transpose_into(params, &mut ws.wt);
         resize(&mut ws.feats, t * ni);
         ws.feats.copy_from_slice(&feats[..t * ni]);
+        let grid = ws.grid.as_ref();
+        if let Some(g) = grid {
+            for row in ws.feats.chunks_exact_mut(ni) {
+                for (x, s) in row.iter_mut().zip(g.input) {
+                    snap(s, g.amax, core::slice::from_mut(x));
+                }
+            }
+        }
         let l = &self.layout;
         resize(&mut ws.x0, t * d);
         let (w, bias) = lin_parts(&ws.wt, l.embed);
         lin_fwd(w, bias, &ws.feats, ni, d, &mut ws.x0);
+        snap_tensor(grid, X0, &mut ws.x0);
         ws.a.resize_with(LAYERS, MabCache::default);
         ws.b.resize_with(LAYERS, MabCache::default);
         for (layer, isab) in l.isab.iter().enumerate() {
@@ -433,9 +510,11 @@ impl Net {
                 &b_done[layer - 1].out
             };
             let ca = &mut ws.a[layer];
-            self.mab_fwd(&ws.wt, &isab.a, points, m, x, t, ca);
+            let at = grid.map(|g| (g, MabTensors::of(layer, true)));
+            self.mab_fwd(&ws.wt, &isab.a, points, m, x, t, ca, at);
             let cb = &mut b_rest[0];
-            self.mab_fwd(&ws.wt, &isab.b, x, t, &ca.out, m, cb);
+            let bt = grid.map(|g| (g, MabTensors::of(layer, false)));
+            self.mab_fwd(&ws.wt, &isab.b, x, t, &ca.out, m, cb, bt);
         }
         let z = &ws.b[LAYERS - 1].out;
         resize(&mut ws.head_pre, t * g);
@@ -445,6 +524,7 @@ impl Net {
         for (u, p) in ws.head_u.iter_mut().zip(&ws.head_pre) {
             *u = p.max(R::ZERO);
         }
+        snap_tensor(grid, HEAD_U, &mut ws.head_u);
         resize(&mut ws.logits, t * b);
         let (w, bias) = lin_parts(&ws.wt, l.head2);
         lin_fwd(w, bias, &ws.head_u, g, b, &mut ws.logits);
@@ -582,7 +662,13 @@ impl Net {
         kin: &[R],
         nk: usize,
         c: &mut MabCache<R>,
+        grid: Option<(&Rounding, MabTensors)>,
     ) {
+        let snap_t = |t: fn(&MabTensors) -> usize, v: &mut [R]| {
+            if let Some((g, ts)) = grid {
+                snap_tensor(Some(g), t(&ts), v);
+            }
+        };
         let s = &self.shape;
         let (d, heads, f) = (s.dim as usize, s.heads as usize, s.ff as usize);
         c.nq = nq;
@@ -592,10 +678,13 @@ impl Net {
         resize(&mut c.v, nk * d);
         let (w, b) = lin_parts(wt, mab.query);
         lin_fwd(w, b, qin, d, d, &mut c.q);
+        snap_t(|t| t.q, &mut c.q);
         let (w, b) = lin_parts(wt, mab.key);
         lin_fwd(w, b, kin, d, d, &mut c.k);
+        snap_t(|t| t.k, &mut c.k);
         let (w, b) = lin_parts(wt, mab.value);
         lin_fwd(w, b, kin, d, d, &mut c.v);
+        snap_t(|t| t.v, &mut c.v);
         // attention
         let dh = d / heads;
         let scale = R::ONE / R::from_f64(dh as f64).sqrt();
@@ -624,6 +713,7 @@ impl Net {
                 }
             }
         }
+        snap_t(|t| t.h, &mut c.h);
         resize(&mut c.pre, nq * f);
         let (w, b) = lin_parts(wt, mab.ff1);
         lin_fwd(w, b, &c.h, d, f, &mut c.pre);
@@ -631,12 +721,14 @@ impl Net {
         for (u, p) in c.u.iter_mut().zip(&c.pre) {
             *u = p.max(R::ZERO);
         }
+        snap_t(|t| t.u, &mut c.u);
         resize(&mut c.out, nq * d);
         let (w, b) = lin_parts(wt, mab.ff2);
         lin_fwd(w, b, &c.u, f, d, &mut c.out);
         for (o, h) in c.out.iter_mut().zip(&c.h) {
             *o += *h;
         }
+        snap_t(|t| t.out, &mut c.out);
     }
 
     /// Backward of one MAB: accumulates into `dqin` (`nq × D`), `dkin` (`nk × D`) and the

@@ -18,6 +18,7 @@
 //! Cost per step (robot shape, T = 64): ≈ 0.2 M multiply-adds forward and ≈ 0.4 M backward;
 //! measured figures are in docs/training.md (`formica-host train --bench`).
 
+use crate::calibrate::Rounding;
 use crate::checkpoint::Checkpoint;
 use crate::formica::DeployRule;
 use crate::loss::{cross_entropy, Phase2Context, Phase2Loss, Tar, TarConfig};
@@ -28,6 +29,7 @@ use crate::swarm_loss::{Sampled, SampledConfig, Swarm, SwarmConfig};
 use formica_core::density::histogram;
 use formica_core::grid::{Density, BINS};
 use formica_core::model::{Shape, ROBOT_SHAPE};
+use formica_core::quant::layout::{act as act_kind, block_tensor};
 use formica_core::quantile::QuantileRule;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -540,7 +542,44 @@ pub struct TrainOutcome {
     /// The int8 parity of the restarts checked, `(restart, parity)` in the order checked
     /// (empty without [`Selection::int8_parity`]).
     pub parity: Vec<(u32, Parity)>,
+    /// When no restart kept parity: the kept restart after each round of the int8 repair
+    /// ([`REPAIR_ROUNDS`]; empty otherwise). The repaired weights are kept if the last round
+    /// is [`RepairRound::accepted`], the restart's own otherwise.
+    pub repair: Vec<RepairRound>,
 }
+
+/// One round of the int8 repair, measured on the selection scenarios.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RepairRound {
+    /// The 8-bit blob's parity.
+    pub parity: Parity,
+    /// The float model's selection score under the kept rule (mean over families of the
+    /// mean objective over greedy's).
+    pub score: f64,
+    /// The restart's own score before the repair.
+    pub before: f64,
+}
+
+impl RepairRound {
+    /// Parity holds and the score lost at most [`REPAIR_SCORE_LOSS`] (relative).
+    pub fn accepted(&self) -> bool {
+        self.parity.holds() && self.score >= self.before * (1.0 - REPAIR_SCORE_LOSS)
+    }
+}
+
+/// Largest relative loss of selection score the int8 repair may cost.
+pub const REPAIR_SCORE_LOSS: f64 = 0.005;
+
+/// Rounds of the int8 repair: when no restart's 8-bit blob keeps parity, the best-scoring
+/// restart is fine-tuned for [`REPAIR_STEPS`] Phase 2 steps per round with its forward on
+/// the 8-bit blob's activation grid (quantisation-aware: straight-through gradients,
+/// [`Workspace::set_grid`]), and its parity and score are checked after every round; the
+/// first round accepted ([`RepairRound::accepted`]) ends it.
+pub const REPAIR_ROUNDS: u32 = 6;
+
+/// Phase 2 steps of one round of the int8 repair.
+pub const REPAIR_STEPS: u32 = 50;
+
 
 /// Agreement a kept restart's 8-bit blob must reach with its float model: the share of
 /// (robot, task) pairs decided alike (issue 4's bound, docs/quantization.md).
@@ -932,22 +971,46 @@ pub fn train(
     order.sort_by(|&a, &b| fits[b].0.total_cmp(&fits[a].0).then(a.cmp(&b)));
     let mut keep = order.first().copied();
     let mut parity = Vec::new();
+    // the best-scoring restart's score under its rule and its 8-bit export report
+    let mut kept_check = None;
     if cfg.selection.int8_parity && cfg.selection.active() {
         let t0 = Instant::now();
         for &k in &order {
-            let p = selection.parity(
+            let (p, score, report) = selection.parity_full(
                 cfg,
                 &fits[k].2.params,
                 fits[k].1,
                 &crate::export::ExportConfig::for_bits(8),
             )?;
             parity.push((k as u32, p));
+            if keep == Some(k) {
+                kept_check = Some((score, report));
+            }
             if p.holds() {
                 keep = Some(k);
                 break;
             }
         }
         timing.parity = t0.elapsed().as_secs_f64();
+    }
+    let mut repair = Vec::new();
+    let missed = parity.last().is_some_and(|(_, p)| !p.holds());
+    if let (true, Some(k), Some(check)) = (missed, keep, kept_check) {
+        let t0 = Instant::now();
+        let (_, rule, fit) = &mut fits[k];
+        let mut ws = Workspace::new();
+        let (repaired, rounds) = int8_repair(cfg, &net, &fit.params, *rule, &selection, check)?;
+        repair = rounds;
+        if let Some((params, steps)) = repaired {
+            fit.params = params;
+            let base = fit.steps.len() as u32;
+            fit.steps
+                .extend(steps.into_iter().map(|r| StepRecord { step: base + r.step, ..r }));
+            let mut loss2 = cfg.phase2.loss.build();
+            (fit.summary.cross_entropy[2], fit.summary.phase2_loss[2]) =
+                validate(&val, &net, &fit.params, &mut *loss2, &mut ws)?;
+        }
+        timing.parity += t0.elapsed().as_secs_f64();
     }
     let Some((_, deploy, fit)) = keep.map(|k| fits.swap_remove(k)) else {
         return Err(TrainError::InvalidConfig("no restart ran".into()));
@@ -970,7 +1033,128 @@ pub fn train(
         steps: fit.steps,
         timing,
         parity,
+        repair,
     })
+}
+
+/// The random stream of the int8 repair's robot draws.
+const REPAIR_STREAM: u64 = u64::MAX - 2;
+
+/// The 8-bit blob's activation grid from its export report (the exporter's scales). The
+/// `MAB_a` keys get none: the quantised model folds them into its scores and never stores
+/// them (docs/quantization.md).
+fn int8_grid(report: &crate::export::ExportReport) -> Rounding {
+    let mut act: Vec<Option<f64>> = report.scales.iter().map(|(_, s)| Some(*s)).collect();
+    for l in 0..formica_core::model::LAYERS {
+        if let Some(a) = act.get_mut(block_tensor(l, act_kind::A_K)) {
+            *a = None;
+        }
+    }
+    Rounding {
+        amax: f64::from(i8::MAX),
+        input: report.input_scales.map(Some),
+        act,
+    }
+}
+
+/// The int8 repair ([`REPAIR_ROUNDS`]) of `params`, whose score and 8-bit export report the
+/// gate measured (`before`, `report`): quantisation-aware fine-tuning with
+/// Phase 2's loss on the forward of the 8-bit blob's activation grid (recalibrated every
+/// round), on fresh training-domain scenarios of every family (indices after Phase 2's, in
+/// Phase 2's interleaving), the parity and the score checked after every round. Returns the
+/// repaired weights and their step records if a round is accepted, and every round.
+fn int8_repair(
+    cfg: &TrainConfig,
+    net: &Net,
+    params: &[f32],
+    rule: DeployRule,
+    selection: &SelectionSet,
+    (before, mut report): (f64, crate::export::ExportReport),
+) -> Result<(Option<(Vec<f32>, Vec<StepRecord>)>, Vec<RepairRound>), TrainError> {
+    let export8 = crate::export::ExportConfig::for_bits(8);
+    let mut params = params.to_vec();
+    let mut grads = vec![0.0f32; params.len()];
+    let mut adam = Adam::new(cfg.adam, params.len());
+    let mut loss2 = cfg.phase2.loss.build();
+    let mut robot_rng = restart_stream(cfg, REPAIR_STREAM, 0);
+    let mut ws = Workspace::new();
+    let mut dlogits = Vec::new();
+    let schedule = phase2_schedule(cfg);
+    let mut next = vec![0u64; cfg.scales.len() + 1];
+    let mut steps = Vec::new();
+    let mut rounds = Vec::new();
+    for round in 0..REPAIR_ROUNDS {
+        ws.set_grid(Some(int8_grid(&report)));
+        for k in 0..REPAIR_STEPS {
+            let step = round * REPAIR_STEPS + k;
+            let family = schedule
+                .get(step as usize % schedule.len().max(1))
+                .copied()
+                .unwrap_or(0);
+            let n = next.get(family).copied().unwrap_or(0);
+            let s = match family.checked_sub(1).and_then(|f| cfg.scales.get(f)) {
+                Some(sc) => Sample::new(
+                    &sc.params,
+                    cfg.seed,
+                    scale_base(family - 1) + u64::from(sc.pool) + u64::from(sc.phase2_steps) + n,
+                )?,
+                None => Sample::new(
+                    &cfg.scenario,
+                    cfg.seed,
+                    u64::from(cfg.phase1.scenarios()) + u64::from(cfg.phase2.steps) + n,
+                )?,
+            };
+            if let Some(n) = next.get_mut(family) {
+                *n += 1;
+            }
+            net.forward(&params, &s.feats, &mut ws);
+            let core = s.data.core()?;
+            let ctx = Phase2Context {
+                scenario: &s.data,
+                core: &core,
+                bids: &s.bids,
+                step: step as usize,
+            };
+            dlogits.resize(ws.logits().len(), 0.0);
+            let out = loss2.step(&ctx, ws.logits(), &mut dlogits, &mut robot_rng);
+            if !out.loss.is_finite() {
+                return Err(TrainError::Diverged {
+                    phase: 2,
+                    step: cfg.phase2_steps() + step,
+                    loss: out.loss,
+                });
+            }
+            grads.iter_mut().for_each(|g| *g = 0.0);
+            net.backward(&params, &mut ws, &dlogits, &mut grads);
+            adam.step(&mut params, &grads, cfg.phase2.lr);
+            steps.push(StepRecord {
+                phase: 2,
+                step,
+                loss: out.loss,
+                lambda: out.lambda,
+                usage: out.usage,
+            });
+        }
+        if params.iter().any(|p| !p.is_finite()) {
+            return Err(TrainError::Diverged {
+                phase: 2,
+                step: cfg.phase2_steps() + (round + 1) * REPAIR_STEPS,
+                loss: f64::NAN,
+            });
+        }
+        let (parity, score, next_report) = selection.parity_full(cfg, &params, rule, &export8)?;
+        report = next_report;
+        let r = RepairRound {
+            parity,
+            score,
+            before,
+        };
+        rounds.push(r);
+        if r.accepted() {
+            return Ok((Some((params, steps)), rounds));
+        }
+    }
+    Ok((None, rounds))
 }
 
 /// A restart's selection score, deployed rule, fit and scoring seconds.
@@ -1293,21 +1477,35 @@ impl SelectionSet {
         rule: DeployRule,
         export: &crate::export::ExportConfig,
     ) -> Result<Parity, TrainError> {
-        let ckpt = candidate(cfg, params, rule);
-        let (blob, _) =
-            crate::export::export_checkpoint(&ckpt, &[], export).map_err(|e| parity_error(&e))?;
-        let float = crate::formica::policy_from_checkpoint(&ckpt).map_err(|e| parity_error(&e))?;
-        match export.act_bits {
-            8 => self.parity_of::<i8>(&*float, &blob),
-            _ => self.parity_of::<i16>(&*float, &blob),
-        }
+        Ok(self.parity_full(cfg, params, rule, export)?.0)
     }
 
+    /// [`SelectionSet::parity`], the float model's score under `rule` (as
+    /// [`RepairRound::score`]) and the export's report.
+    fn parity_full(
+        &self,
+        cfg: &TrainConfig,
+        params: &[f32],
+        rule: DeployRule,
+        export: &crate::export::ExportConfig,
+    ) -> Result<(Parity, f64, crate::export::ExportReport), TrainError> {
+        let ckpt = candidate(cfg, params, rule);
+        let (blob, report) =
+            crate::export::export_checkpoint(&ckpt, &[], export).map_err(|e| parity_error(&e))?;
+        let float = crate::formica::policy_from_checkpoint(&ckpt).map_err(|e| parity_error(&e))?;
+        let (parity, score) = match export.act_bits {
+            8 => self.parity_of::<i8>(&*float, &blob),
+            _ => self.parity_of::<i16>(&*float, &blob),
+        }?;
+        Ok((parity, score, report))
+    }
+
+    /// The parity of `blob` against `float` and `float`'s score.
     fn parity_of<A: formica_core::quant::Activation>(
         &self,
         float: &dyn crate::policy::Policy,
         blob: &[u8],
-    ) -> Result<Parity, TrainError> {
+    ) -> Result<(Parity, f64), TrainError> {
         use crate::policy::Policy;
         let quant = crate::policy::CorePolicy::new(
             "int8",
@@ -1319,7 +1517,8 @@ impl SelectionSet {
             agreement: 1.0,
             objective: 0.0,
         };
-        for (scns, _) in &self.families {
+        let mut scores = Vec::new();
+        for (scns, greedy) in &self.families {
             let per: Vec<(usize, usize, f64, f64)> = scns
                 .par_iter()
                 .map(|scn| {
@@ -1345,8 +1544,11 @@ impl SelectionSet {
             if fa > 0.0 {
                 out.objective = out.objective.max((fb - fa).abs() / fa);
             }
+            if !scns.is_empty() && *greedy > 0.0 {
+                scores.push(fa / scns.len() as f64 / greedy);
+            }
         }
-        Ok(out)
+        Ok((out, scores.iter().sum::<f64>() / scores.len().max(1) as f64))
     }
 }
 
