@@ -873,6 +873,58 @@ mod tests {
     use super::*;
     use formica_core::model::ROBOT_SHAPE;
 
+    /// The activation grid: off it changes nothing; on, the features and tensors lie on it,
+    /// the logits follow the f64 reference rounded the same way
+    /// (`calibrate::float_trace_rounded`), and the backward passes finite gradients.
+    #[test]
+    fn grid_rounds_the_forward_like_the_rounded_reference() {
+        use crate::calibrate::{float_trace_rounded, Rounding};
+        use crate::scenario::{generate, Domain, Preset, ScenarioParams};
+        use formica_core::model::INPUTS;
+        use formica_core::quant::layout::ACT_TENSORS;
+        use rand::SeedableRng;
+        let net = Net::new(ROBOT_SHAPE).unwrap();
+        let params: Vec<f32> = net.init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+        let data = generate(&ScenarioParams::preset(Preset::Small), Domain::Eval, 9, 0);
+        let scn = data.core().unwrap();
+        let feats = scenario_features::<f32>(&scn);
+        let mut plain = Workspace::new();
+        net.forward(&params, &feats, &mut plain);
+        let mut off = Workspace::new();
+        off.set_grid(None);
+        net.forward(&params, &feats, &mut off);
+        assert_eq!(plain.logits(), off.logits());
+        // steps that round visibly: 1/40 of a unit, saturating at ±127 steps (±3.175)
+        let step = 0.025;
+        let grid = Rounding {
+            amax: 127.0,
+            input: [Some(step); INPUTS],
+            act: vec![Some(step); ACT_TENSORS],
+        };
+        let mut on = Workspace::new();
+        on.set_grid(Some(grid.clone()));
+        net.forward(&params, &feats, &mut on);
+        for v in on.feats.iter().chain(&on.x0).chain(&on.head_u).chain(&on.b[1].out) {
+            let k = f64::from(*v) / step;
+            assert!((k - k.round()).abs() < 1e-3 && k.abs() <= 127.0 + 1e-3, "{v}");
+        }
+        let tr = float_trace_rounded(&ROBOT_SHAPE, &params, &scn, &grid);
+        let diff = |a: &[f32]| {
+            a.iter()
+                .zip(&tr.logits)
+                .map(|(x, y)| (f64::from(*x) - y).abs())
+                .sum::<f64>()
+                / a.len() as f64
+        };
+        let (d_on, d_off) = (diff(on.logits()), diff(plain.logits()));
+        println!("mean |logit − rounded reference|: gridded {d_on:.2e}, plain {d_off:.2e}");
+        assert!(d_on < 1e-3 && d_off > 10.0 * d_on, "{d_on} {d_off}");
+        let mut grads = vec![0.0f32; params.len()];
+        let dlogits = vec![0.01f32; on.logits().len()];
+        net.backward(&params, &mut on, &dlogits, &mut grads);
+        assert!(grads.iter().all(|g| g.is_finite()) && grads.iter().any(|g| *g != 0.0));
+    }
+
     /// Host batched forward vs the core's streaming forward (online softmax, per-task
     /// recomputation), both f32, on real scenarios of both presets, for initial weights and
     /// for weights after 100 Phase 1 steps.

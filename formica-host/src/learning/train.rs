@@ -1914,6 +1914,56 @@ mod tests {
         assert!(alloc.per_robot.iter().any(|x| !x.is_empty()));
     }
 
+    /// The int8 repair is deterministic, checks every round it runs, and returns weights
+    /// exactly when its last round is accepted (parity and score kept).
+    #[test]
+    fn int8_repair_is_deterministic_and_keeps_only_accepted_rounds() {
+        let mut c = TrainConfig::preset(TrainPreset::Best, 5);
+        for sc in &mut c.scales {
+            (sc.pool, sc.phase2_steps) = (1, 6);
+        }
+        (c.selection.base_scenarios, c.selection.family_scenarios) = (4, 1);
+        let net = Net::new(c.shape).unwrap();
+        let params: Vec<f32> = net.init(&mut restart_stream(&c, INIT_STREAM, 0));
+        let selection = SelectionSet::new(&c).unwrap();
+        let export8 = crate::export::ExportConfig::for_bits(8);
+        let run = || {
+            let (_, before, report) = selection
+                .parity_full(&c, &params, c.deploy, &export8)
+                .unwrap();
+            int8_repair(&c, &net, &params, c.deploy, &selection, (before, report)).unwrap()
+        };
+        let (a, rounds) = run();
+        assert!(!rounds.is_empty() && rounds.len() <= REPAIR_ROUNDS as usize);
+        for r in &rounds {
+            assert!((0.0..=1.0).contains(&r.parity.agreement) && r.score.is_finite());
+        }
+        let accepted = rounds.last().is_some_and(|r| r.accepted());
+        assert_eq!(a.is_some(), accepted);
+        assert!(rounds[..rounds.len() - 1].iter().all(|r| !r.accepted()));
+        if let Some((w, steps)) = &a {
+            assert_eq!(steps.len(), rounds.len() * REPAIR_STEPS as usize);
+            assert!(w.iter().all(|x| x.is_finite()) && *w != params);
+        } else {
+            assert_eq!(rounds.len(), REPAIR_ROUNDS as usize);
+        }
+        let (b, again) = run();
+        assert_eq!(rounds, again);
+        assert_eq!(a, b);
+        // acceptance: both parity bounds, and at most REPAIR_SCORE_LOSS of the score lost
+        let round = |agreement, score| RepairRound {
+            parity: Parity {
+                agreement,
+                objective: 0.0,
+            },
+            score,
+            before: 1.0,
+        };
+        assert!(round(0.995, 1.0 - REPAIR_SCORE_LOSS).accepted());
+        assert!(!round(0.995, 0.99).accepted());
+        assert!(!round(0.99, 1.1).accepted());
+    }
+
     #[test]
     fn parity_bounds_are_issue_4s() {
         let p = |agreement, objective| Parity {
