@@ -15,21 +15,21 @@
 //! cargo run --release -p formica-host --example int8_flips -- CKPT [SCENARIOS [EVAL_SEED]]
 //! ```
 
+use formica_core::grid::{Density, BINS};
+use formica_core::model::INPUTS;
 use formica_core::quant::layout::{act, block_tensor, tensor_name, ACT_TENSORS};
 use formica_core::quant::rule::Deployed;
 use formica_core::quant::{Activation, RobotQuantModel};
 use formica_core::{decide_prepared, Choice, CompetitionModel, Scratch};
-use formica_core::grid::{Density, BINS};
-use formica_core::model::INPUTS;
 use formica_core::{DensitySource, Scenario};
 use formica_host::calibrate::{calibrate, float_trace_rounded, CalibConfig, Ranges, Rounding};
-use std::sync::Arc;
 use formica_host::checkpoint::Checkpoint;
 use formica_host::export::{checkpoint_rule, export_with_ranges, ExportConfig};
 use formica_host::formica::{model_from_checkpoint, DeployRule, PerTaskDensity};
 use formica_host::metrics::disagreements;
 use formica_host::policy::Allocation;
 use formica_host::scenario::{generate, Domain, Preset, ScenarioData, ScenarioParams};
+use std::sync::Arc;
 
 const CAP: usize = 64;
 
@@ -234,18 +234,33 @@ fn main() -> anyhow::Result<()> {
         input: input_scale,
         act: act_scale.clone(),
     };
-    row("f64, float weights, every tensor and input on the 8-bit grid".into(), all.clone())?;
-    row("f64, only the inputs on the 8-bit grid".into(), Rounding { input: input_scale, ..none.clone() })?;
-    row("f64, every tensor but no input on the 8-bit grid".into(), Rounding { input: [None; INPUTS], ..all.clone() })?;
+    row(
+        "f64, float weights, every tensor and input on the 8-bit grid".into(),
+        all.clone(),
+    )?;
+    row(
+        "f64, only the inputs on the 8-bit grid".into(),
+        Rounding {
+            input: input_scale,
+            ..none.clone()
+        },
+    )?;
+    row(
+        "f64, every tensor but no input on the 8-bit grid".into(),
+        Rounding {
+            input: [None; INPUTS],
+            ..all.clone()
+        },
+    )?;
     let inputs = ["x/W", "y/H", "R/R̄", "64/ℓ", "ln N/4"];
     for (i, name) in inputs.iter().enumerate() {
         let mut one = none.clone();
         one.input[i] = input_scale[i];
         row(format!("f64, only input {name}"), one)?;
     }
-    for t in 0..ACT_TENSORS {
+    for (t, scale) in act_scale.iter().enumerate() {
         let mut one = none.clone();
-        one.act[t] = act_scale[t];
+        one.act[t] = *scale;
         row(format!("f64, only {}", tensor_name(t)), one)?;
     }
     for t in 0..ACT_TENSORS {
@@ -312,7 +327,8 @@ fn main() -> anyhow::Result<()> {
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
     };
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let share = |v: &[f64], x: f64| v.iter().filter(|&&g| g < x).count() as f64 / v.len().max(1) as f64;
+    let share =
+        |v: &[f64], x: f64| v.iter().filter(|&&g| g < x).count() as f64 / v.len().max(1) as f64;
     println!();
     println!(
         "8-bit blob: {flips} flipped (robot, task) pairs ({q_only} taken only by the int8 robot), on {robots_flipped} of {robots} robots"
@@ -333,7 +349,9 @@ fn main() -> anyhow::Result<()> {
         100.0 * share(&gap_all, 0.05),
         100.0 * share(&gap_flip, 0.05)
     );
-    let within = |k: f64| rank_flip.iter().filter(|&&d| d.abs() <= k).count() as f64 / rank_flip.len().max(1) as f64;
+    let within = |k: f64| {
+        rank_flip.iter().filter(|&&d| d.abs() <= k).count() as f64 / rank_flip.len().max(1) as f64
+    };
     println!(
         "rank of a flipped task in the float order minus the robot's last taken rank: within ±1 {:.1} %, ±3 {:.1} %, ±10 {:.1} %",
         100.0 * within(1.0),

@@ -904,9 +904,18 @@ mod tests {
         let mut on = Workspace::new();
         on.set_grid(Some(grid.clone()));
         net.forward(&params, &feats, &mut on);
-        for v in on.feats.iter().chain(&on.x0).chain(&on.head_u).chain(&on.b[1].out) {
+        for v in on
+            .feats
+            .iter()
+            .chain(&on.x0)
+            .chain(&on.head_u)
+            .chain(&on.b[1].out)
+        {
             let k = f64::from(*v) / step;
-            assert!((k - k.round()).abs() < 1e-3 && k.abs() <= 127.0 + 1e-3, "{v}");
+            assert!(
+                (k - k.round()).abs() < 1e-3 && k.abs() <= 127.0 + 1e-3,
+                "{v}"
+            );
         }
         let tr = float_trace_rounded(&ROBOT_SHAPE, &params, &scn, &grid);
         let diff = |a: &[f32]| {

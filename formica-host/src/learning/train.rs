@@ -580,7 +580,6 @@ pub const REPAIR_ROUNDS: u32 = 6;
 /// Phase 2 steps of one round of the int8 repair.
 pub const REPAIR_STEPS: u32 = 50;
 
-
 /// Agreement a kept restart's 8-bit blob must reach with its float model: the share of
 /// (robot, task) pairs decided alike (issue 4's bound, docs/quantization.md).
 pub const PARITY_AGREEMENT: f64 = 0.995;
@@ -1004,8 +1003,10 @@ pub fn train(
         if let Some((params, steps)) = repaired {
             fit.params = params;
             let base = fit.steps.len() as u32;
-            fit.steps
-                .extend(steps.into_iter().map(|r| StepRecord { step: base + r.step, ..r }));
+            fit.steps.extend(steps.into_iter().map(|r| StepRecord {
+                step: base + r.step,
+                ..r
+            }));
             let mut loss2 = cfg.phase2.loss.build();
             (fit.summary.cross_entropy[2], fit.summary.phase2_loss[2]) =
                 validate(&val, &net, &fit.params, &mut *loss2, &mut ws)?;
@@ -1036,6 +1037,9 @@ pub fn train(
         repair,
     })
 }
+
+/// Repaired weights and the repair's step records.
+type Repaired = (Vec<f32>, Vec<StepRecord>);
 
 /// The random stream of the int8 repair's robot draws.
 const REPAIR_STREAM: u64 = u64::MAX - 2;
@@ -1070,7 +1074,7 @@ fn int8_repair(
     rule: DeployRule,
     selection: &SelectionSet,
     (before, mut report): (f64, crate::export::ExportReport),
-) -> Result<(Option<(Vec<f32>, Vec<StepRecord>)>, Vec<RepairRound>), TrainError> {
+) -> Result<(Option<Repaired>, Vec<RepairRound>), TrainError> {
     let export8 = crate::export::ExportConfig::for_bits(8);
     let mut params = params.to_vec();
     let mut grads = vec![0.0f32; params.len()];
