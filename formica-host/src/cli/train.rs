@@ -185,7 +185,8 @@ pub struct TrainOptions {
     #[arg(long, value_name = "B1,B2,..|none")]
     pub fit_betas: Option<String>,
     /// Keep the best restart even if its 8-bit blob misses int8 parity on the selection
-    /// scenarios (best: the first restart by score that keeps it is kept).
+    /// scenarios (best: the first restart by score that keeps it is kept; if none does, the
+    /// best one gets the int8 repair, quantisation-aware fine-tuning until it keeps it).
     #[arg(long)]
     pub no_int8_parity: bool,
     /// Train on the base family only (no further families).

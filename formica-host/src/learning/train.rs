@@ -1002,7 +1002,8 @@ pub fn train(
         repair = rounds;
         if let Some((params, steps)) = repaired {
             fit.params = params;
-            let base = fit.steps.len() as u32;
+            // Phase 2's records go on where Phase 2 ended
+            let base = cfg.phase2_steps();
             fit.steps.extend(steps.into_iter().map(|r| StepRecord {
                 step: base + r.step,
                 ..r
