@@ -16,15 +16,19 @@
 //! `q(v) = trunc(v / max(W, H) · 2²⁰)`: one correctly rounded f32 division and an exact
 //! power-of-two scaling, so the same bits on every IEEE-754 target (x86-64, Cortex-M4F, and
 //! the soft-float Cortex-M0+). Offsets from the quantised centre `(q(W/2), q(H/2))` lie in
-//! `[−2²⁰, 2²⁰]`. The angle order is the half-plane and cross-product order, in `i64` and
-//! exact: the centre itself first, then the half-plane `dy > 0 or (dy = 0, dx > 0)` (angles
-//! in [0, π)), then the other (angles in [π, 2π)); inside a half-plane `a` precedes `b` iff
+//! `[−2²⁰, 2²⁰]`. The angle order is the half-plane and cross-product order, exact: the centre
+//! itself first, then the half-plane `dy > 0 or (dy = 0, dx > 0)` (angles in [0, π)), then the
+//! other (angles in [π, 2π)); inside a half-plane `a` precedes `b` iff
 //! `dx_a·dy_b − dy_a·dx_b > 0`; equal directions by task index. This is a strict total order,
-//! so every correct sort gives the same permutation.
+//! so every correct sort gives the same permutation. Each task's quarter of the circle and
+//! two offsets are packed once into a `u64` key beside its index (`angle_key`), so a
+//! comparison is two 32 × 32-bit products at most (`angle_less`; tested against the
+//! half-plane and cross-product order).
 //!
 //! # Complexity
 //! O(T log T) comparisons (a heapsort, in place), O(T) bids, and the greedy fill's
-//! O(K log K). Everything lives in a caller-provided [`DealScratch`] of about 22 bytes per task:
+//! O(K log K). Everything lives in a caller-provided [`DealScratch`] of 24 bytes per task (the
+//! order's [`DealOrder`], 12 of them, is all [`deal_order`] needs):
 //! no allocation, no panic. Bad input is a typed [`IdError`].
 
 use crate::bids::bid;
@@ -101,13 +105,54 @@ impl fmt::Display for IdError {
 
 impl core::error::Error for IdError {}
 
-/// Buffers of one `id-deal` decision over at most `T` tasks.
+/// Buffers of the deal's order ([`deal_order`]) over at most `T` tasks: 12 bytes a task.
 #[derive(Debug, Clone)]
-pub struct DealScratch<const T: usize> {
-    dx: [i32; T],
-    dy: [i32; T],
+pub struct DealOrder<const T: usize> {
+    keys: [u64; T],
     order: [u16; T],
     rank: [u16; T],
+}
+
+impl<const T: usize> Default for DealOrder<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const T: usize> DealOrder<T> {
+    /// Empty buffers.
+    pub const fn new() -> Self {
+        Self {
+            keys: [0; T],
+            order: [0; T],
+            rank: [0; T],
+        }
+    }
+
+    /// The rank of every task after [`deal_order`]: `rank()[j]` is task j's place in the
+    /// angle order.
+    pub fn rank(&self) -> &[u16; T] {
+        &self.rank
+    }
+
+    /// The tasks in angle order after [`deal_order`]: `order()[r]` is the task of rank `r`
+    /// (the first T' entries, T' the scenario's task count).
+    pub fn order(&self) -> &[u16; T] {
+        &self.order
+    }
+}
+
+impl<const T: usize> AsMut<DealOrder<T>> for DealOrder<T> {
+    fn as_mut(&mut self) -> &mut DealOrder<T> {
+        self
+    }
+}
+
+/// Buffers of one `id-deal` decision over at most `T` tasks: the order's and 12 bytes a task
+/// more.
+#[derive(Debug, Clone)]
+pub struct DealScratch<const T: usize> {
+    deal: DealOrder<T>,
     bids: [f32; T],
     values: [f32; T],
     own: [u16; T],
@@ -124,10 +169,7 @@ impl<const T: usize> DealScratch<T> {
     /// Empty buffers.
     pub const fn new() -> Self {
         Self {
-            dx: [0; T],
-            dy: [0; T],
-            order: [0; T],
-            rank: [0; T],
+            deal: DealOrder::new(),
             bids: [0.0; T],
             values: [0.0; T],
             own: [0; T],
@@ -138,7 +180,13 @@ impl<const T: usize> DealScratch<T> {
     /// The rank of every task after [`deal_order`] (or [`id_deal`]): `rank()[j]` is task j's
     /// place in the angle order.
     pub fn rank(&self) -> &[u16; T] {
-        &self.rank
+        self.deal.rank()
+    }
+}
+
+impl<const T: usize> AsMut<DealOrder<T>> for DealScratch<T> {
+    fn as_mut(&mut self) -> &mut DealOrder<T> {
+        &mut self.deal
     }
 }
 
@@ -148,29 +196,45 @@ fn quantise(v: f32, side: f32) -> i32 {
     (v / side * GRID) as i32
 }
 
-/// 0 for the centre, 1 for angles in [0, π), 2 for [π, 2π).
+/// The angle key of an offset (module header), compared by [`angle_less`]: the quarter `q`
+/// of the circle (0 for the centre, then 1–4 for angles in [0, π/2), [π/2, π), [π, 3π/2),
+/// [3π/2, 2π)) in bits 58–60, and `a`, `b` (21 bits each, bits 37–57 and 16–36), the two
+/// offsets whose ratio `a/b` grows with the angle inside the quarter (`b > 0` there). For
+/// `|dx|, |dy| ≤ 2²⁰` the key holds them exactly.
 #[inline]
-fn half(dx: i32, dy: i32) -> u8 {
-    if dx == 0 && dy == 0 {
-        0
-    } else if dy > 0 || (dy == 0 && dx > 0) {
-        1
+fn angle_key(dx: i32, dy: i32) -> u64 {
+    let (q, a, b) = if dx > 0 && dy >= 0 {
+        (1u64, dy.unsigned_abs(), dx.unsigned_abs())
+    } else if dx <= 0 && dy > 0 {
+        (2, dx.unsigned_abs(), dy.unsigned_abs())
+    } else if dx < 0 && dy <= 0 {
+        (3, dy.unsigned_abs(), dx.unsigned_abs())
+    } else if dx >= 0 && dy < 0 {
+        (4, dx.unsigned_abs(), dy.unsigned_abs())
     } else {
-        2
-    }
+        (0, 0, 0)
+    };
+    const MASK: u32 = (1 << 21) - 1;
+    (q << 58) | (u64::from(a & MASK) << 37) | (u64::from(b & MASK) << 16)
 }
 
-/// The angle order of two offsets (module header), ties by index.
+/// The angle order of two keys of [`angle_key`] with the task index in their low 16 bits:
+/// by quarter, then inside it by `a/b` (`a_x·b_y < a_y·b_x`, products below 2⁴²: exact), then
+/// by index. Equal to the half-plane and cross-product order of the module header (tested).
 #[inline]
-fn angle_cmp(a: (i32, i32, u16), b: (i32, i32, u16)) -> Ordering {
-    let (ha, hb) = (half(a.0, a.1), half(b.0, b.1));
-    ha.cmp(&hb)
-        .then_with(|| {
-            // exact: |dx|, |dy| ≤ 2²⁰, products ≤ 2⁴⁰
-            let cross = i64::from(a.0) * i64::from(b.1) - i64::from(a.1) * i64::from(b.0);
-            0i64.cmp(&cross)
-        })
-        .then(a.2.cmp(&b.2))
+fn angle_less(x: u64, y: u64) -> bool {
+    let (qx, qy) = (x >> 58, y >> 58);
+    if qx != qy {
+        return qx < qy;
+    }
+    const MASK: u64 = (1 << 21) - 1;
+    let (ax, bx) = ((x >> 37) & MASK, (x >> 16) & MASK);
+    let (ay, by) = ((y >> 37) & MASK, (y >> 16) & MASK);
+    let (l, r) = (ax * by, ay * bx);
+    if l != r {
+        return l < r;
+    }
+    (x & 0xFFFF) < (y & 0xFFFF)
 }
 
 /// The owner of the task of rank `rank` in a swarm of `robots` (≥ 1): `rank mod N`.
@@ -180,7 +244,7 @@ pub fn owner(rank: u16, robots: u32) -> u32 {
 }
 
 /// The deal: the task indices in angle order around the workspace centre (module header).
-/// The ranks are left in the scratch ([`DealScratch::rank`]).
+/// The ranks are left in the scratch ([`DealOrder::rank`], [`DealScratch::rank`]).
 ///
 /// # Errors
 /// [`Error::TooManyTasks`] when the scenario has more than `T` tasks.
@@ -200,8 +264,9 @@ pub fn owner(rank: u16, robots: u32) -> u32 {
 /// ```
 pub fn deal_order<'s, const T: usize>(
     scn: &Scenario<'_>,
-    scratch: &'s mut DealScratch<T>,
+    scratch: &'s mut impl AsMut<DealOrder<T>>,
 ) -> Result<&'s [u16], Error> {
+    let scratch = scratch.as_mut();
     let n = scn.len();
     if n > T {
         return Err(Error::TooManyTasks {
@@ -219,32 +284,18 @@ pub fn deal_order<'s, const T: usize>(
         quantise(w.width * 0.5, side),
         quantise(w.height * 0.5, side),
     );
-    for (j, ((task, dx), dy)) in scn
-        .tasks()
-        .iter()
-        .zip(scratch.dx.iter_mut())
-        .zip(scratch.dy.iter_mut())
-        .enumerate()
-    {
-        *dx = quantise(task.x, side) - cx;
-        *dy = quantise(task.y, side) - cy;
-        if let Some(o) = scratch.order.get_mut(j) {
-            // j < n ≤ Scenario::MAX_TASKS = u16::MAX
-            *o = j as u16;
-        }
+    // the angle key and the task index in one u64
+    for (j, (task, k)) in scn.tasks().iter().zip(scratch.keys.iter_mut()).enumerate() {
+        let dx = quantise(task.x, side) - cx;
+        let dy = quantise(task.y, side) - cy;
+        // j < n ≤ Scenario::MAX_TASKS = u16::MAX
+        *k = angle_key(dx, dy) | j as u64;
     }
-    let (dx, dy) = (&scratch.dx, &scratch.dy);
-    let key = |j: u16| {
-        let i = usize::from(j);
-        (
-            dx.get(i).copied().unwrap_or(0),
-            dy.get(i).copied().unwrap_or(0),
-            j,
-        )
-    };
-    let order = scratch.order.get_mut(..n).unwrap_or_default();
-    heap_sort(order, |a, b| angle_cmp(key(a), key(b)) == Ordering::Less);
-    for (r, &j) in order.iter().enumerate() {
+    let keys = scratch.keys.get_mut(..n).unwrap_or_default();
+    heap_sort(keys, angle_less);
+    for (r, (&k, o)) in keys.iter().zip(scratch.order.iter_mut()).enumerate() {
+        let j = (k & 0xFFFF) as u16;
+        *o = j;
         if let Some(slot) = scratch.rank.get_mut(usize::from(j)) {
             *slot = r as u16;
         }
@@ -295,7 +346,7 @@ pub fn id_deal<const T: usize>(
     let mut own_count = 0usize;
     for (j, (task, b)) in scn.tasks().iter().zip(scratch.bids.iter_mut()).enumerate() {
         *b = bid(robot.x, robot.y, task, eps);
-        let rank = scratch.rank.get(j).copied().unwrap_or(0);
+        let rank = scratch.deal.rank.get(j).copied().unwrap_or(0);
         if owner(rank, roster.robots) == roster.id {
             if let Some(o) = scratch.own.get_mut(own_count) {
                 *o = j as u16;
@@ -391,7 +442,7 @@ pub fn reference_check() -> Result<(), u16> {
         eps: 0.5,
     };
     let scn = Scenario::new(&tasks, world).map_err(|_| u16::MAX)?;
-    let mut scratch = DealScratch::<64>::new();
+    let mut scratch = DealOrder::<64>::new();
     let order = deal_order(&scn, &mut scratch).map_err(|_| u16::MAX)?;
     match order
         .iter()
@@ -408,7 +459,101 @@ mod tests {
     extern crate std;
     use super::*;
     use crate::{Task, World};
+    use proptest::prelude::*;
     use std::vec::Vec;
+
+    /// 0 for the centre, 1 for angles in [0, π), 2 for [π, 2π).
+    fn half(dx: i32, dy: i32) -> u8 {
+        if dx == 0 && dy == 0 {
+            0
+        } else if dy > 0 || (dy == 0 && dx > 0) {
+            1
+        } else {
+            2
+        }
+    }
+
+    /// The angle order of the module header, by half-plane and cross product: the oracle
+    /// of [`angle_key`].
+    fn angle_cmp(a: (i32, i32), b: (i32, i32)) -> Ordering {
+        half(a.0, a.1).cmp(&half(b.0, b.1)).then_with(|| {
+            let cross = i64::from(a.0) * i64::from(b.1) - i64::from(a.1) * i64::from(b.0);
+            0i64.cmp(&cross)
+        })
+    }
+
+    /// Offsets in `[−2²⁰, 2²⁰]`, often on an axis, on a diagonal or at the extremes.
+    fn offset() -> impl Strategy<Value = (i32, i32)> {
+        const M: i32 = 1 << 20;
+        let c = prop_oneof![
+            4 => -M..=M,
+            1 => Just(0),
+            1 => Just(M),
+            1 => Just(-M),
+            1 => -3i32..=3,
+        ];
+        (c.clone(), c)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(20_000))]
+        #[test]
+        fn angle_key_is_the_half_plane_and_cross_product_order(
+            a in offset(),
+            b in offset(),
+            k in 1i32..=4,
+        ) {
+            let key = |p: (i32, i32), j: u64| angle_key(p.0, p.1) | j;
+            let by_key = |x: u64, y: u64| {
+                if angle_less(x, y) {
+                    Ordering::Less
+                } else if angle_less(y, x) {
+                    Ordering::Greater
+                } else {
+                    Ordering::Equal
+                }
+            };
+            prop_assert_eq!(by_key(key(a, 0), key(b, 0)), angle_cmp(a, b));
+            // ties by index
+            prop_assert_eq!(
+                by_key(key(a, 1), key(b, 2)),
+                angle_cmp(a, b).then(Ordering::Less)
+            );
+            // the same direction, scaled, is a tie
+            let s = (a.0 / k, a.1 / k);
+            if s.0 * k == a.0 && s.1 * k == a.1 {
+                prop_assert_eq!(by_key(key(s, 0), key(a, 0)), Ordering::Equal);
+            }
+        }
+    }
+
+    #[test]
+    fn angle_key_around_the_circle() {
+        const M: i32 = 1 << 20;
+        // counterclockwise from +x, both neighbours of every axis and the extreme slopes
+        let ring = [
+            (0, 0),
+            (M, 0),
+            (M, 1),
+            (1, M),
+            (0, M),
+            (-1, M),
+            (-M, 1),
+            (-M, 0),
+            (-M, -1),
+            (-1, -M),
+            (0, -M),
+            (1, -M),
+            (M, -1),
+        ];
+        for w in ring.windows(2) {
+            let (x, y) = (angle_key(w[0].0, w[0].1), angle_key(w[1].0, w[1].1));
+            assert!(angle_less(x, y) && !angle_less(y, x), "{w:?}");
+            assert_eq!(angle_cmp(w[0], w[1]), Ordering::Less, "{w:?}");
+        }
+        // the index bits stay free
+        assert_eq!(angle_key(M, -1) & 0xFFFF, 0);
+    }
 
     const W: World = World {
         width: 300.0,
@@ -510,7 +655,7 @@ mod tests {
                 &mut out,
             )
             .unwrap();
-            assert_eq!(s.order.as_slice(), golden.as_slice());
+            assert_eq!(s.deal.order.as_slice(), golden.as_slice());
             assert_eq!(out.len(), 4);
             // nearest first
             let d = |j: u16| {

@@ -30,9 +30,11 @@
 //!
 //! # Cost
 //! [`IdOwned::prepare`] adds the deal ([`crate::id_deal::deal_order`]: O(T log T) integer
-//! comparisons in a [`DealScratch`], about 22 bytes per task) and the owners' shares `p_j`
+//! comparisons in a [`DealOrder`] of 12 bytes per task) and the owners' shares `p_j`
 //! (`VIRTUAL · T` bids and, per virtual point and owner, an insertion sort of its about T/N
-//! tasks; 8 more bytes per task) to the inner model's prepare;
+//! tasks; 6 bytes per task) to the inner model's prepare, each in a frame of its own (the
+//! deal's ends before the inner prepare, the shares' start after it); the rule keeps 3 bytes
+//! per task (the ranks and the shares' counts);
 //! [`CompetitionModel::competing_bid`] adds a handful of f32 operations per task. No
 //! allocation, no panic. The correction is f32 arithmetic on the inner model's ĥ, so an int8
 //! and a float inner model that agree bit for bit give `formica-id` decisions that agree bit
@@ -52,9 +54,9 @@
 //! this rule over the int8 model, and the anonymous `deployed()` of such a blob refuses to
 //! decide ([`Error::RosterRequired`]).
 
-use crate::decide::{decide, decide_prepared, Choice, CompetitionModel, Scratch};
+use crate::decide::{decide_prepared, Choice, CompetitionModel, Scratch};
 use crate::error::{Error, Result};
-use crate::id_deal::{deal_order, owner, DealScratch, IdError};
+use crate::id_deal::{deal_order, owner, DealOrder, IdError};
 use crate::problem::{Robot, Scenario, World};
 use crate::roster::Roster;
 
@@ -174,13 +176,15 @@ pub struct IdOwned<M, const T: usize> {
     roster: Roster,
     world: Option<World>,
     now: Anchor,
-    deal: DealScratch<T>,
+    /// The deal's rank of every task ([`DealOrder::rank`]).
+    rank: [u16; T],
     /// The capacity this robot assumes of every other robot (its own, by default 0: set it
     /// with [`IdOwned::assume_capacity`] before [`IdOwned::begin`]).
     capacity: f32,
-    order: [u16; T],
-    left: [u16; T],
-    vbids: [f32; T],
+    /// The last [`IdOwned::begin`] refused the roster entry: the rule answers as the inner
+    /// model (the robot's fallback, [`decide_or_anonymous`]).
+    anonymous: bool,
+    left: [u8; T],
 }
 
 /// Virtual positions of the owners' shares `p_j` (module header).
@@ -222,11 +226,10 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
                 bid: 0.0,
                 free: 0.0,
             },
-            deal: DealScratch::new(),
+            rank: [0; T],
             capacity: 0.0,
-            order: [0; T],
+            anonymous: false,
             left: [0; T],
-            vbids: [0.0; T],
         }
     }
 
@@ -240,18 +243,31 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         };
     }
 
+    /// The deal's rank of every task into `self.rank`. The order's buffers ([`DealOrder`],
+    /// 12 bytes a task) live in this frame alone, gone before the inner model's prepare.
+    #[inline(never)]
+    fn rank_tasks(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        let mut deal = DealOrder::<T>::new();
+        deal_order(scn, &mut deal)?;
+        self.rank = *deal.rank();
+        Ok(())
+    }
+
     /// The owners' shares `p_j` as counts out of [`VIRTUAL`] in `self.left` (module header).
+    /// Its buffers (6 bytes a task) live in this frame alone.
+    #[inline(never)]
     fn owner_shares(&mut self, scn: &Scenario<'_>) {
         let n = scn.len();
         let w = scn.world();
         let robots = w.robots.max(1) as usize;
-        // task index by rank
-        let rank = *self.deal.rank();
-        for (j, &r) in rank.iter().enumerate().take(n) {
-            if let Some(slot) = self.order.get_mut(usize::from(r)) {
+        // task index by rank, and the bids from one virtual position
+        let mut order = [0u16; T];
+        for (j, &r) in self.rank.iter().enumerate().take(n) {
+            if let Some(slot) = order.get_mut(usize::from(r)) {
                 *slot = j as u16;
             }
         }
+        let mut vbids = [0.0f32; T];
         for c in self.left.iter_mut() {
             *c = 0;
         }
@@ -259,7 +275,7 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         let mut own = [0u16; OWNER_MAX];
         for m in 0..VIRTUAL {
             let (px, py) = virtual_point(m, w.width, w.height);
-            for (b, t) in self.vbids.iter_mut().zip(scn.tasks().iter()) {
+            for (b, t) in vbids.iter_mut().zip(scn.tasks().iter()) {
                 *b = crate::bids::bid(px, py, t, w.eps);
             }
             for o in 0..robots.min(n) {
@@ -267,12 +283,12 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
                 let mut k = 0usize;
                 let mut r = o;
                 while r < n && k < own.len() {
-                    let j = self.order.get(r).copied().unwrap_or(0);
-                    let bj = self.vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                    let j = order.get(r).copied().unwrap_or(0);
+                    let bj = vbids.get(usize::from(j)).copied().unwrap_or(0.0);
                     let mut i = k;
                     while i > 0 {
                         let prev = own.get(i - 1).copied().unwrap_or(0);
-                        let bp = self.vbids.get(usize::from(prev)).copied().unwrap_or(0.0);
+                        let bp = vbids.get(usize::from(prev)).copied().unwrap_or(0.0);
                         if bp > bj || (bp == bj && prev < j) {
                             break;
                         }
@@ -289,7 +305,7 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
                 }
                 let mut load = 0.0f32;
                 for &j in own.iter().take(k) {
-                    let bj = self.vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                    let bj = vbids.get(usize::from(j)).copied().unwrap_or(0.0);
                     if load + bj <= self.capacity {
                         load += bj;
                         if let Some(c) = self.left.get_mut(usize::from(j)) {
@@ -306,19 +322,29 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         self.roster
     }
 
+    /// Takes roster entry `roster` for the next scenario, checked by [`Self::begin`] (a robot
+    /// whose ID or N arrives with each task list; [`Self::set_roster`] switches on a scenario
+    /// already prepared).
+    pub fn use_roster(&mut self, roster: Roster) {
+        self.roster = roster;
+        self.world = None;
+    }
+
     /// Prepares the inner model and the deal for `scn` and checks the roster against it.
     ///
     /// # Errors
     /// [`IdError::Core`]: [`Error::InvalidParameter`] for a correction out of range, the
     /// inner model's error, [`Error::TooManyTasks`] for more than `T` tasks;
-    /// [`IdError::Roster`] for a roster the core refuses. After an error the rule must not
-    /// be used for `scn` (the robot falls back).
+    /// [`IdError::Roster`] for a roster the core refuses: the rule is then prepared as the
+    /// inner model alone (its [`CompetitionModel::competing_bid`] is the inner model's: the
+    /// robot's fallback, [`decide_or_anonymous`]). After an [`IdError::Core`] the rule must
+    /// not be used for `scn` (the robot keeps its previous decision).
     pub fn begin(&mut self, scn: &Scenario<'_>) -> core::result::Result<(), IdError> {
         self.world = None;
         if !self.correction.is_valid() {
             return Err(IdError::Core(Error::InvalidParameter));
         }
-        deal_order(scn, &mut self.deal)?;
+        self.rank_tasks(scn)?;
         self.inner.prepare(scn)?;
         let now = self.correction.at(scn.world().robots);
         if now.total().partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {
@@ -329,7 +355,9 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
             self.owner_shares(scn);
         }
         self.world = Some(*scn.world());
-        self.set_roster(self.roster)
+        let checked = self.set_roster(self.roster);
+        self.anonymous = checked.is_err();
+        checked
     }
 
     /// Switches to another robot's roster entry on the prepared scenario (the deal and the
@@ -342,13 +370,13 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         let world = self.world.ok_or(IdError::Core(Error::InvalidParameter))?;
         roster.check(&world, Roster::MIN_ROBOTS)?;
         self.roster = roster;
+        self.anonymous = false;
         Ok(())
     }
 
     /// Whether task `j` is this robot's own in the prepared deal.
     pub fn is_own(&self, j: usize) -> bool {
-        self.deal
-            .rank()
+        self.rank
             .get(j)
             .is_some_and(|&r| owner(r, self.roster.robots) == self.roster.id)
     }
@@ -366,7 +394,7 @@ impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
 
     fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
         let h = self.inner.competing_bid(scn, j, robot, bid);
-        if bid.is_nan() || bid <= 0.0 {
+        if self.anonymous || bid.is_nan() || bid <= 0.0 {
             return h;
         }
         let r = if h.is_nan() {
@@ -425,7 +453,8 @@ pub fn decide_or_anonymous<M: CompetitionModel, const T: usize, const C: usize>(
             Ok(Decided::Id)
         }
         Err(IdError::Roster(why)) => {
-            decide(scn, robot, &mut rule.inner, scratch, out)?;
+            // prepared, answering as the inner model: one decision path for both rules
+            decide_prepared(scn, robot, &*rule, scratch, out)?;
             Ok(Decided::Anonymous(why))
         }
         Err(IdError::Core(e)) => Err(e),
@@ -435,7 +464,7 @@ pub fn decide_or_anonymous<M: CompetitionModel, const T: usize, const C: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::decide::Greedy;
+    use crate::decide::{decide, Greedy};
     use crate::id_deal::{id_deal, DealConfig};
     use crate::problem::Task;
     use crate::roster::RosterError;
@@ -510,7 +539,7 @@ mod tests {
             let mut scratch = Scratch::<16>::new();
             let mut out = Choice::<16>::new();
             decide_prepared(&scn, &robot, &m, &mut scratch, &mut out).unwrap();
-            let mut ds = DealScratch::<16>::new();
+            let mut ds = crate::id_deal::DealScratch::<16>::new();
             let mut deal = heapless::Vec::<u16, 16>::new();
             id_deal(
                 &scn,
@@ -594,6 +623,48 @@ mod tests {
     }
 
     #[test]
+    fn a_refused_roster_decides_as_the_inner_model() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let robot = Robot {
+            x: 5.0,
+            y: 1.0,
+            capacity: 1.5,
+        };
+        let c = IdCorrection::constant(1.0, 0.1, 0.0, 1.0, 0.0);
+        let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 4 });
+        let (mut s, mut o) = (Scratch::<16>::new(), Choice::<16>::new());
+        let (mut gs, mut go) = (Scratch::<16>::new(), Choice::<16>::new());
+        decide(&scn, &robot, &mut Greedy, &mut gs, &mut go).unwrap();
+        for id in 0..4 {
+            // a good entry: formica-id, own tasks first (greedy's ĥ = 0 everywhere)
+            m.use_roster(Roster { id, robots: 4 });
+            assert_eq!(
+                decide_or_anonymous(&scn, &robot, &mut m, &mut s, &mut o),
+                Ok(Decided::Id)
+            );
+            let first = o.as_slice().first().copied().unwrap();
+            assert!(m.is_own(usize::from(first)));
+            // an ID ≥ N: the inner model's decision and ĥ
+            m.use_roster(Roster {
+                id: 4 + id,
+                robots: 4,
+            });
+            assert_eq!(
+                decide_or_anonymous(&scn, &robot, &mut m, &mut s, &mut o),
+                Ok(Decided::Anonymous(RosterError::IdOutOfRange {
+                    id: 4 + id,
+                    robots: 4
+                }))
+            );
+            assert_eq!(o.as_slice(), go.as_slice());
+            for (j, &b) in s.bids().iter().enumerate().take(scn.len()) {
+                assert_eq!(m.competing_bid(&scn, j, &robot, b), 0.0);
+            }
+        }
+    }
+
+    #[test]
     fn bad_rosters_and_corrections_are_typed_errors() {
         let t = tasks();
         let scn = Scenario::new(&t, world(4)).unwrap();
@@ -627,6 +698,16 @@ mod tests {
         m.begin(&scn).unwrap();
         assert!(m.set_roster(Roster { id: 9, robots: 4 }).is_err());
         assert_eq!(m.roster(), Roster { id: 0, robots: 4 });
+        // use_roster takes any entry and un-prepares: begin checks it
+        m.use_roster(Roster { id: 9, robots: 4 });
+        assert_eq!(
+            m.set_roster(Roster { id: 1, robots: 4 }),
+            Err(IdError::Core(Error::InvalidParameter))
+        );
+        assert!(matches!(m.begin(&scn), Err(IdError::Roster(_))));
+        m.use_roster(Roster { id: 3, robots: 4 });
+        m.begin(&scn).unwrap();
+        assert_eq!(m.roster(), Roster { id: 3, robots: 4 });
         for bad in [
             IdCorrection::constant(-1.0, 0.0, 1.0, 0.0, 0.0),
             IdCorrection::constant(0.0, f32::NAN, 1.0, 0.0, 0.0),

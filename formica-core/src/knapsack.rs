@@ -147,7 +147,7 @@ fn get(s: &[f32], i: u16) -> f32 {
 /// ([`sift_down`]): about half the comparisons of the classic sift, and the same heap after
 /// every step, so the same permutation even for an order with ties (tested against the
 /// classic heapsort).
-pub(crate) fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
+pub(crate) fn heap_sort<E: Copy>(v: &mut [E], mut less: impl FnMut(E, E) -> bool) {
     let n = v.len();
     for root in (0..n / 2).rev() {
         if let Some(&top) = v.get(root) {
@@ -165,7 +165,7 @@ pub(crate) fn heap_sort(v: &mut [u16], mut less: impl FnMut(u16, u16) -> bool) {
 /// `v[i] = x` where `i` is known to be in bounds: `get_mut`, so no bounds-check panic is
 /// linked (`slice::swap` left one in the C image, formica-c).
 #[inline(always)]
-fn set(v: &mut [u16], i: usize, x: u16) {
+fn set<E: Copy>(v: &mut [E], i: usize, x: E) {
     if let Some(s) = v.get_mut(i) {
         *s = x;
     }
@@ -178,12 +178,12 @@ fn set(v: &mut [u16], i: usize, x: u16) {
 /// stops at the first child not above `top`; the slots below it are moved up and back down
 /// here, so the heap is the same.
 #[inline]
-fn sift_down(
-    v: &mut [u16],
+fn sift_down<E: Copy>(
+    v: &mut [E],
     root: usize,
-    top: u16,
+    top: E,
     end: usize,
-    less: &mut impl FnMut(u16, u16) -> bool,
+    less: &mut impl FnMut(E, E) -> bool,
 ) {
     let end = end.min(v.len());
     let mut hole = root;

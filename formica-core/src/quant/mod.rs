@@ -153,6 +153,16 @@ pub const fn model_name(act_bits: u8) -> &'static str {
     }
 }
 
+/// The report name of `formica-id` (docs/ids.md §3b) over the int8 model with `act_bits`-bit
+/// activations: `formica-id-w8a8` or `formica-id-w8a16`.
+pub const fn id_model_name(act_bits: u8) -> &'static str {
+    if act_bits == 8 {
+        "formica-id-w8a8"
+    } else {
+        "formica-id-w8a16"
+    }
+}
+
 /// Scores and logits are clamped to ±2^30 in Q.12 (±2^18 bits: far beyond any softmax that
 /// matters), so differences of two of them fit i32.
 const SCORE_LIMIT: i64 = 1 << 30;
