@@ -29,6 +29,7 @@ bin="$CARGO_TARGET_DIR/$host/release"
 step "fmt, clippy, host tests"
 check "cargo fmt --check" cargo fmt --check -p formica-firmware -p formica-fw-report -p formica-fw-tools
 check "clippy image (thumbv7em-none-eabihf)" cargo clippy --release --quiet -- -D warnings
+check "clippy ids image (thumbv7em-none-eabihf)" cargo clippy --release --quiet --features ids -- -D warnings
 check "clippy host crates" cargo clippy --release --quiet -p formica-fw-report \
   -p formica-fw-tools --target "$host" --all-targets -- -D warnings
 check "cargo test (report, tools)" cargo test --release --quiet -p formica-fw-report \
@@ -44,6 +45,8 @@ budgets() {
     large-r0) echo "ram_total_less_tasks 65536" ;;
     int8-small-r0) echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     best-small-r0) echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
+    # formica-id: issue 15's budget (RAM and instructions; its flash is a target below)
+    id-small-r0) echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     int8-large-r0) echo "ram_total_less_tasks 65536" ;;
   esac
 }
@@ -52,6 +55,7 @@ budgets() {
 targets() {
   case "$1" in
     int8-small-r0 | best-small-r0) echo "flash_total 65536" ;;
+    id-small-r0) echo "flash_image 65536" ;;
   esac
 }
 wfile() {
@@ -73,18 +77,22 @@ while read -r case profile model input weights status measure image; do
   wopt=()
   [ "$weights" != - ] && wopt=(--weights "$(wfile "$weights")")
   hs=0
-  "$bin/fw-input" report --model "$model" ${wopt[@]+"${wopt[@]}"} --capacity "$cap" \
-    "inputs/$input.bin" >"$CARGO_TARGET_DIR/host.report" || hs=$?
-  if [ "$hs" = "$status" ] && cmp -s "$CARGO_TARGET_DIR/host.report" "$want"; then
-    ok "$case: host report = $want (status $hs)"
-  else
-    bad "$case: host report (status $hs, want $status) differs from $want: the core's decisions changed? (firmware/regen.sh regenerates, deliberately)"
-    diff "$want" "$CARGO_TARGET_DIR/host.report" | head -20
+  # fw-input has no ID blobs (its core is the robot images'): int8-id is firmware-sim's alone
+  if [ "$model" != int8-id ]; then
+    "$bin/fw-input" report --model "$model" ${wopt[@]+"${wopt[@]}"} --capacity "$cap" \
+      "inputs/$input.bin" >"$CARGO_TARGET_DIR/host.report" || hs=$?
+    if [ "$hs" = "$status" ] && cmp -s "$CARGO_TARGET_DIR/host.report" "$want"; then
+      ok "$case: host report = $want (status $hs)"
+    else
+      bad "$case: host report (status $hs, want $status) differs from $want: the core's decisions changed? (firmware/regen.sh regenerates, deliberately)"
+      diff "$want" "$CARGO_TARGET_DIR/host.report" | head -20
+    fi
   fi
-  if [ "$model" = int8 ] && [ -n "$fsim" ]; then
+  if [ "${model%-id}" = int8 ] && [ -n "$fsim" ]; then
     ss=0
+    ids=(); [ "$model" = int8-id ] && ids=(--ids)
     "$fsim" report --weights "$(wfile "$weights")" --act-bits 8 --capacity "$cap" \
-      "inputs/$input.bin" >"$CARGO_TARGET_DIR/sim.report" 2>/dev/null || ss=$?
+      ${ids[@]+"${ids[@]}"} "inputs/$input.bin" >"$CARGO_TARGET_DIR/sim.report" 2>/dev/null || ss=$?
     check "$case: firmware-sim report = $want (status $ss)" \
       test "$ss" = "$status" -a "$(cat "$CARGO_TARGET_DIR/sim.report")" = "$(cat "$want")"
   fi
@@ -122,7 +130,8 @@ while read -r case profile model input weights status measure image; do
     if [ "$weights" = - ] || [ "${image#fallback:}" != "$image" ]; then
       check "$case: the image says it decides with the fallback" grep -q '^# ready model amf-paper fallback ' "$out"
     else
-      check "$case: the image decides with its weights" grep -q '^# ready model formica-w8a8 weights ok$' "$out"
+      learned=formica-w8a8; [ "$model" = int8-id ] && learned=formica-id-w8a8
+      check "$case: the image decides with its weights" grep -q "^# ready model $learned weights ok\$" "$out"
     fi
   fi
   if [ "$measure" = 1 ]; then

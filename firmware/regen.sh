@@ -12,7 +12,9 @@
 #                                first inputs/best-w8a8.fmw, the default model's blob:
 #                                `formica-host train --seed 1` (the default training, no other
 #                                flag; or the checkpoint CKPT when given), then `export
-#                                --act-bits 8`; then every expected report as above. After a
+#                                --act-bits 8`, and inputs/id-w8a8.fmw, formica-id over
+#                                that model (`train --ids --ids-base … --seed 1`, `export
+#                                --act-bits 8`); then every expected report as above. After a
 #                                change of the default training this one command brings the
 #                                blob and every report that depends on it up to date.
 #   firmware/regen.sh --inputs [CKPT]
@@ -54,7 +56,13 @@ if [ -n "$mode" ]; then
     "$fhost" train --seed 1 --out "$ckpt" >/dev/null
   fi
   "$fhost" export --model "$ckpt" --out inputs/best-w8a8.fmw --act-bits 8 >/dev/null
-  echo "inputs/best-w8a8.fmw: $(wc -c <inputs/best-w8a8.fmw) B, sha256 $(sha256sum inputs/best-w8a8.fmw | cut -d' ' -f1)"
+  # formica-id over the same anonymous model (train --ids --seed 1 without --ids-base trains
+  # that model first: the same bytes)
+  "$fhost" train --ids --ids-base "$ckpt" --seed 1 --out "$best/id.ckpt" >/dev/null
+  "$fhost" export --model "$best/id.ckpt" --out inputs/id-w8a8.fmw --act-bits 8 >/dev/null
+  for b in best id; do
+    echo "inputs/$b-w8a8.fmw: $(wc -c <"inputs/$b-w8a8.fmw") B, sha256 $(sha256sum "inputs/$b-w8a8.fmw" | cut -d' ' -f1)"
+  done
 fi
 cargo build --release --quiet -p formica-fw-tools --target "$host"
 fsim="${FIRMWARE_SIM:-}"
@@ -65,6 +73,7 @@ fi
 "$bin/fw-input" flip-byte inputs/robot-w8a8.fmw inputs/bad-blob.fmw 1000
 "$bin/fw-input" set-reward inputs/small-r0.bin inputs/bad-reward.bin 7 -1
 "$bin/fw-input" flip-byte inputs/small-r0.bin inputs/bad-crc.bin 100
+"$bin/fw-input" set-robot inputs/small-r0.bin inputs/small-r0-id16.bin 16
 mkdir -p expected
 wfile() {
   if [ -f "inputs/$1.fmw" ]; then echo "inputs/$1.fmw"; else echo "../firmware-c/inputs/$1.fmw"; fi
@@ -73,9 +82,10 @@ grep -v '^#' inputs/cases.txt | while read -r case profile model input weights s
   [ -n "$case" ] || continue
   cap=4096; [ "$profile" = small ] && cap=64
   got=0
-  if [ "$model" = int8 ]; then
+  if [ "${model%-id}" = int8 ]; then
+    ids=(); [ "$model" = int8-id ] && ids=(--ids)
     "$fsim" report --weights "$(wfile "$weights")" --act-bits 8 --capacity "$cap" \
-      "inputs/$input.bin" >"expected/$case.report" || got=$?
+      ${ids[@]+"${ids[@]}"} "inputs/$input.bin" >"expected/$case.report" || got=$?
   else
     "$bin/fw-input" report --model "$model" --capacity "$cap" "inputs/$input.bin" \
       >"expected/$case.report" || got=$?

@@ -106,9 +106,14 @@ struct ReportArgs {
     /// Task capacity of the image's memory profile (64 or 4096).
     #[arg(long, default_value_t = 4096, value_parser = image_capacity)]
     capacity: usize,
-    /// The image's model name [formica_core::quant::model_name(act_bits)].
+    /// The image's model name [formica_core::quant::model_name(act_bits), with --ids
+    /// id_model_name(act_bits)].
     #[arg(long)]
     name: Option<String>,
+    /// The image's `ids` build: formica-id from an ID blob, the robot's ID its input's robot
+    /// index (small profile: --capacity 64).
+    #[arg(long)]
+    ids: bool,
     /// Firmware input files.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
@@ -362,6 +367,7 @@ fn report(args: ReportArgs) -> anyhow::Result<()> {
         act_bits: args.act_bits,
         capacity: args.capacity,
         name: args.name.clone(),
+        ids: args.ids,
     };
     let mut refused = Vec::new();
     for input in &args.inputs {

@@ -168,6 +168,7 @@ fn the_robot_report_follows_the_firmware_format() {
         act_bits: 16,
         capacity: 64,
         name: None,
+        ids: false,
     };
     let (text, ok) = report_text(&image, BLOB, INPUT).expect("image");
     assert!(ok);

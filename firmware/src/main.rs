@@ -221,13 +221,19 @@ impl Robot<'_, '_> {
         let me = h.robot;
         self.run.intervals = self.run.intervals.max(INTERVALS.len() - 1);
         let (model, scratch, out) = (&mut *self.model, &mut *self.scratch, &mut *self.out);
+        // the ids build: the robot's ID is the input's robot index, in a swarm of its N
+        #[cfg(feature = "ids")]
+        model.use_roster(h.robot_index, h.world.robots);
         let decided = markers::measure((&scn, &me), |(scn, me)| {
             decide_now(scn, me, model, scratch, out)
         });
         self.run.stack_decide = Some(stack::peak());
-        if let Err(e) = decided {
-            return self.refuse(Refusal::Message(report(Outcome::Core(e))));
-        }
+        // which rule decided: () but in the ids build
+        #[allow(clippy::let_unit_value)]
+        let rule = match decided {
+            Ok(rule) => rule,
+            Err(e) => return self.refuse(Refusal::Message(report(Outcome::Core(e)))),
+        };
         self.decided = true;
         self.run.decisions += 1;
         self.run.intervals = INTERVALS.len();
@@ -236,16 +242,20 @@ impl Robot<'_, '_> {
         let h_fnv1a64 =
             markers::measure((&scn, &me), |(scn, me)| h_checksum(scn, me, model, scratch));
         let b_fnv1a64 = bid_checksum(&scn, scratch);
-        let r = report(Outcome::Decided {
-            chosen: self.out.as_slice(),
-            b_fnv1a64,
-            h_fnv1a64,
-        });
+        let r = Report {
+            model: model.decided_by(rule),
+            ..report(Outcome::Decided {
+                chosen: self.out.as_slice(),
+                b_fnv1a64,
+                h_fnv1a64,
+            })
+        };
         send(Kind::Report, &|w| r.write_to(&mut &mut *w));
     }
 }
 
 /// The decision, out of line: compiled on its own, not into the frame loop.
+#[cfg(not(feature = "ids"))]
 #[inline(never)]
 fn decide_now(
     scn: &Scenario<'_>,
@@ -255,6 +265,26 @@ fn decide_now(
     out: &mut Choice<CAPACITY>,
 ) -> formica_core::Result<()> {
     decide(scn, me, model, scratch, out)
+}
+
+/// The decision, out of line: compiled on its own, not into the frame loop. The `ids`
+/// build's learned model decides with `formica-id`, or with the blob's anonymous rule for a
+/// roster entry the core refuses (`formica_core::id_rule::decide_or_anonymous`).
+#[cfg(feature = "ids")]
+#[inline(never)]
+fn decide_now(
+    scn: &Scenario<'_>,
+    me: &formica_core::Robot,
+    model: &mut model::Model<'_>,
+    scratch: &mut Scratch<CAPACITY>,
+    out: &mut Choice<CAPACITY>,
+) -> formica_core::Result<Option<formica_core::id_rule::Decided>> {
+    match model {
+        model::Model::Learned(m) => {
+            formica_core::id_rule::decide_or_anonymous(scn, me, m, scratch, out).map(Some)
+        }
+        model::Model::Fallback(..) => decide(scn, me, model, scratch, out).map(|()| None),
+    }
 }
 
 fn measurements(w: &mut Host, run: &Run) -> fmt::Result {

@@ -37,7 +37,19 @@ pub type Act = i8;
 pub type Act = i16;
 
 /// The learned model (borrowing the DSP tables, [`Tables`]).
+#[cfg(not(feature = "ids"))]
 pub type Learned<'t> = Deployed<RobotQuantModel<'t, Act, CACHE>>;
+/// The learned model (borrowing the DSP tables, [`Tables`]): in the `ids` build `formica-id`,
+/// the blob's anonymous rule corrected by the deal of tasks among the robots' IDs
+/// (docs/ids.md §3b), over the small profile's tasks.
+#[cfg(feature = "ids")]
+pub type Learned<'t> = formica_core::id_rule::IdOwned<
+    Deployed<RobotQuantModel<'t, Act, CACHE>>,
+    { formica_fw_report::SMALL_CAPACITY },
+>;
+
+#[cfg(all(feature = "ids", not(feature = "small")))]
+compile_error!("feature `ids` needs the small profile (the deal's buffers are per task)");
 
 /// The fallback rule.
 #[cfg(not(feature = "greedy"))]
@@ -55,9 +67,20 @@ pub const FALLBACK_NAME: &str = if cfg!(feature = "greedy") {
     "amf-paper"
 };
 
-/// The learned model's name in the report.
-pub const LEARNED_NAME: &str =
-    formica_core::quant::model_name(if cfg!(feature = "act16") { 16 } else { 8 });
+/// The learned model's name in the report (`formica-id-w8a8` in the `ids` build).
+pub const LEARNED_NAME: &str = if cfg!(feature = "ids") {
+    formica_core::quant::id_model_name(ACT_BITS)
+} else {
+    formica_core::quant::model_name(ACT_BITS)
+};
+
+/// The name of the `ids` build's anonymous rule in the report: the blob's rule, which decides
+/// for a robot whose roster entry the core refuses.
+#[cfg(feature = "ids")]
+pub const ANONYMOUS_NAME: &str = formica_core::quant::model_name(ACT_BITS);
+
+/// The learned model's activation bits.
+const ACT_BITS: u8 = if cfg!(feature = "act16") { 16 } else { 8 };
 
 const fn fallback() -> Fallback {
     #[cfg(not(feature = "greedy"))]
@@ -93,6 +116,31 @@ impl Model<'_> {
         match self {
             Model::Learned(_) => LEARNED_NAME,
             Model::Fallback(..) => FALLBACK_NAME,
+        }
+    }
+
+    /// The name in the report of the rule that made a decision.
+    #[cfg(not(feature = "ids"))]
+    pub fn decided_by(&self, _: ()) -> &'static str {
+        self.name()
+    }
+
+    /// The name in the report of the rule that made a decision (`None`: the fallback).
+    #[cfg(feature = "ids")]
+    pub fn decided_by(&self, rule: Option<formica_core::id_rule::Decided>) -> &'static str {
+        match rule {
+            Some(formica_core::id_rule::Decided::Id) => LEARNED_NAME,
+            Some(formica_core::id_rule::Decided::Anonymous(_)) => ANONYMOUS_NAME,
+            None => self.name(),
+        }
+    }
+
+    /// Takes the robot's roster entry for the next decision: ID `id` in a swarm of `robots`
+    /// (checked by the core when it decides; the fallback ignores it).
+    #[cfg(feature = "ids")]
+    pub fn use_roster(&mut self, id: u32, robots: u32) {
+        if let Model::Learned(m) = self {
+            m.use_roster(formica_core::roster::Roster { id, robots });
         }
     }
 }
@@ -149,28 +197,60 @@ fn blob(region: &[u8]) -> Result<Blob<'_>, BlobError> {
     }
 }
 
-/// Builds the model into `slot` from the weights' region and returns it there.
+/// Builds the model into `slot` from the weights' region and returns it there (in the `ids`
+/// build `formica-id`, from an ID blob: an anonymous blob is refused with `NoIdSection` and
+/// the fallback decides; the roster entry comes with each task list, [`Model::use_roster`]).
 ///
-/// Never inlined, and written into the caller's one slot: the temporaries of the
-/// construction (the core returns its model by value) live in this function's frame, which
-/// is gone before the decision, instead of as extra copies of the model (2–4 KiB each with
-/// the int8 model's state) in `main`'s frame for the whole run.
+/// Never inlined, and written into the caller's one slot: the blob's checks first, then the
+/// model built straight into the slot, so that neither the model (2 KiB with its state and
+/// cache) nor a `Result` of it is a temporary of this frame or of `main`'s (the core returns
+/// its model by value).
 #[inline(never)]
 pub fn build<'t>(
     slot: &'t mut core::mem::MaybeUninit<Model<'t>>,
     tables: &'t mut Tables,
 ) -> &'t mut Model<'t> {
-    let learned = blob(region()).and_then(|b| {
-        // the small weights view first; the model (with its state) only once, in the rule
-        let weights = RobotQuantWeights::<Act>::new(b)?.with_dsp_tables(tables);
-        let rule = weights.rule();
-        Ok(Deployed::new(
-            RobotQuantModel::<Act, CACHE>::new(weights),
-            rule,
-        ))
-    });
-    slot.write(match learned {
-        Ok(m) => Model::Learned(m),
-        Err(e) => Model::Fallback(fallback(), e),
-    })
+    let checked =
+        blob(region()).and_then(|b| Ok((id_section(&b)?, RobotQuantWeights::<Act>::new(b)?)));
+    match checked {
+        Ok((id, weights)) => {
+            slot.write(Model::Learned(learned(weights.with_dsp_tables(tables), id)))
+        }
+        Err(e) => slot.write(Model::Fallback(fallback(), e)),
+    }
+}
+
+/// What the learned model needs of the blob besides the weights: nothing.
+#[cfg(not(feature = "ids"))]
+fn id_section(_: &Blob<'_>) -> Result<(), BlobError> {
+    Ok(())
+}
+
+/// What the learned model needs of the blob besides the weights: `formica-id`'s correction.
+#[cfg(feature = "ids")]
+fn id_section(b: &Blob<'_>) -> Result<formica_core::id_rule::IdCorrection, BlobError> {
+    b.id_correction().ok_or(BlobError::NoIdSection)
+}
+
+/// The learned model: the weights under the blob's rule.
+#[cfg(not(feature = "ids"))]
+#[inline(always)]
+fn learned<'t>(weights: RobotQuantWeights<'t, Act>, _: ()) -> Learned<'t> {
+    let rule = weights.rule();
+    Deployed::new(RobotQuantModel::<Act, CACHE>::new(weights), rule)
+}
+
+/// The learned model: `formica-id`, the weights under the blob's anonymous rule corrected by
+/// the deal, for a roster entry set before each decision.
+#[cfg(feature = "ids")]
+#[inline(always)]
+fn learned<'t>(
+    weights: RobotQuantWeights<'t, Act>,
+    correction: formica_core::id_rule::IdCorrection,
+) -> Learned<'t> {
+    formica_core::id_rule::IdOwned::new(
+        RobotQuantModel::<Act, CACHE>::new(weights).deployed_anonymous(),
+        correction,
+        formica_core::roster::Roster { id: 0, robots: 0 },
+    )
 }

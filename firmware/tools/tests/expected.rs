@@ -22,10 +22,14 @@ fn cases() -> Vec<Case> {
     let text = std::fs::read_to_string(root().join("inputs/cases.txt")).unwrap();
     text.lines()
         .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
-        .map(|l| {
+        .filter_map(|l| {
             let f: Vec<&str> = l.split_whitespace().collect();
             assert_eq!(f.len(), 8, "cases.txt line {l:?}");
-            Case {
+            // the ids build's reports are firmware-sim's (firmware-sim/tests/report.rs)
+            if f[2] == "int8-id" {
+                return None;
+            }
+            Some(Case {
                 name: f[0].into(),
                 capacity: match f[1] {
                     "small" => 64,
@@ -43,7 +47,7 @@ fn cases() -> Vec<Case> {
                     }
                 },
                 status: f[5].parse().unwrap(),
-            }
+            })
         })
         .collect()
 }

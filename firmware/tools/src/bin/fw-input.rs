@@ -4,6 +4,7 @@
 //! fw-input report [--model amf-paper|amf-noshift|greedy|int8] [--weights BLOB] [--capacity 64|4096] INPUT   # expected report
 //! fw-input show INPUT                                                     # header, T
 //! fw-input set-reward INPUT OUTPUT J VALUE   # task J's reward := VALUE, CRC kept valid
+//! fw-input set-robot INPUT OUTPUT K          # robot index := K (the ids build's ID), CRC kept valid
 //! fw-input flip-byte INPUT OUTPUT OFFSET     # XOR 0x01 into one byte: breaks the CRC
 //! ```
 //! `report` exits 1 when the image would (typed error), like the image.
@@ -16,7 +17,7 @@ fn usage() -> ToolError {
     ToolError::Usage(
         "usage: fw-input report [--model amf-paper|amf-noshift|greedy|int8] [--weights BLOB]\n                       [--capacity 64|4096] INPUT\n       \
          fw-input show INPUT\n       fw-input set-reward INPUT OUTPUT J VALUE\n       \
-         fw-input flip-byte INPUT OUTPUT OFFSET"
+         fw-input set-robot INPUT OUTPUT K\n       fw-input flip-byte INPUT OUTPUT OFFSET"
             .into(),
     )
 }
@@ -72,6 +73,12 @@ fn main_() -> Result<bool, ToolError> {
                 .get_mut(j)
                 .ok_or_else(|| ToolError::Usage(format!("no task {j}")))?;
             t.reward = parse(value)?;
+            write_input(Path::new(output), &h, &tasks)?;
+            Ok(true)
+        }
+        ["set-robot", input, output, k] => {
+            let (mut h, tasks) = read_input(Path::new(input))?;
+            h.robot_index = parse(k)?;
             write_input(Path::new(output), &h, &tasks)?;
             Ok(true)
         }
