@@ -254,23 +254,9 @@ impl Robot<'_, '_> {
     }
 }
 
-/// The decision, out of line: compiled on its own, not into the frame loop.
-#[cfg(not(feature = "ids"))]
-#[inline(never)]
-fn decide_now(
-    scn: &Scenario<'_>,
-    me: &formica_core::Robot,
-    model: &mut model::Model<'_>,
-    scratch: &mut Scratch<CAPACITY>,
-    out: &mut Choice<CAPACITY>,
-) -> formica_core::Result<()> {
-    decide(scn, me, model, scratch, out)
-}
-
 /// The decision, out of line: compiled on its own, not into the frame loop. The `ids`
 /// build's learned model decides with `formica-id`, or with the blob's anonymous rule for a
 /// roster entry the core refuses (`formica_core::id_rule::decide_or_anonymous`).
-#[cfg(feature = "ids")]
 #[inline(never)]
 fn decide_now(
     scn: &Scenario<'_>,
@@ -278,13 +264,16 @@ fn decide_now(
     model: &mut model::Model<'_>,
     scratch: &mut Scratch<CAPACITY>,
     out: &mut Choice<CAPACITY>,
-) -> formica_core::Result<Option<formica_core::id_rule::Decided>> {
-    match model {
+) -> formica_core::Result<model::Decision> {
+    #[cfg(feature = "ids")]
+    return match model {
         model::Model::Learned(m) => {
             formica_core::id_rule::decide_or_anonymous(scn, me, m, scratch, out).map(Some)
         }
         model::Model::Fallback(..) => decide(scn, me, model, scratch, out).map(|()| None),
-    }
+    };
+    #[cfg(not(feature = "ids"))]
+    decide(scn, me, model, scratch, out)
 }
 
 fn measurements(w: &mut Host, run: &Run) -> fmt::Result {

@@ -67,6 +67,15 @@ pub const FALLBACK_NAME: &str = if cfg!(feature = "greedy") {
     "amf-paper"
 };
 
+/// Which rule made a decision: in the `ids` build `formica-id` or the blob's anonymous rule
+/// (`None`: the fallback); nothing to tell otherwise.
+#[cfg(feature = "ids")]
+pub type Decision = Option<formica_core::id_rule::Decided>;
+/// Which rule made a decision: in the `ids` build `formica-id` or the blob's anonymous rule
+/// (`None`: the fallback); nothing to tell otherwise.
+#[cfg(not(feature = "ids"))]
+pub type Decision = ();
+
 /// The learned model's name in the report (`formica-id-w8a8` in the `ids` build).
 pub const LEARNED_NAME: &str = if cfg!(feature = "ids") {
     formica_core::quant::id_model_name(ACT_BITS)
@@ -120,19 +129,14 @@ impl Model<'_> {
     }
 
     /// The name in the report of the rule that made a decision.
-    #[cfg(not(feature = "ids"))]
-    pub fn decided_by(&self, _: ()) -> &'static str {
-        self.name()
-    }
-
-    /// The name in the report of the rule that made a decision (`None`: the fallback).
-    #[cfg(feature = "ids")]
-    pub fn decided_by(&self, rule: Option<formica_core::id_rule::Decided>) -> &'static str {
-        match rule {
-            Some(formica_core::id_rule::Decided::Id) => LEARNED_NAME,
-            Some(formica_core::id_rule::Decided::Anonymous(_)) => ANONYMOUS_NAME,
-            None => self.name(),
+    pub fn decided_by(&self, rule: Decision) -> &'static str {
+        #[cfg(feature = "ids")]
+        if let Some(formica_core::id_rule::Decided::Anonymous(_)) = rule {
+            return ANONYMOUS_NAME;
         }
+        #[cfg(not(feature = "ids"))]
+        let () = rule;
+        self.name()
     }
 
     /// Takes the robot's roster entry for the next decision: ID `id` in a swarm of `robots`
