@@ -1039,6 +1039,31 @@ pub fn train(
     })
 }
 
+/// One Phase 2 step's loss on sample `s`: the forward, then the loss's value and its
+/// gradient with respect to the logits in `dlogits` (Phase 2 and the int8 repair).
+#[allow(clippy::too_many_arguments)]
+fn phase2_step(
+    net: &Net,
+    params: &[f32],
+    s: &Sample,
+    step: u32,
+    loss2: &mut dyn Phase2Loss,
+    ws: &mut Workspace<f32>,
+    dlogits: &mut Vec<f32>,
+    rng: &mut ChaCha8Rng,
+) -> Result<crate::loss::Phase2Step, TrainError> {
+    net.forward(params, &s.feats, ws);
+    let core = s.data.core()?;
+    let ctx = Phase2Context {
+        scenario: &s.data,
+        core: &core,
+        bids: &s.bids,
+        step: step as usize,
+    };
+    dlogits.resize(ws.logits().len(), 0.0);
+    Ok(loss2.step(&ctx, ws.logits(), dlogits, rng))
+}
+
 /// Repaired weights and the repair's step records.
 type Repaired = (Vec<f32>, Vec<StepRecord>);
 
@@ -1112,16 +1137,16 @@ fn int8_repair(
             if let Some(n) = next.get_mut(family) {
                 *n += 1;
             }
-            net.forward(&params, &s.feats, &mut ws);
-            let core = s.data.core()?;
-            let ctx = Phase2Context {
-                scenario: &s.data,
-                core: &core,
-                bids: &s.bids,
-                step: step as usize,
-            };
-            dlogits.resize(ws.logits().len(), 0.0);
-            let out = loss2.step(&ctx, ws.logits(), &mut dlogits, &mut robot_rng);
+            let out = phase2_step(
+                net,
+                &params,
+                &s,
+                step,
+                &mut *loss2,
+                &mut ws,
+                &mut dlogits,
+                &mut robot_rng,
+            )?;
             if !out.loss.is_finite() {
                 return Err(TrainError::Diverged {
                     phase: 2,
@@ -1288,16 +1313,16 @@ fn fit_once(
         if let Some(n) = next.get_mut(family) {
             *n += 1;
         }
-        net.forward(&params, &s.feats, ws);
-        let core = s.data.core()?;
-        let ctx = Phase2Context {
-            scenario: &s.data,
-            core: &core,
-            bids: &s.bids,
-            step: step as usize,
-        };
-        dlogits.resize(ws.logits().len(), 0.0);
-        let out = loss2.step(&ctx, ws.logits(), &mut dlogits, &mut robot_rng);
+        let out = phase2_step(
+            net,
+            &params,
+            &s,
+            step,
+            &mut *loss2,
+            ws,
+            &mut dlogits,
+            &mut robot_rng,
+        )?;
         let anchor = cfg.phase2.ce_anchor;
         if anchor > 0.0 {
             s.targets_for(&cfg.phase1.target, &mut targets)?;
