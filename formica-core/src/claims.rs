@@ -29,6 +29,16 @@
 //! communication-free decision instead before that refill. With K = 0 the caller executes
 //! that decision.
 //!
+//! Few messages may also mean few robots in radio range, whose claims the robot did hear.
+//! With [`Claims::link_share`] set it tells the two apart from what it read. After one round
+//! it locates its senders ([`Claims::receive_located`]: a claim's bid gives the sender's
+//! distance to that task, its own bid its own, so their difference bounds the distance
+//! between the two) and compares the distinct senders with the robots the workspace holds
+//! within the largest such distance ([`Claims::located_share`]). After two rounds or more
+//! it estimates the per-round delivery of a link from how often each sender was heard
+//! ([`Claims::range_share`]). Either way, a robot that heard the robots in its range well
+//! keeps its claims however few messages it read.
+//!
 //! # Repacking and releases
 //! Two options, both off by default (the protocol `greedy-claims` runs), used by
 //! `formica-claims-repack` and by `formica-claims` without a budget:
@@ -65,7 +75,8 @@
 //! negative or infinite bid; the robot keeps working on what it had.
 //!
 //! # Cost
-//! Memory: 7 bytes per task (`T` const: held flag, best heard bid and robot), plus a
+//! Memory: 7 bytes per task (`T` const: held flag, best heard bid and robot) and 40 bytes
+//! (the senders heard, one bit per index modulo 256, and the located range), plus a
 //! [`RefillScratch`] (6 bytes per task) for [`Claims::end_round_valued`]. Time per round:
 //! O(n) per message heard (O(T·n) for a complete one with releases on), O(T·n) to encode
 //! (selection of the n first by priority, no sort), O(T) to drop and refill (O(T log T) for
@@ -85,6 +96,22 @@ pub const MIN_PACKET_BYTES: usize = HEADER_BYTES + CLAIM_BYTES;
 pub const MAX_CLAIMS: usize = 127;
 /// Bit 7 of the count byte: the message lists every claim its sender holds.
 pub const COMPLETE: u8 = 0x80;
+/// Bytes of the set of senders heard ([`Claims::senders`]): one bit per robot index modulo 256.
+const SENDER_BYTES: usize = 32;
+
+/// `x^e` by squaring.
+fn powu(x: f32, mut e: u32) -> f32 {
+    let (mut acc, mut base) = (1.0f32, x);
+    while e > 0 {
+        if e & 1 == 1 {
+            acc *= base;
+        }
+        base *= base;
+        e >>= 1;
+    }
+    acc
+}
+
 /// "Nobody": the robot field of a task on which no claim was heard.
 pub const NO_ROBOT: u16 = u16::MAX;
 
@@ -259,8 +286,19 @@ pub struct Claims<const T: usize> {
     /// one packet carries, so that its messages list its whole pack (complete) and the
     /// others learn exactly what it released (default [`MAX_CLAIMS`]).
     pub repack_room: usize,
+    /// [`Claims::end_last_round`] keeps the claims, whatever `min_heard` says, when from
+    /// round 2 on the robot estimates that it heard each robot in its radio range at least
+    /// once with at least this probability ([`Claims::range_share`]): the radio then lost
+    /// few packets, and few messages mean few robots in range (default 0: off).
+    pub link_share: f32,
     round: u32,
     received: u32,
+    /// Senders heard since [`Claims::start`], one bit per index modulo 256.
+    senders: [u8; SENDER_BYTES],
+    /// The largest lower bound on a heard sender's distance ([`Claims::receive_located`]).
+    reach: f32,
+    /// The workspace area, once a message was read with [`Claims::receive_located`].
+    area: f32,
 }
 
 /// Whether claim `(b1, r1)` beats claim `(b2, r2)`: a higher bid, or an equal bid from a lower
@@ -317,8 +355,12 @@ impl<const T: usize> Claims<T> {
             releases: false,
             repack_until: 0,
             repack_room: MAX_CLAIMS,
+            link_share: 0.0,
             round: 0,
             received: 0,
+            senders: [0; SENDER_BYTES],
+            reach: 0.0,
+            area: 0.0,
         })
     }
 
@@ -335,6 +377,9 @@ impl<const T: usize> Claims<T> {
         self.load = 0.0;
         self.round = 0;
         self.received = 0;
+        self.senders = [0; SENDER_BYTES];
+        self.reach = 0.0;
+        self.area = 0.0;
         self.hold(initial, bids)
     }
 
@@ -404,6 +449,75 @@ impl<const T: usize> Claims<T> {
     /// Messages read since [`Claims::start`] (the dropped ones not counted).
     pub fn received(&self) -> u32 {
         self.received
+    }
+
+    /// The bit of `robot` in the set of senders: its index in a swarm of up to 256, else a
+    /// hash of it (so that the linear count of [`Claims::senders`] sees spread bits).
+    fn sender_bit(&self, robot: u16) -> usize {
+        let bits = 8 * SENDER_BYTES;
+        if usize::from(self.robots) <= bits {
+            usize::from(robot)
+        } else {
+            // lowbias32 (Wellons): consecutive indices land on unrelated bits
+            let mut x = u32::from(robot);
+            x ^= x >> 16;
+            x = x.wrapping_mul(0x7feb_352d);
+            x ^= x >> 15;
+            x = x.wrapping_mul(0x846c_a68b);
+            x ^= x >> 16;
+            x as usize % bits
+        }
+    }
+
+    /// Distinct senders read since [`Claims::start`]: exact for a swarm of up to 256
+    /// robots (one bit per index), else the linear-counting estimate `−256 · ln(z / 256)`
+    /// from the z bits still clear (capped at N − 1).
+    pub fn senders(&self) -> f32 {
+        let bits = (8 * SENDER_BYTES) as f32;
+        let set: u32 = self.senders.iter().map(|b| b.count_ones()).sum();
+        if usize::from(self.robots) <= 8 * SENDER_BYTES {
+            return set as f32;
+        }
+        let zero = bits - set as f32;
+        let cap = f32::from(self.robots - 1);
+        if zero < 1.0 {
+            return cap;
+        }
+        crate::float::min(-bits * libm::logf(zero / bits), cap)
+    }
+
+    /// The probability that this robot heard a robot in its radio range at least once in
+    /// `rounds` rounds, estimated from what it read: with D distinct senders and M messages,
+    /// the per-round delivery q solves `q·K / (1 − (1 − q)^K) = M / D` (the mean number of
+    /// rounds a sender was heard in, given that it was heard), and the share is
+    /// `1 − (1 − q)^K`. It does not depend on how many robots are in range. 0 if nothing
+    /// was read, 1 for `rounds` < 2 (one round cannot tell a lossy radio from a short range).
+    pub fn range_share(&self, rounds: u32) -> f32 {
+        let d = self.senders();
+        if d < 1.0 {
+            return 0.0;
+        }
+        if rounds < 2 {
+            return 1.0;
+        }
+        let k = rounds as f32;
+        let ratio = self.received as f32 / d;
+        if ratio >= k {
+            return 1.0;
+        }
+        // g(q) = qK / (1 − (1 − q)^K) rises from 1 (q → 0) to K (q = 1): bisection
+        let miss = |q: f32| powu(1.0 - q, rounds);
+        let (mut lo, mut hi) = (0.0f32, 1.0f32);
+        for _ in 0..32 {
+            let q = 0.5 * (lo + hi);
+            let g = q * k / (1.0 - miss(q));
+            if g < ratio {
+                lo = q;
+            } else {
+                hi = q;
+            }
+        }
+        1.0 - miss(0.5 * (lo + hi))
     }
 
     /// Whether a better claim than this robot's own bid `bid` was heard on task `j`.
@@ -502,6 +616,10 @@ impl<const T: usize> Claims<T> {
         match self.check(msg) {
             Ok((robot, n)) => {
                 self.received = self.received.saturating_add(1);
+                let bit = self.sender_bit(robot);
+                if let Some(b) = self.senders.get_mut(bit / 8) {
+                    *b |= 1 << (bit % 8);
+                }
                 for k in 0..n {
                     let (j, b) = claim_at(msg, k);
                     let j = usize::from(j);
@@ -531,6 +649,63 @@ impl<const T: usize> Claims<T> {
                 Err(r)
             }
         }
+    }
+
+    /// [`Claims::receive`], and, for a message it keeps, a lower bound on how far its sender
+    /// is from this robot (`me`, on the tasks of `scn`): a claim `(j, b)` puts the sender at
+    /// distance `R_j / b − ε` from task j (the bid is `R_j / (d + ε)`), and this robot is at
+    /// its own distance from j, so the two are at least the difference apart. The largest
+    /// such bound over every message read is the robot's estimate of its radio range
+    /// ([`Claims::located_share`]).
+    ///
+    /// # Errors
+    /// As [`Claims::receive`].
+    pub fn receive_located(
+        &mut self,
+        msg: &[u8],
+        scn: &crate::Scenario<'_>,
+        me: &crate::Robot,
+    ) -> Result<usize, DropReason> {
+        let n = self.receive(msg)?;
+        let w = scn.world();
+        self.area = w.width * w.height;
+        for k in 0..n {
+            let (j, b) = claim_at(msg, k);
+            let Some(t) = scn.tasks().get(usize::from(j)) else {
+                continue;
+            };
+            if b <= 0.0 {
+                continue;
+            }
+            let theirs = t.reward / b - w.eps;
+            let mine = crate::float::hypot(me.x - t.x, me.y - t.y);
+            let gap = if theirs > mine {
+                theirs - mine
+            } else {
+                mine - theirs
+            };
+            if gap.is_finite() && gap > self.reach {
+                self.reach = gap;
+            }
+        }
+        Ok(n)
+    }
+
+    /// The share of the robots within its estimated range that this robot heard at least
+    /// once: D distinct senders ([`Claims::senders`]) over `(N − 1) · min(1, π r² / A)`, r the
+    /// largest distance bound of [`Claims::receive_located`] and A the workspace area (the
+    /// robots spread evenly). On a radio without range limit r is of the workspace's size
+    /// and this is D / (N − 1); on a short range, few senders are expected. 0 before a
+    /// located message.
+    pub fn located_share(&self) -> f32 {
+        let d = self.senders();
+        if !(self.area > 0.0 && d >= 1.0) {
+            return 0.0;
+        }
+        let disk = core::f32::consts::PI * self.reach * self.reach / self.area;
+        let others = f32::from(self.robots - 1);
+        let expected = crate::float::max(others * crate::float::min(disk, 1.0), 1.0);
+        crate::float::min(d / expected, 1.0)
     }
 
     /// Forgets every best heard claim of `robot` on a task its complete message `msg` (of
@@ -750,7 +925,10 @@ impl<const T: usize> Claims<T> {
 
 impl<const T: usize> Claims<T> {
     /// Ends the last round of a budget (method `formica-claims`, module header "Last
-    /// round"): if fewer than `min_heard` messages were read since the start, the robot
+    /// round"): if fewer than `min_heard` messages were read since the start, and (with
+    /// [`Claims::link_share`] set) the robot does not estimate that it heard the robots in
+    /// its range well (after one round [`Claims::located_share`], after more
+    /// [`Claims::range_share`] of this round count, below `link_share`), the robot
     /// holds its communication-free decision `fallback` instead of its claims (the radio
     /// told it too little to trust them); then it drops and refills as
     /// [`Claims::end_round_valued`] does, with `values` the communication-free rule's
@@ -768,7 +946,15 @@ impl<const T: usize> Claims<T> {
         min_heard: u32,
         scratch: &mut RefillScratch<T>,
     ) -> Result<RoundChange, ClaimsError> {
-        if self.received >= min_heard {
+        let rounds = self.round.saturating_add(1);
+        // one round: located senders; more: how often each sender was heard
+        let in_range = self.link_share > 0.0
+            && if rounds >= 2 {
+                self.range_share(rounds) >= self.link_share
+            } else {
+                self.located_share() >= self.link_share
+            };
+        if self.received >= min_heard || in_range {
             return Ok(self.end_round_valued(bids, values, scratch));
         }
         let before = self.held;
@@ -1124,6 +1310,132 @@ mod tests {
             Err(ClaimsError::StartTask)
         );
         assert!(d.load() > 0.0 && d.load() <= 0.5);
+    }
+
+    #[test]
+    fn senders_are_counted_once_and_the_delivery_is_solved_for() {
+        let mut c = Claims::<4>::new(0, 4, 4, 1.0).unwrap();
+        c.start(&[], &[0.1; 4]).unwrap();
+        assert_eq!((c.senders(), c.range_share(2)), (0.0, 0.0));
+        for _ in 0..2 {
+            c.receive(&msg(1, &[(0, 0.2)])).unwrap();
+            c.receive(&msg(2, &[(1, 0.2)])).unwrap();
+        }
+        // two senders, each heard in both rounds: a perfect radio
+        assert_eq!((c.senders(), c.received()), (2.0, 4));
+        assert_eq!(c.range_share(2), 1.0);
+        // one round tells nothing
+        assert_eq!(c.range_share(1), 1.0);
+        // a third sender heard once: M / D = 5/3 = 2 / (2 − q), so q = 0.8 and the share is
+        // 1 − 0.2² = 0.96
+        c.receive(&msg(3, &[(2, 0.2)])).unwrap();
+        assert!(
+            (c.range_share(2) - 0.96).abs() < 1e-4,
+            "{}",
+            c.range_share(2)
+        );
+        // a refused message counts no sender; `start` forgets them
+        assert!(c.receive(&msg(9, &[(2, 0.2)])).is_err());
+        assert_eq!(c.senders(), 3.0);
+        c.start(&[], &[0.1; 4]).unwrap();
+        assert_eq!(c.senders(), 0.0);
+    }
+
+    #[test]
+    fn senders_of_a_large_swarm_are_estimated() {
+        let mut c = Claims::<4>::new(0, 2000, 4, 1.0).unwrap();
+        c.start(&[], &[0.1; 4]).unwrap();
+        for r in 1..=300u16 {
+            c.receive(&msg(r, &[(0, 0.2)])).unwrap();
+        }
+        let d = c.senders();
+        assert!((d - 300.0).abs() < 30.0, "{d}"); // 307.6
+        for r in 301..=1999u16 {
+            c.receive(&msg(r, &[(0, 0.2)])).unwrap();
+        }
+        assert!(c.senders() <= 1999.0 && c.senders() > 900.0);
+    }
+
+    /// Tasks of reward 1 on the x axis of a 100 × 100 workspace with 5 robots (ε = 0.5).
+    const LINE: [crate::Task; 4] = [
+        crate::Task {
+            x: 10.0,
+            y: 0.0,
+            reward: 1.0,
+        },
+        crate::Task {
+            x: 20.0,
+            y: 0.0,
+            reward: 1.0,
+        },
+        crate::Task {
+            x: 90.0,
+            y: 0.0,
+            reward: 1.0,
+        },
+        crate::Task {
+            x: 0.0,
+            y: 90.0,
+            reward: 1.0,
+        },
+    ];
+
+    #[test]
+    fn located_senders_tell_a_short_range_from_a_lossy_radio() {
+        let world = crate::World {
+            width: 100.0,
+            height: 100.0,
+            robots: 5,
+            eps: 0.5,
+        };
+        let scn = crate::Scenario::new(&LINE, world).unwrap();
+        let me = crate::Robot {
+            x: 0.0,
+            y: 0.0,
+            capacity: 1.0,
+        };
+        let mut c = Claims::<4>::new(0, 5, 4, 1.0).unwrap();
+        c.start(&[], &[0.1; 4]).unwrap();
+        assert_eq!(c.located_share(), 0.0);
+        // robot 1 sits 2 from task 0 (bid 1 / 2.5): at least 10 − 2 = 8 from this robot;
+        // within 8 of it, 4 · π · 64 / 10⁴ < 1 robot is expected: the one heard is all
+        let near = msg(1, &[(0, 1.0 / 2.5)]);
+        assert_eq!(c.receive_located(&near, &scn, &me), Ok(1));
+        assert_eq!(c.located_share(), 1.0);
+        // robot 2 sits 1 from task 2 (at 90): at least 89 away, so about every other robot
+        // is in range, and 2 of 4 were heard
+        let far = msg(2, &[(2, 1.0 / 1.5)]);
+        c.receive_located(&far, &scn, &me).unwrap();
+        assert!(
+            (c.located_share() - 0.5).abs() < 1e-6,
+            "{}",
+            c.located_share()
+        );
+        // a refused message locates nothing
+        assert!(c.receive_located(&msg(7, &[(3, 1.0)]), &scn, &me).is_err());
+        assert!((c.located_share() - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_last_round_trusts_a_robot_that_heard_few_but_heard_them_well() {
+        let (bids, values) = (LAST_BIDS, LAST_VALUES);
+        let mut s = RefillScratch::<4>::new();
+        // two rounds, robot 0 heard in both: too few messages (3 needed), but a perfect
+        // link; with link_share the claims stay
+        let mut heard_twice = |link: f32| {
+            let mut c = claiming_task_0();
+            c.link_share = link;
+            c.end_round(&bids, &[2]);
+            c.receive(&msg(0, &[(1, 0.5)])).unwrap();
+            c.end_last_round(&bids, &values, &[1, 2], 3, &mut s)
+                .unwrap();
+            c
+        };
+        let c = heard_twice(0.3);
+        assert!(c.holds(0) && !c.holds(1));
+        // without it the robot falls back on the rule's decision {1, 2} (1 beaten)
+        let c = heard_twice(0.0);
+        assert!(!c.holds(0) && c.holds(2));
     }
 
     #[test]

@@ -11,8 +11,9 @@
 //! - `formica-claims` with a budget K claims greedy's decision too (true bids: the protocol
 //!   then gives each task to its highest bidder) and refills by bid; in round K it ends with
 //!   [`formica_core::claims::Claims::end_last_round`]: a robot that read fewer than
-//!   [`min_heard`] messages holds the rule's decision instead, and the refill ranks by the
-//!   rule's values. It repacks while the budget leaves [`BUDGETED_REPACK_WINDOWS`] settle
+//!   [`min_heard`] messages, and estimates that it heard the robots within its radio range
+//!   poorly (`Claims::link_share` = [`FALLBACK_SHARE`]; it locates the senders on the task
+//!   list), holds the rule's decision instead, and the refill ranks by the rule's values. It repacks while the budget leaves [`BUDGETED_REPACK_WINDOWS`] settle
 //!   windows. Without a budget it is `formica-claims-repack`; with K = 0 it executes the
 //!   rule's decision.
 //! - `formica-claims-repack` claims the rule's decision, refills by bid, reads releases and
@@ -60,8 +61,10 @@ fn has_competition(v: &[f32], b: &[f32]) -> bool {
 
 /// `formica-claims` falls back to its communication-free decision in the last round of a
 /// budget when it estimates that it heard fewer than this share of the other robots at
-/// least once ([`min_heard`]). Chosen among 0.3, 0.5 and 0.7 on 100 small-preset
-/// scenarios of seed 2 (docs/network.md), never on reported ones.
+/// least once ([`min_heard`]), unless it estimates that it heard at least this share of the
+/// robots in its radio range (`formica_core::claims::Claims::link_share`). Chosen among 0.3,
+/// 0.5 and 0.7 on 100 small-preset scenarios of seed 2 (docs/network.md), never on reported
+/// ones.
 pub const FALLBACK_SHARE: f64 = 0.3;
 
 /// `formica-claims` with a budget K repacks (and reads releases) up to round
@@ -130,6 +133,11 @@ pub struct Start {
     fallback: Vec<Vec<u16>>,
     capacities: Vec<f32>,
     tasks: usize,
+    /// The task list and workspace (what every robot knows) and each robot's own position,
+    /// for [`Claims::receive_located`].
+    task_list: Vec<formica_core::Task>,
+    world: formica_core::World,
+    robots: Vec<formica_core::Robot>,
 }
 
 impl Start {
@@ -160,6 +168,9 @@ impl Start {
             fallback: Vec::with_capacity(n),
             capacities: scn.robots.iter().map(|r| r.capacity).collect(),
             tasks: t,
+            task_list: scn.tasks.clone(),
+            world: scn.world,
+            robots: scn.robots.clone(),
         };
         let (mut order, mut claim) = (vec![0u16; t], vec![0u16; t]);
         for robot in &scn.robots {
@@ -191,6 +202,14 @@ impl Start {
             });
         }
         Ok(start)
+    }
+
+    /// The core's view of the scenario (task list and workspace).
+    ///
+    /// # Errors
+    /// The core's refusal of the scenario.
+    fn scenario(&self) -> Result<formica_core::Scenario<'_>, PolicyError> {
+        Ok(formica_core::Scenario::new(&self.task_list, self.world)?)
     }
 
     /// The starting claims (what K = 0 executes, but for [`Refill::Budgeted`]).
@@ -298,6 +317,11 @@ pub fn rounds_from(
         };
         st.start(initial, &bids[i])
             .map_err(|e| PolicyError::Other(e.to_string()))?;
+        if start.refill == Refill::Budgeted {
+            // a robot that heard few senders but heard them well trusts its claims: few
+            // robots were in range, the radio lost little (Claims::link_share)
+            st.link_share = FALLBACK_SHARE as f32;
+        }
         if start.repack && repack_until > 0 {
             // releases only with repacking: a robot that dropped a beaten task also stops
             // listing it, and a receiver that missed the better claim would then take it
@@ -317,6 +341,11 @@ pub fn rounds_from(
     let mut out = Vec::new();
     let mut quiet = 0u32;
     let mut scratch = Box::new(RefillScratch::<HOST_MAX_TASKS>::new());
+    // Refill::Budgeted's robots locate the senders they hear on the task list they know
+    let located = match start.refill {
+        Refill::Budgeted => Some(start.scenario()?),
+        _ => None,
+    };
     for round in 1..=limit {
         net.note_round(round);
         for (k, st) in states.iter().enumerate() {
@@ -333,7 +362,11 @@ pub fn rounds_from(
             net.broadcast(round, k, m.len(), &mut out);
             for &r in &out {
                 // a refused message is counted by the receiver's core
-                let _ = states[r as usize].receive(m);
+                let r = r as usize;
+                let _ = match &located {
+                    Some(core) => states[r].receive_located(m, core, &start.robots[r]),
+                    None => states[r].receive(m),
+                };
             }
         }
         let mut changed = false;
