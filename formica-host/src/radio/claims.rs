@@ -787,6 +787,49 @@ mod tests {
         }
     }
 
+    /// On a perfect radio with a short range, `formica-claims` robots that read fewer than
+    /// `min_heard` messages, because few robots were in range, mostly keep their claims
+    /// after one round (they execute what a run whose fallback is the claims themselves
+    /// gives them), where the message count alone would make them all fall back.
+    #[test]
+    fn formica_claims_trusts_a_short_range_it_heard_well() {
+        let p = ScenarioParams::preset(Preset::Small);
+        let cfg = NetConfig {
+            range: Range::Times(1.0),
+            rounds: Some(1),
+            ..NetConfig::default()
+        };
+        let (mut few, mut kept) = (0, 0);
+        for s in 0..5 {
+            let scn = generate(&p, Domain::Eval, 9, s);
+            let pos: Vec<(f32, f32)> = scn.robots.iter().map(|r| (r.x, r.y)).collect();
+            let key = crate::network::scenario_key(&scn);
+            let start = Start::new(&scn, &Share, Refill::Budgeted).unwrap();
+            let mut net = Network::new(&cfg, &pos, key).unwrap();
+            let got = rounds_from(&start, &mut net, cfg.rounds, 60).unwrap();
+            let mut trusting = start.clone();
+            trusting.fallback = trusting.initial.clone();
+            let mut tnet = Network::new(&cfg, &pos, key).unwrap();
+            let want = rounds_from(&trusting, &mut tnet, cfg.rounds, 60).unwrap();
+            let n = scn.robots.len();
+            for i in 0..n {
+                // a robot whose fallback would change what it holds
+                let (mut a, mut b) = (start.initial[i].clone(), start.fallback[i].clone());
+                a.sort_unstable();
+                b.sort_unstable();
+                if (net.neighbours(i).len() as u32) < min_heard(n, 1) && a != b {
+                    few += 1;
+                    kept +=
+                        usize::from(got.allocation.per_robot[i] == want.allocation.per_robot[i]);
+                }
+            }
+        }
+        assert!(
+            few > 10 && 2 * kept > few,
+            "{kept} of {few} kept their claims"
+        );
+    }
+
     #[test]
     fn min_heard_is_the_share_of_robots_heard_once() {
         // K = 1: 0.3 of the 15 others; K = 10: p = 1 − 0.7^0.1 = 0.0351 of 150 messages
