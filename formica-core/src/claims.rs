@@ -37,7 +37,7 @@
 //! within the largest such distance ([`Claims::located_share`]). After two rounds or more
 //! it estimates the per-round delivery of a link from how often each sender was heard
 //! ([`Claims::range_share`]). Either way, a robot that heard the robots in its range well
-//! keeps its claims however few messages it read.
+//! (at least [`MIN_SENDERS`] of them) keeps its claims however few messages it read.
 //!
 //! # Repacking and releases
 //! Two options, both off by default (the protocol `greedy-claims` runs), used by
@@ -96,6 +96,11 @@ pub const MIN_PACKET_BYTES: usize = HEADER_BYTES + CLAIM_BYTES;
 pub const MAX_CLAIMS: usize = 127;
 /// Bit 7 of the count byte: the message lists every claim its sender holds.
 pub const COMPLETE: u8 = 0x80;
+/// The fewest distinct senders on which [`Claims::end_last_round`] trusts its estimate of the
+/// robots in range (one sender is one link to judge the radio by). Chosen among 0, 2, 3
+/// and 4 on seed-2 scenarios (docs/network.md).
+pub const MIN_SENDERS: f32 = 2.0;
+
 /// Bytes of the set of senders heard ([`Claims::senders`]): one bit per robot index modulo 256.
 const SENDER_BYTES: usize = 32;
 
@@ -928,7 +933,8 @@ impl<const T: usize> Claims<T> {
     /// round"): if fewer than `min_heard` messages were read since the start, and (with
     /// [`Claims::link_share`] set) the robot does not estimate that it heard the robots in
     /// its range well (after one round [`Claims::located_share`], after more
-    /// [`Claims::range_share`] of this round count, below `link_share`), the robot
+    /// [`Claims::range_share`] of this round count, below `link_share`, or it heard fewer
+    /// than [`MIN_SENDERS`] distinct senders), the robot
     /// holds its communication-free decision `fallback` instead of its claims (the radio
     /// told it too little to trust them); then it drops and refills as
     /// [`Claims::end_round_valued`] does, with `values` the communication-free rule's
@@ -949,6 +955,7 @@ impl<const T: usize> Claims<T> {
         let rounds = self.round.saturating_add(1);
         // one round: located senders; more: how often each sender was heard
         let in_range = self.link_share > 0.0
+            && self.senders() >= MIN_SENDERS
             && if rounds >= 2 {
                 self.range_share(rounds) >= self.link_share
             } else {
@@ -1420,21 +1427,35 @@ mod tests {
     fn the_last_round_trusts_a_robot_that_heard_few_but_heard_them_well() {
         let (bids, values) = (LAST_BIDS, LAST_VALUES);
         let mut s = RefillScratch::<4>::new();
-        // two rounds, robot 0 heard in both: too few messages (3 needed), but a perfect
-        // link; with link_share the claims stay
-        let mut heard_twice = |link: f32| {
+        // two rounds, robots 0 and 2 heard in both: too few messages (5 needed), but
+        // perfect links; with link_share the claims stay
+        let mut heard_twice = |link: f32, senders: &[u16]| {
             let mut c = claiming_task_0();
             c.link_share = link;
+            let low = msg(2, &[(1, 0.1)]);
+            if senders.contains(&2) {
+                c.receive(&low).unwrap();
+            }
             c.end_round(&bids, &[2]);
-            c.receive(&msg(0, &[(1, 0.5)])).unwrap();
-            c.end_last_round(&bids, &values, &[1, 2], 3, &mut s)
+            for &r in senders {
+                let m = if r == 0 {
+                    msg(0, &[(1, 0.5)])
+                } else {
+                    low.clone()
+                };
+                c.receive(&m).unwrap();
+            }
+            c.end_last_round(&bids, &values, &[1, 2], 5, &mut s)
                 .unwrap();
             c
         };
-        let c = heard_twice(0.3);
+        let c = heard_twice(0.3, &[0, 2]);
         assert!(c.holds(0) && !c.holds(1));
         // without it the robot falls back on the rule's decision {1, 2} (1 beaten)
-        let c = heard_twice(0.0);
+        let c = heard_twice(0.0, &[0, 2]);
+        assert!(!c.holds(0) && c.holds(2));
+        // one sender is too few to judge the radio by
+        let c = heard_twice(0.3, &[0]);
         assert!(!c.holds(0) && c.holds(2));
     }
 
