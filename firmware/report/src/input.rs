@@ -8,7 +8,7 @@
 //! | 0        | 4    | bytes | magic `FMFI`                                            |
 //! | 4        | 2    | u16   | format version, 1                                       |
 //! | 6        | 2    | u16   | reserved, 0                                             |
-//! | 8        | 4    | u32   | robot index k in its scenario (reported, never used)    |
+//! | 8        | 4    | u32   | robot index k in its scenario (the `ids` build's ID)    |
 //! | 12       | 4    | u32   | swarm size N                                            |
 //! | 16       | 4    | f32   | workspace width W                                       |
 //! | 20       | 4    | f32   | workspace height H                                      |
@@ -45,7 +45,8 @@ pub const CRC_LEN: usize = 4;
 /// Everything in the input except the tasks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Header {
-    /// Index of this robot in its scenario (only reported).
+    /// Index of this robot in its scenario (reported; the firmware's `ids` build takes it
+    /// as the robot's ID).
     pub robot_index: u32,
     /// The workspace, N and ε.
     pub world: World,
