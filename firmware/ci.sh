@@ -46,7 +46,7 @@ budgets() {
     int8-small-r0) echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     best-small-r0) echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     # formica-id: issue 15's budget (RAM and instructions; its flash is a target below)
-    id-small-r0) echo "ram_total 16384"; echo "insns_decide 1000000" ;;
+    id-small-r0 | id-deal-small-r0) echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     int8-large-r0) echo "ram_total_less_tasks 65536" ;;
   esac
 }
@@ -127,8 +127,9 @@ while read -r case profile model input weights status measure image; do
     diff "${iwant:-/dev/null}" "$CARGO_TARGET_DIR/image.report" | head -20
   fi
   if [ "$model" != amf-noshift ]; then
+    fb=amf-paper; case "$model" in int8-id | id-deal) fb=id-deal ;; esac
     if [ "$weights" = - ] || [ "${image#fallback:}" != "$image" ]; then
-      check "$case: the image says it decides with the fallback" grep -q '^# ready model amf-paper fallback ' "$out"
+      check "$case: the image says it decides with the fallback" grep -q "^# ready model $fb fallback " "$out"
     else
       learned=formica-w8a8; [ "$model" = int8-id ] && learned=formica-id-w8a8
       check "$case: the image decides with its weights" grep -q "^# ready model $learned weights ok\$" "$out"

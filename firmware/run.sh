@@ -4,7 +4,7 @@
 # UART0 (docs/firmware.md, "Running").
 #
 #   firmware/run.sh [--profile big|small] [--weights FILE|none] [--input FILE | --tasks FILE]
-#                   [--model amf-paper|int8|int16|int8-id|amf-noshift|greedy] [--count]
+#                   [--model amf-paper|int8|int16|int8-id|id-deal|amf-noshift|greedy] [--count]
 #                   [--pcs FILE [--pcs-interval N]] [--save FILE] [--timeout SECONDS]
 #                   [--selftest panic|fault|deal]
 #
@@ -15,7 +15,8 @@
 # amf-noshift and greedy are test builds whose fallback is that rule; int16 is the test build
 # whose learned model takes 16-bit activations (blobs exported with --act-bits 16); int8-id
 # (small profile only) is the build whose learned model is formica-id (feature ids: an ID
-# blob from `train --ids`, the input's robot index as the robot's ID).
+# blob from `train --ids`, the input's robot index as the robot's ID); id-deal is the same
+# image, named for its fallback (no weights: id-deal decides).
 # stdout: the payloads of the frames the robot sent (`fmc decode`: info, report and status
 # frames), its semihosting output (the `# ` measurement lines), "# elf PATH" (the image, kept
 # per profile and build) and, with --count, the TCG plugin's "# insn_count interval N COUNT"
@@ -54,7 +55,7 @@ build=""
 case "$model" in
   amf-paper|int8) ;; amf-noshift|greedy) features+=("$model"); build="-$model" ;;
   int16) features+=(act16); build="-act16" ;;
-  int8-id) [ "$profile" = small ] || usage; features+=(ids); build="-ids" ;; *) usage ;;
+  int8-id|id-deal) [ "$profile" = small ] || usage; features+=(ids); build="-ids" ;; *) usage ;;
 esac
 case "$selftest" in '') ;; panic|fault|deal) features+=("selftest-$selftest") ;; *) usage ;; esac
 [ -n "$tasks" ] || [ -f "$input" ] || { echo "run.sh: no input $input" >&2; exit 2; }

@@ -10,7 +10,8 @@
 //! `formica-w8a8`). A region without a valid blob (erased, corrupt, an older format version,
 //! another shape) is not fatal: the robot decides with the **fallback**, the analytic mean
 //! field `amf` with the paper's quantile rule (`amf-paper`), and says why in its `# ready`
-//! line. Test builds change only the fallback: feature `amf-noshift` (the rule
+//! line (in the `ids` build the fallback is `id-deal`, which needs only the robot's roster
+//! entry). Test builds change only the fallback: feature `amf-noshift` (the rule
 //! `formica_fw_report::NOSHIFT_RULE`, ĥ not 0) or `greedy` (ĥ = 0).
 
 use formica_core::blob::{Blob, BlobError};
@@ -52,14 +53,20 @@ pub type Learned<'t> = formica_core::id_rule::IdOwned<
 compile_error!("feature `ids` needs the small profile (the deal's buffers are per task)");
 
 /// The fallback rule.
-#[cfg(not(feature = "greedy"))]
+#[cfg(not(any(feature = "greedy", feature = "ids")))]
 pub type Fallback = formica_core::DensityCompetition<formica_core::density::Amf>;
 /// The fallback rule.
-#[cfg(feature = "greedy")]
+#[cfg(all(feature = "greedy", not(feature = "ids")))]
 pub type Fallback = formica_core::Greedy;
+/// The fallback rule of the `ids` build: `id-deal`, which needs the roster only (greedy for a
+/// roster entry the core refuses).
+#[cfg(feature = "ids")]
+pub type Fallback = formica_core::id_deal::IdDealModel<{ formica_fw_report::SMALL_CAPACITY }>;
 
 /// The fallback's name in the report (`model <name>`).
-pub const FALLBACK_NAME: &str = if cfg!(feature = "greedy") {
+pub const FALLBACK_NAME: &str = if cfg!(feature = "ids") {
+    "id-deal"
+} else if cfg!(feature = "greedy") {
     "greedy"
 } else if cfg!(feature = "amf-noshift") {
     "amf-noshift"
@@ -92,7 +99,13 @@ pub const ANONYMOUS_NAME: &str = formica_core::quant::model_name(ACT_BITS);
 const ACT_BITS: u8 = if cfg!(feature = "act16") { 16 } else { 8 };
 
 const fn fallback() -> Fallback {
-    #[cfg(not(feature = "greedy"))]
+    // the roster entry comes with each task list ([`Model::use_roster`])
+    #[cfg(feature = "ids")]
+    return formica_core::id_deal::IdDealModel::new(formica_core::roster::Roster {
+        id: 0,
+        robots: 0,
+    });
+    #[cfg(not(any(feature = "greedy", feature = "ids")))]
     return formica_core::DensityCompetition {
         source: formica_core::density::Amf,
         rule: if cfg!(feature = "amf-noshift") {
@@ -101,7 +114,7 @@ const fn fallback() -> Fallback {
             formica_core::QuantileRule::PAPER
         },
     };
-    #[cfg(feature = "greedy")]
+    #[cfg(all(feature = "greedy", not(feature = "ids")))]
     formica_core::Greedy
 }
 
@@ -140,11 +153,13 @@ impl Model<'_> {
     }
 
     /// Takes the robot's roster entry for the next decision: ID `id` in a swarm of `robots`
-    /// (checked by the core when it decides; the fallback ignores it).
+    /// (checked by the core when it decides), for the learned model and the fallback.
     #[cfg(feature = "ids")]
     pub fn use_roster(&mut self, id: u32, robots: u32) {
-        if let Model::Learned(m) = self {
-            m.use_roster(formica_core::roster::Roster { id, robots });
+        let roster = formica_core::roster::Roster { id, robots };
+        match self {
+            Model::Learned(m) => m.use_roster(roster),
+            Model::Fallback(f, _) => f.use_roster(roster),
         }
     }
 }

@@ -32,6 +32,7 @@
 //! no allocation, no panic. Bad input is a typed [`IdError`].
 
 use crate::bids::bid;
+use crate::decide::CompetitionModel;
 use crate::error::Error;
 use crate::knapsack::{greedy_fill, heap_sort};
 use crate::problem::{Robot, Scenario};
@@ -303,6 +304,76 @@ pub fn deal_order<'s, const T: usize>(
     Ok(scratch.order.get(..n).unwrap_or_default())
 }
 
+/// The deal's rank of every task of `scn` into `rank` ([`DealOrder::rank`]). The order's
+/// buffers ([`DealOrder`], 12 bytes a task) live in this frame alone, so a rule that keeps
+/// only the ranks does not hold them while it decides.
+///
+/// # Errors
+/// [`Error::TooManyTasks`] when the scenario has more than `T` tasks.
+#[inline(never)]
+pub fn deal_ranks<const T: usize>(scn: &Scenario<'_>, rank: &mut [u16; T]) -> Result<(), Error> {
+    let mut deal = DealOrder::<T>::new();
+    deal_order(scn, &mut deal)?;
+    *rank = *deal.rank();
+    Ok(())
+}
+
+/// `id-deal` with [`DealConfig::default`] (own tasks by bid, then the others' by bid) as a
+/// [`CompetitionModel`], for robots that decide through the core's `decide` (the firmware's
+/// `ids` build without an ID blob): `ĥ_j = 0` on the robot's own tasks and `b_j / 2` on the
+/// others', so the knapsack's values are the bid and half of it, exactly twice [`id_deal`]'s
+/// (`b/2` and `b/4`, exact in f32), and the greedy fill takes the same tasks in the same
+/// order (tested against [`id_deal`]). A roster entry the core refuses (checked in
+/// `prepare`, [`IdDealModel::refused`]) makes it greedy, `ĥ = 0` for every task, as the host
+/// plays greedy for such a robot. 2 bytes a task.
+#[derive(Debug, Clone)]
+pub struct IdDealModel<const T: usize> {
+    roster: Roster,
+    refused: Option<RosterError>,
+    rank: [u16; T],
+}
+
+impl<const T: usize> IdDealModel<T> {
+    /// The rule for the robot with roster entry `roster` (checked in `prepare`).
+    pub const fn new(roster: Roster) -> Self {
+        Self {
+            roster,
+            refused: None,
+            rank: [0; T],
+        }
+    }
+
+    /// Takes roster entry `roster` for the next scenario (checked in `prepare`).
+    pub fn use_roster(&mut self, roster: Roster) {
+        self.roster = roster;
+    }
+
+    /// Why the last `prepare` refused the roster entry (the rule then plays greedy).
+    pub fn refused(&self) -> Option<RosterError> {
+        self.refused
+    }
+}
+
+impl<const T: usize> CompetitionModel for IdDealModel<T> {
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<(), Error> {
+        deal_ranks(scn, &mut self.rank)?;
+        self.refused = self.roster.check(scn.world(), Roster::MIN_ROBOTS).err();
+        Ok(())
+    }
+
+    fn competing_bid(&self, _: &Scenario<'_>, j: usize, _: &Robot, bid: f32) -> f32 {
+        let own = self
+            .rank
+            .get(j)
+            .is_some_and(|&r| owner(r, self.roster.robots) == self.roster.id);
+        if own || self.refused.is_some() {
+            0.0
+        } else {
+            0.5 * bid
+        }
+    }
+}
+
 /// The `id-deal` decision of `robot` with roster entry `roster` (module header): its task
 /// indices pushed to `out` (cleared first) in the order taken. Returns the load Σ b (≤ C).
 ///
@@ -564,6 +635,55 @@ mod tests {
 
     fn tasks() -> Vec<Task> {
         reference_tasks().to_vec()
+    }
+
+    #[test]
+    fn the_model_decides_as_id_deal() {
+        use crate::decide::{decide, Choice, Greedy, Scratch};
+        let tasks = reference_tasks();
+        for robots in [2u32, 3, 5, 16] {
+            let world = World {
+                width: 300.0,
+                height: 200.0,
+                robots,
+                eps: 0.5,
+            };
+            let scn = Scenario::new(&tasks, world).unwrap();
+            let mut deal = DealScratch::<64>::new();
+            let (mut s, mut o) = (Scratch::<64>::new(), Choice::<64>::new());
+            let mut want = heapless::Vec::<u16, 64>::new();
+            for k in 0..24u32 {
+                let robot = Robot {
+                    x: (k * 37 % 300) as f32 + 0.5,
+                    y: (k * 53 % 200) as f32 + 0.25,
+                    capacity: 0.05 + 0.1 * (k % 7) as f32,
+                };
+                let roster = Roster {
+                    id: k % robots,
+                    robots,
+                };
+                id_deal(
+                    &scn,
+                    &robot,
+                    &roster,
+                    &DealConfig::default(),
+                    &mut deal,
+                    &mut want,
+                )
+                .unwrap();
+                let mut m = IdDealModel::<64>::new(roster);
+                decide(&scn, &robot, &mut m, &mut s, &mut o).unwrap();
+                assert_eq!(o.as_slice(), want.as_slice(), "N {robots}, robot {k}");
+                assert_eq!(m.refused(), None);
+                // an ID ≥ N: greedy
+                m.use_roster(Roster { id: robots, robots });
+                decide(&scn, &robot, &mut m, &mut s, &mut o).unwrap();
+                let (mut gs, mut go) = (Scratch::<64>::new(), Choice::<64>::new());
+                decide(&scn, &robot, &mut Greedy, &mut gs, &mut go).unwrap();
+                assert_eq!(o.as_slice(), go.as_slice());
+                assert!(m.refused().is_some());
+            }
+        }
     }
 
     #[test]

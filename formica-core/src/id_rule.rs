@@ -30,7 +30,7 @@
 //!
 //! # Cost
 //! [`IdOwned::prepare`] adds the deal ([`crate::id_deal::deal_order`]: O(T log T) integer
-//! comparisons in a [`DealOrder`] of 12 bytes per task) and the owners' shares `p_j`
+//! comparisons in a [`crate::id_deal::DealOrder`] of 12 bytes per task) and the owners' shares `p_j`
 //! (`VIRTUAL · T` bids and, per virtual point and owner, an insertion sort of its about T/N
 //! tasks; 6 bytes per task) to the inner model's prepare, each in a frame of its own (the
 //! deal's ends before the inner prepare, the shares' start after it); the rule keeps 3 bytes
@@ -56,7 +56,7 @@
 
 use crate::decide::{decide_prepared, Choice, CompetitionModel, Scratch};
 use crate::error::{Error, Result};
-use crate::id_deal::{deal_order, owner, DealOrder, IdError};
+use crate::id_deal::{deal_ranks, owner, IdError};
 use crate::problem::{Robot, Scenario, World};
 use crate::roster::Roster;
 
@@ -176,7 +176,7 @@ pub struct IdOwned<M, const T: usize> {
     roster: Roster,
     world: Option<World>,
     now: Anchor,
-    /// The deal's rank of every task ([`DealOrder::rank`]).
+    /// The deal's rank of every task ([`crate::id_deal::DealOrder::rank`]).
     rank: [u16; T],
     /// The capacity this robot assumes of every other robot (its own, by default 0: set it
     /// with [`IdOwned::assume_capacity`] before [`IdOwned::begin`]).
@@ -241,16 +241,6 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         } else {
             0.0
         };
-    }
-
-    /// The deal's rank of every task into `self.rank`. The order's buffers ([`DealOrder`],
-    /// 12 bytes a task) live in this frame alone, gone before the inner model's prepare.
-    #[inline(never)]
-    fn rank_tasks(&mut self, scn: &Scenario<'_>) -> Result<()> {
-        let mut deal = DealOrder::<T>::new();
-        deal_order(scn, &mut deal)?;
-        self.rank = *deal.rank();
-        Ok(())
     }
 
     /// The owners' shares `p_j` as counts out of [`VIRTUAL`] in `self.left` (module header).
@@ -344,7 +334,7 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         if !self.correction.is_valid() {
             return Err(IdError::Core(Error::InvalidParameter));
         }
-        self.rank_tasks(scn)?;
+        deal_ranks(scn, &mut self.rank)?;
         self.inner.prepare(scn)?;
         let now = self.correction.at(scn.world().robots);
         if now.total().partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {

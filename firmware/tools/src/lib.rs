@@ -6,7 +6,9 @@
 use std::path::Path;
 
 use formica_core::blob::BlobError;
+use formica_core::id_deal::IdDealModel;
 use formica_core::quant::{model_name, RobotQuantModel};
+use formica_core::roster::Roster;
 use formica_core::{
     decide, Amf, Choice, CompetitionModel, DensityCompetition, Greedy, Scenario, Scratch, Task,
 };
@@ -25,6 +27,9 @@ pub enum ModelName {
     /// `int8` (report name `formica-w8a8`): the core's quantised model
     /// `RobotQuantModel<i8>` from the weight blob, with the blob's rule (feature `int8`).
     Int8,
+    /// `id-deal`: the `ids` build's fallback, `formica_core::id_deal::IdDealModel` for the
+    /// robot whose ID is the input's robot index (greedy for an ID the core refuses).
+    IdDeal,
 }
 
 impl ModelName {
@@ -35,6 +40,7 @@ impl ModelName {
             "amf-noshift" => Some(Self::AmfNoShift),
             "greedy" => Some(Self::Greedy),
             "int8" => Some(Self::Int8),
+            "id-deal" => Some(Self::IdDeal),
             _ => None,
         }
     }
@@ -46,6 +52,7 @@ impl ModelName {
             Self::AmfNoShift => "amf-noshift",
             Self::Greedy => "greedy",
             Self::Int8 => model_name(8),
+            Self::IdDeal => "id-deal",
         }
     }
 }
@@ -106,9 +113,15 @@ pub fn host_report_weights(
     capacity: usize,
     weights: &[u8],
 ) -> Result<(String, bool), ToolError> {
-    let amf = || Ok(DensityCompetition::amf_paper());
-    let greedy = || Ok(Greedy);
-    let int8 = || Ok(RobotQuantModel::<i8>::from_bytes(weights)?.deployed());
+    let amf = |_: &Header| Ok(DensityCompetition::amf_paper());
+    let greedy = |_: &Header| Ok(Greedy);
+    let int8 = |_: &Header| Ok(RobotQuantModel::<i8>::from_bytes(weights)?.deployed());
+    let roster = |h: &Header| Roster {
+        id: h.robot_index,
+        robots: h.world.robots,
+    };
+    let id_deal64 = |h: &Header| Ok(IdDealModel::<64>::new(roster(h)));
+    let id_deal4096 = |h: &Header| Ok(IdDealModel::<4096>::new(roster(h)));
     match (model, capacity) {
         (ModelName::AmfPaper, 64) => Ok(run::<_, 64>(bytes, model, amf)),
         (ModelName::AmfPaper, 4096) => Ok(run::<_, 4096>(bytes, model, amf)),
@@ -118,11 +131,13 @@ pub fn host_report_weights(
         (ModelName::Greedy, 4096) => Ok(run::<_, 4096>(bytes, model, greedy)),
         (ModelName::Int8, 64) => Ok(run::<_, 64>(bytes, model, int8)),
         (ModelName::Int8, 4096) => Ok(run::<_, 4096>(bytes, model, int8)),
+        (ModelName::IdDeal, 64) => Ok(run::<_, 64>(bytes, model, id_deal64)),
+        (ModelName::IdDeal, 4096) => Ok(run::<_, 4096>(bytes, model, id_deal4096)),
         (_, c) => Err(ToolError::Capacity(c)),
     }
 }
 
-fn noshift() -> Result<DensityCompetition<Amf>, BlobError> {
+fn noshift(_: &Header) -> Result<DensityCompetition<Amf>, BlobError> {
     Ok(DensityCompetition {
         source: Amf,
         rule: formica_fw_report::NOSHIFT_RULE,
@@ -134,7 +149,7 @@ fn noshift() -> Result<DensityCompetition<Amf>, BlobError> {
 fn run<M: CompetitionModel, const T: usize>(
     bytes: &[u8],
     name: ModelName,
-    build: impl FnOnce() -> Result<M, BlobError>,
+    build: impl FnOnce(&Header) -> Result<M, BlobError>,
 ) -> (String, bool) {
     let mut scratch = Box::new(Scratch::<T>::new());
     let mut out = Choice::<T>::new();
@@ -149,7 +164,7 @@ fn run<M: CompetitionModel, const T: usize>(
         Ok(input) => {
             let h = *input.header();
             tasks = input.tasks().collect();
-            let outcome = match build() {
+            let outcome = match build(&h) {
                 Err(e) => Outcome::Blob(e),
                 Ok(mut model) => match Scenario::new(&tasks, h.world) {
                     Err(e) => Outcome::Core(e),

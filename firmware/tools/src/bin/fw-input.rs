@@ -1,7 +1,7 @@
 //! `fw-input`: the firmware's input files on the host (docs/firmware.md, "Host tools").
 //!
 //! ```text
-//! fw-input report [--model amf-paper|amf-noshift|greedy|int8] [--weights BLOB] [--capacity 64|4096] INPUT   # expected report
+//! fw-input report [--model amf-paper|amf-noshift|greedy|int8|id-deal] [--weights BLOB] [--capacity 64|4096] INPUT   # expected report
 //! fw-input show INPUT                                                     # header, T
 //! fw-input set-reward INPUT OUTPUT J VALUE   # task J's reward := VALUE, CRC kept valid
 //! fw-input set-robot INPUT OUTPUT K          # robot index := K (the ids build's ID), CRC kept valid
@@ -15,7 +15,7 @@ use formica_fw_tools::{host_report_weights, read_input, write_input, ModelName, 
 
 fn usage() -> ToolError {
     ToolError::Usage(
-        "usage: fw-input report [--model amf-paper|amf-noshift|greedy|int8] [--weights BLOB]\n                       [--capacity 64|4096] INPUT\n       \
+        "usage: fw-input report [--model amf-paper|amf-noshift|greedy|int8|id-deal] [--weights BLOB]\n                       [--capacity 64|4096] INPUT\n       \
          fw-input show INPUT\n       fw-input set-reward INPUT OUTPUT J VALUE\n       \
          fw-input set-robot INPUT OUTPUT K\n       fw-input flip-byte INPUT OUTPUT OFFSET"
             .into(),
