@@ -1039,6 +1039,49 @@ pub fn train(
     })
 }
 
+/// The next Phase 2 sample of `family` (0 the base scenario, k the k-th extra scale): the
+/// base family's scenarios continue after its pool, family k's after its own pool, and with
+/// `after_phase2` (the int8 repair) after Phase 2's samples too; `next` counts the samples
+/// drawn per family.
+fn phase2_sample(
+    cfg: &TrainConfig,
+    family: usize,
+    next: &mut [u64],
+    after_phase2: bool,
+) -> Result<Sample, TrainError> {
+    let n = next.get(family).copied().unwrap_or(0);
+    let s = match family.checked_sub(1).and_then(|k| cfg.scales.get(k)) {
+        Some(sc) => {
+            let skip = if after_phase2 {
+                u64::from(sc.phase2_steps)
+            } else {
+                0
+            };
+            Sample::new(
+                &sc.params,
+                cfg.seed,
+                scale_base(family - 1) + u64::from(sc.pool) + skip + n,
+            )?
+        }
+        None => {
+            let skip = if after_phase2 {
+                u64::from(cfg.phase2.steps)
+            } else {
+                0
+            };
+            Sample::new(
+                &cfg.scenario,
+                cfg.seed,
+                u64::from(cfg.phase1.scenarios()) + skip + n,
+            )?
+        }
+    };
+    if let Some(c) = next.get_mut(family) {
+        *c += 1;
+    }
+    Ok(s)
+}
+
 /// One Phase 2 step's loss on sample `s`: the forward, then the loss's value and its
 /// gradient with respect to the logits in `dlogits` (Phase 2 and the int8 repair).
 #[allow(clippy::too_many_arguments)]
@@ -1121,22 +1164,7 @@ fn int8_repair(
                 .get(step as usize % schedule.len().max(1))
                 .copied()
                 .unwrap_or(0);
-            let n = next.get(family).copied().unwrap_or(0);
-            let s = match family.checked_sub(1).and_then(|f| cfg.scales.get(f)) {
-                Some(sc) => Sample::new(
-                    &sc.params,
-                    cfg.seed,
-                    scale_base(family - 1) + u64::from(sc.pool) + u64::from(sc.phase2_steps) + n,
-                )?,
-                None => Sample::new(
-                    &cfg.scenario,
-                    cfg.seed,
-                    u64::from(cfg.phase1.scenarios()) + u64::from(cfg.phase2.steps) + n,
-                )?,
-            };
-            if let Some(n) = next.get_mut(family) {
-                *n += 1;
-            }
+            let s = phase2_sample(cfg, family, &mut next, true)?;
             let out = phase2_step(
                 net,
                 &params,
@@ -1297,22 +1325,7 @@ fn fit_once(
     let mut danchor = Vec::new();
     let mut next = vec![0u64; cfg.scales.len() + 1];
     for (step, family) in (0u32..).zip(phase2_schedule(cfg)) {
-        // the base family continues after its pool; family k after its own pool
-        let s = match family.checked_sub(1).and_then(|k| cfg.scales.get(k)) {
-            Some(sc) => Sample::new(
-                &sc.params,
-                cfg.seed,
-                scale_base(family - 1) + u64::from(sc.pool) + next[family],
-            )?,
-            None => Sample::new(
-                &cfg.scenario,
-                cfg.seed,
-                u64::from(cfg.phase1.scenarios()) + next[0],
-            )?,
-        };
-        if let Some(n) = next.get_mut(family) {
-            *n += 1;
-        }
+        let s = phase2_sample(cfg, family, &mut next, false)?;
         let out = phase2_step(
             net,
             &params,
