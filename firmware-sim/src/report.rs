@@ -88,36 +88,39 @@ fn decide_with<'o, A: Activation, const T: usize>(
         Err(e) => return (Outcome::Blob(e), false),
         Ok(s) => s,
     };
-    if names.ids {
+    /// The image's learned model: `formica-id` or the blob's rule.
+    enum Rule<I, M> {
+        Id(I),
+        Anonymous(M),
+    }
+    let mut rule = if names.ids {
         let roster = Roster {
             id: h.robot_index,
             robots: h.world.robots,
         };
-        let mut rule = match source.deployed_id::<T>(roster) {
-            Ok(r) => Box::new(r),
+        match source.deployed_id::<T>(roster) {
+            Ok(r) => Rule::Id(Box::new(r)),
             Err(e) => return (Outcome::Blob(e), false),
-        };
-        let scn = match Scenario::new(tasks, h.world) {
-            Err(e) => return (Outcome::Core(e), false),
-            Ok(scn) => scn,
-        };
-        match decide_or_anonymous(&scn, &h.robot, &mut *rule, scratch, out) {
-            Err(e) => (Outcome::Core(e), false),
-            Ok(d) => (
-                decided(&scn, &h.robot, &*rule, scratch, out),
-                matches!(d, Decided::Anonymous(_)),
-            ),
         }
     } else {
-        let mut model = source.deployed();
-        let scn = match Scenario::new(tasks, h.world) {
-            Err(e) => return (Outcome::Core(e), false),
-            Ok(scn) => scn,
-        };
-        match decide(&scn, &h.robot, &mut model, scratch, out) {
+        Rule::Anonymous(source.deployed())
+    };
+    let scn = match Scenario::new(tasks, h.world) {
+        Err(e) => return (Outcome::Core(e), false),
+        Ok(scn) => scn,
+    };
+    match &mut rule {
+        Rule::Id(rule) => match decide_or_anonymous(&scn, &h.robot, &mut **rule, scratch, out) {
             Err(e) => (Outcome::Core(e), false),
-            Ok(()) => (decided(&scn, &h.robot, &model, scratch, out), false),
-        }
+            Ok(d) => (
+                decided(&scn, &h.robot, &**rule, scratch, out),
+                matches!(d, Decided::Anonymous(_)),
+            ),
+        },
+        Rule::Anonymous(model) => match decide(&scn, &h.robot, model, scratch, out) {
+            Err(e) => (Outcome::Core(e), false),
+            Ok(()) => (decided(&scn, &h.robot, &*model, scratch, out), false),
+        },
     }
 }
 
