@@ -51,6 +51,17 @@ pub trait CompetitionModel {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Greedy;
 
+/// A model borrowed mutably is the model (a rule that wraps a model it does not own).
+impl<M: CompetitionModel + ?Sized> CompetitionModel for &mut M {
+    fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
+        (**self).prepare(scn)
+    }
+    #[inline(always)]
+    fn competing_bid(&self, scn: &Scenario<'_>, j: usize, robot: &Robot, bid: f32) -> f32 {
+        (**self).competing_bid(scn, j, robot, bid)
+    }
+}
+
 impl CompetitionModel for Greedy {
     fn prepare(&mut self, _scn: &Scenario<'_>) -> Result<()> {
         Ok(())

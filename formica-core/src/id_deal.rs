@@ -268,13 +268,29 @@ pub fn deal_order<'s, const T: usize>(
     scratch: &'s mut impl AsMut<DealOrder<T>>,
 ) -> Result<&'s [u16], Error> {
     let scratch = scratch.as_mut();
-    let n = scn.len();
-    if n > T {
-        return Err(Error::TooManyTasks {
-            tasks: n,
-            capacity: T,
-        });
+    let keys = sorted_keys(scn, &mut scratch.keys)?;
+    for (r, (&k, o)) in keys.iter().zip(scratch.order.iter_mut()).enumerate() {
+        let j = (k & 0xFFFF) as u16;
+        *o = j;
+        if let Some(slot) = scratch.rank.get_mut(usize::from(j)) {
+            *slot = r as u16;
+        }
     }
+    Ok(scratch.order.get(..keys.len()).unwrap_or_default())
+}
+
+/// The tasks' angle keys with their indices (module header), sorted, in the first T' of
+/// `keys` (T' the scenario's task count).
+///
+/// # Errors
+/// [`Error::TooManyTasks`] when the scenario has more tasks than `keys` holds.
+#[inline(always)]
+fn sorted_keys<'k>(scn: &Scenario<'_>, keys: &'k mut [u64]) -> Result<&'k [u64], Error> {
+    let n = scn.len();
+    let capacity = keys.len();
+    let keys = keys
+        .get_mut(..n)
+        .ok_or(Error::TooManyTasks { tasks: n, capacity })?;
     let w = scn.world();
     let side = if w.width >= w.height {
         w.width
@@ -286,36 +302,92 @@ pub fn deal_order<'s, const T: usize>(
         quantise(w.height * 0.5, side),
     );
     // the angle key and the task index in one u64
-    for (j, (task, k)) in scn.tasks().iter().zip(scratch.keys.iter_mut()).enumerate() {
+    for (j, (task, k)) in scn.tasks().iter().zip(keys.iter_mut()).enumerate() {
         let dx = quantise(task.x, side) - cx;
         let dy = quantise(task.y, side) - cy;
         // j < n ≤ Scenario::MAX_TASKS = u16::MAX
         *k = angle_key(dx, dy) | j as u64;
     }
-    let keys = scratch.keys.get_mut(..n).unwrap_or_default();
     heap_sort(keys, angle_less);
-    for (r, (&k, o)) in keys.iter().zip(scratch.order.iter_mut()).enumerate() {
-        let j = (k & 0xFFFF) as u16;
-        *o = j;
-        if let Some(slot) = scratch.rank.get_mut(usize::from(j)) {
-            *slot = r as u16;
-        }
-    }
-    Ok(scratch.order.get(..n).unwrap_or_default())
+    Ok(keys)
 }
 
-/// The deal's rank of every task of `scn` into `rank` ([`DealOrder::rank`]). The order's
-/// buffers ([`DealOrder`], 12 bytes a task) live in this frame alone, so a rule that keeps
-/// only the ranks does not hold them while it decides.
+/// The deal's rank of every task of `scn` into `rank` (as [`DealOrder::rank`]), the keys'
+/// buffer (8 bytes a task) in this frame alone, so a rule that keeps only the ranks does not
+/// hold it while it decides.
 ///
 /// # Errors
 /// [`Error::TooManyTasks`] when the scenario has more than `T` tasks.
 #[inline(never)]
 pub fn deal_ranks<const T: usize>(scn: &Scenario<'_>, rank: &mut [u16; T]) -> Result<(), Error> {
-    let mut deal = DealOrder::<T>::new();
-    deal_order(scn, &mut deal)?;
-    *rank = *deal.rank();
+    let mut keys = [0u64; T];
+    deal_ranks_in(scn, &mut keys, rank)
+}
+
+/// The deal's rank of every task of `scn` into `rank`, with the caller's `keys` (a task's
+/// key is 8 bytes) as working memory: [`deal_ranks`] over buffers sized at run time.
+///
+/// # Errors
+/// [`Error::TooManyTasks`] when the scenario has more tasks than `keys` or `rank` holds.
+pub fn deal_ranks_in(scn: &Scenario<'_>, keys: &mut [u64], rank: &mut [u16]) -> Result<(), Error> {
+    let n = scn.len();
+    if n > rank.len() {
+        return Err(Error::TooManyTasks {
+            tasks: n,
+            capacity: rank.len(),
+        });
+    }
+    for (r, &k) in sorted_keys(scn, keys)?.iter().enumerate() {
+        if let Some(slot) = rank.get_mut((k & 0xFFFF) as usize) {
+            *slot = r as u16;
+        }
+    }
     Ok(())
+}
+
+/// Where a rule keeps the deal's ranks, and the working memory that deals: a `[u16; T]`
+/// (the keys in a frame of [`deal_ranks`]) or [`DealSlices`] (buffers sized at run time).
+pub trait DealStore {
+    /// The ranks of the last [`DealStore::deal`] (`ranks()[j]`: task j's place in the order).
+    fn ranks(&self) -> &[u16];
+    /// Deals the tasks of `scn` into the ranks.
+    ///
+    /// # Errors
+    /// [`Error::TooManyTasks`] when the store holds fewer than the scenario's tasks.
+    fn deal(&mut self, scn: &Scenario<'_>) -> Result<(), Error>;
+    /// Lets go of the working memory (the ranks stay): a caller may then reuse it.
+    fn release(&mut self) {}
+}
+
+impl<const T: usize> DealStore for [u16; T] {
+    fn ranks(&self) -> &[u16] {
+        self
+    }
+    fn deal(&mut self, scn: &Scenario<'_>) -> Result<(), Error> {
+        deal_ranks(scn, self)
+    }
+}
+
+/// The deal's ranks and keys in the caller's buffers (10 bytes a task): [`DealStore`] for a
+/// task count known at run time (the C interface's scratch).
+#[derive(Debug, Default)]
+pub struct DealSlices<'a> {
+    /// The ranks, one a task.
+    pub rank: &'a mut [u16],
+    /// Working memory of [`DealStore::deal`], one a task; emptied by [`DealStore::release`].
+    pub keys: &'a mut [u64],
+}
+
+impl DealStore for DealSlices<'_> {
+    fn ranks(&self) -> &[u16] {
+        self.rank
+    }
+    fn deal(&mut self, scn: &Scenario<'_>) -> Result<(), Error> {
+        deal_ranks_in(scn, self.keys, self.rank)
+    }
+    fn release(&mut self) {
+        self.keys = &mut [];
+    }
 }
 
 /// `id-deal` with [`DealConfig::default`] (own tasks by bid, then the others' by bid) as a
@@ -325,22 +397,39 @@ pub fn deal_ranks<const T: usize>(scn: &Scenario<'_>, rank: &mut [u16; T]) -> Re
 /// (`b/2` and `b/4`, exact in f32), and the greedy fill takes the same tasks in the same
 /// order (tested against [`id_deal`]). A roster entry the core refuses (checked in
 /// `prepare`, [`IdDealModel::refused`]) makes it greedy, `ĥ = 0` for every task, as the host
-/// plays greedy for such a robot. 2 bytes a task.
+/// plays greedy for such a robot. 2 bytes a task, in a [`DealStore`]: `IdDealModel<T>` keeps
+/// them in a `[u16; T]`, [`IdDealIn`] over [`DealSlices`] in buffers sized at run time.
+pub type IdDealModel<const T: usize> = IdDealIn<[u16; T]>;
+
+/// [`IdDealModel`] over any [`DealStore`].
 #[derive(Debug, Clone)]
-pub struct IdDealModel<const T: usize> {
+pub struct IdDealIn<D> {
     roster: Roster,
     refused: Option<RosterError>,
-    rank: [u16; T],
+    deal: D,
 }
 
-impl<const T: usize> IdDealModel<T> {
+impl<const T: usize> IdDealIn<[u16; T]> {
     /// The rule for the robot with roster entry `roster` (checked in `prepare`).
     pub const fn new(roster: Roster) -> Self {
+        Self::with_store(roster, [0; T])
+    }
+}
+
+impl<D: DealStore> IdDealIn<D> {
+    /// The rule for the robot with roster entry `roster` (checked in `prepare`), its ranks
+    /// in `deal`.
+    pub const fn with_store(roster: Roster, deal: D) -> Self {
         Self {
             roster,
             refused: None,
-            rank: [0; T],
+            deal,
         }
+    }
+
+    /// The store (to [`DealStore::release`] its working memory after `prepare`).
+    pub fn store_mut(&mut self) -> &mut D {
+        &mut self.deal
     }
 
     /// Takes roster entry `roster` for the next scenario (checked in `prepare`).
@@ -354,16 +443,17 @@ impl<const T: usize> IdDealModel<T> {
     }
 }
 
-impl<const T: usize> CompetitionModel for IdDealModel<T> {
+impl<D: DealStore> CompetitionModel for IdDealIn<D> {
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<(), Error> {
-        deal_ranks(scn, &mut self.rank)?;
+        self.deal.deal(scn)?;
         self.refused = self.roster.check(scn.world(), Roster::MIN_ROBOTS).err();
         Ok(())
     }
 
     fn competing_bid(&self, _: &Scenario<'_>, j: usize, _: &Robot, bid: f32) -> f32 {
         let own = self
-            .rank
+            .deal
+            .ranks()
             .get(j)
             .is_some_and(|&r| owner(r, self.roster.robots) == self.roster.id);
         if own || self.refused.is_some() {
@@ -675,6 +765,39 @@ mod tests {
                 decide(&scn, &robot, &mut m, &mut s, &mut o).unwrap();
                 assert_eq!(o.as_slice(), want.as_slice(), "N {robots}, robot {k}");
                 assert_eq!(m.refused(), None);
+                // the same rule over buffers sized at run time, its keys let go after prepare
+                let (mut rank, mut keys) = ([0u16; 64], [0u64; 64]);
+                let mut sliced = IdDealIn::with_store(
+                    roster,
+                    DealSlices {
+                        rank: &mut rank,
+                        keys: &mut keys,
+                    },
+                );
+                sliced.prepare(&scn).unwrap();
+                sliced.store_mut().release();
+                assert!(sliced.store_mut().keys.is_empty());
+                crate::decide::decide_prepared(&scn, &robot, &sliced, &mut s, &mut o).unwrap();
+                assert_eq!(
+                    o.as_slice(),
+                    want.as_slice(),
+                    "sliced: N {robots}, robot {k}"
+                );
+                let (mut rank, mut keys) = ([0u16; 64], [0u64; 63]);
+                let mut short = IdDealIn::with_store(
+                    roster,
+                    DealSlices {
+                        rank: &mut rank,
+                        keys: &mut keys,
+                    },
+                );
+                assert_eq!(
+                    short.prepare(&scn),
+                    Err(Error::TooManyTasks {
+                        tasks: 64,
+                        capacity: 63
+                    })
+                );
                 // an ID ≥ N: greedy
                 m.use_roster(Roster { id: robots, robots });
                 decide(&scn, &robot, &mut m, &mut s, &mut o).unwrap();

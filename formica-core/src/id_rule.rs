@@ -29,12 +29,15 @@
 //! each by bid); with `anon` alone it is the anonymous rule.
 //!
 //! # Cost
-//! [`IdOwned::prepare`] adds the deal ([`crate::id_deal::deal_order`]: O(T log T) integer
-//! comparisons in a [`crate::id_deal::DealOrder`] of 12 bytes per task) and the owners' shares `p_j`
-//! (`VIRTUAL · T` bids and, per virtual point and owner, an insertion sort of its about T/N
-//! tasks; 6 bytes per task) to the inner model's prepare, each in a frame of its own (the
-//! deal's ends before the inner prepare, the shares' start after it); the rule keeps 3 bytes
-//! per task (the ranks and the shares' counts);
+//! [`IdOwned::begin`] adds the deal ([`crate::id_deal::deal_ranks`]: O(T log T) integer
+//! comparisons over keys of 8 bytes per task) and the owners' shares `p_j` (`VIRTUAL · T`
+//! bids and, per virtual point and owner, an insertion sort of its about T/N tasks; 6 bytes
+//! per task) to the inner model's prepare; the rule keeps 3 bytes per task (the ranks and the
+//! shares' counts). [`IdOwned`] keeps them in arrays of `T` and the working memory in frames
+//! of their own (the deal's ends before the inner prepare, the shares' start after it);
+//! [`IdOwnedIn`] over [`DealSlices`] and [`ShareSlices`] keeps everything in the caller's
+//! buffers sized at run time (the C interface's scratch), the working memory free for reuse
+//! once [`IdOwnedIn::release`] lets go of it;
 //! [`CompetitionModel::competing_bid`] adds a handful of f32 operations per task. No
 //! allocation, no panic. The correction is f32 arithmetic on the inner model's ĥ, so an int8
 //! and a float inner model that agree bit for bit give `formica-id` decisions that agree bit
@@ -56,7 +59,7 @@
 
 use crate::decide::{decide_prepared, Choice, CompetitionModel, Scratch};
 use crate::error::{Error, Result};
-use crate::id_deal::{deal_ranks, owner, IdError};
+use crate::id_deal::{owner, DealSlices, DealStore, IdError};
 use crate::problem::{Robot, Scenario, World};
 use crate::roster::Roster;
 
@@ -167,8 +170,12 @@ impl IdCorrection {
 
 /// An anonymous competition model corrected by the deal's ownership (module header), over at
 /// most `T` tasks.
+pub type IdOwned<M, const T: usize> = IdOwnedIn<M, [u16; T], [u8; T]>;
+
+/// [`IdOwned`] with the deal's ranks in a [`DealStore`] and the owners' shares in a
+/// [`ShareStore`].
 #[derive(Debug, Clone)]
-pub struct IdOwned<M, const T: usize> {
+pub struct IdOwnedIn<M, D, S> {
     /// The anonymous model.
     pub inner: M,
     /// The fitted correction.
@@ -176,16 +183,77 @@ pub struct IdOwned<M, const T: usize> {
     roster: Roster,
     world: Option<World>,
     now: Anchor,
-    /// The deal's rank of every task ([`crate::id_deal::DealOrder::rank`]).
-    rank: [u16; T],
+    /// The deal's rank of every task ([`DealStore::ranks`]).
+    deal: D,
     /// The capacity this robot assumes of every other robot (its own, by default 0: set it
     /// with [`IdOwned::assume_capacity`] before [`IdOwned::begin`]).
     capacity: f32,
     /// The last [`IdOwned::begin`] refused the roster entry: the rule answers as the inner
     /// model (the robot's fallback, [`decide_or_anonymous`]).
     anonymous: bool,
-    left: [u8; T],
+    /// The owners' shares ([`ShareStore::left`]).
+    shares: S,
 }
+
+/// Where a rule keeps the owners' shares `p_j` (counts out of [`VIRTUAL`]), and the working
+/// memory that computes them: a `[u8; T]` (the work in a frame of its own) or [`ShareSlices`].
+pub trait ShareStore {
+    /// The counts of the last [`ShareStore::shares`], one a task.
+    fn left(&self) -> &[u8];
+    /// Tasks the store holds.
+    fn capacity(&self) -> usize;
+    /// The owners' shares for `scn` under the deal's `rank`, each owner with `capacity`.
+    fn shares(&mut self, scn: &Scenario<'_>, rank: &[u16], capacity: f32);
+    /// Lets go of the working memory (the counts stay): a caller may then reuse it.
+    fn release(&mut self) {}
+}
+
+impl<const T: usize> ShareStore for [u8; T] {
+    fn left(&self) -> &[u8] {
+        self
+    }
+    fn capacity(&self) -> usize {
+        T
+    }
+    /// Its buffers (6 bytes a task) live in this frame alone.
+    #[inline(never)]
+    fn shares(&mut self, scn: &Scenario<'_>, rank: &[u16], capacity: f32) {
+        let mut order = [0u16; T];
+        let mut vbids = [0.0f32; T];
+        owner_shares(scn, rank, capacity, self, &mut order, &mut vbids);
+    }
+}
+
+/// The owners' shares and their working memory in the caller's buffers (7 bytes a task):
+/// [`ShareStore`] for a task count known at run time.
+#[derive(Debug, Default)]
+pub struct ShareSlices<'a> {
+    /// The counts, one a task.
+    pub left: &'a mut [u8],
+    /// Working memory, one a task; emptied by [`ShareStore::release`].
+    pub order: &'a mut [u16],
+    /// Working memory, one a task; emptied by [`ShareStore::release`].
+    pub bids: &'a mut [f32],
+}
+
+impl ShareStore for ShareSlices<'_> {
+    fn left(&self) -> &[u8] {
+        self.left
+    }
+    fn capacity(&self) -> usize {
+        self.left.len().min(self.order.len()).min(self.bids.len())
+    }
+    fn shares(&mut self, scn: &Scenario<'_>, rank: &[u16], capacity: f32) {
+        owner_shares(scn, rank, capacity, self.left, self.order, self.bids);
+    }
+    fn release(&mut self) {
+        self.order = &mut [];
+        self.bids = &mut [];
+    }
+}
+
+/// [`IdOwnedIn`] over the caller's buffers.
+pub type IdOwnedSlices<'a, M> = IdOwnedIn<M, DealSlices<'a>, ShareSlices<'a>>;
 
 /// Virtual positions of the owners' shares `p_j` (module header).
 pub const VIRTUAL: usize = 16;
@@ -210,9 +278,92 @@ fn virtual_point(m: usize, w: f32, h: f32) -> (f32, f32) {
     ((m as f32 + 0.5) * inv * w, (r + 0.5 * inv) * h)
 }
 
-impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
-    /// The rule for the robot with roster entry `roster` (checked in [`Self::begin`]).
+/// The owners' shares `p_j` as counts out of [`VIRTUAL`] in `left` (module header), each
+/// owner filling with `capacity`; `order` and `vbids` are working memory. Every buffer holds
+/// at least the scenario's tasks (checked by [`IdOwnedIn::begin`]).
+fn owner_shares(
+    scn: &Scenario<'_>,
+    rank: &[u16],
+    capacity: f32,
+    left: &mut [u8],
+    order: &mut [u16],
+    vbids: &mut [f32],
+) {
+    let n = scn.len();
+    let w = scn.world();
+    let robots = w.robots.max(1) as usize;
+    // task index by rank, and the bids from one virtual position
+    for (j, &r) in rank.iter().enumerate().take(n) {
+        if let Some(slot) = order.get_mut(usize::from(r)) {
+            *slot = j as u16;
+        }
+    }
+    for c in left.iter_mut() {
+        *c = 0;
+    }
+    // an owner's first OWNER_MAX tasks by rank (T/N: 4 at the small preset, 16 at the large)
+    let mut own = [0u16; OWNER_MAX];
+    for m in 0..VIRTUAL {
+        let (px, py) = virtual_point(m, w.width, w.height);
+        for (b, t) in vbids.iter_mut().zip(scn.tasks().iter()) {
+            *b = crate::bids::bid(px, py, t, w.eps);
+        }
+        for o in 0..robots.min(n) {
+            // the owner's tasks (ranks o, o + N, …), by bid (insertion sort, ties by index)
+            let mut k = 0usize;
+            let mut r = o;
+            while r < n && k < own.len() {
+                let j = order.get(r).copied().unwrap_or(0);
+                let bj = vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                let mut i = k;
+                while i > 0 {
+                    let prev = own.get(i - 1).copied().unwrap_or(0);
+                    let bp = vbids.get(usize::from(prev)).copied().unwrap_or(0.0);
+                    if bp > bj || (bp == bj && prev < j) {
+                        break;
+                    }
+                    if let Some(slot) = own.get_mut(i) {
+                        *slot = prev;
+                    }
+                    i -= 1;
+                }
+                if let Some(slot) = own.get_mut(i) {
+                    *slot = j;
+                }
+                k += 1;
+                r += robots;
+            }
+            let mut load = 0.0f32;
+            for &j in own.iter().take(k) {
+                let bj = vbids.get(usize::from(j)).copied().unwrap_or(0.0);
+                if load + bj <= capacity {
+                    load += bj;
+                    if let Some(c) = left.get_mut(usize::from(j)) {
+                        *c += 1;
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl<M, const T: usize> IdOwnedIn<M, [u16; T], [u8; T]> {
+    /// The rule for the robot with roster entry `roster` (checked in [`IdOwnedIn::begin`]).
     pub const fn new(inner: M, correction: IdCorrection, roster: Roster) -> Self {
+        Self::with_store(inner, correction, roster, [0; T], [0; T])
+    }
+}
+
+impl<M, D, S> IdOwnedIn<M, D, S> {
+    /// The rule for the robot with roster entry `roster` (checked in [`IdOwnedIn::begin`]),
+    /// the deal's ranks in `deal` and the owners' shares in `shares`.
+    pub const fn with_store(
+        inner: M,
+        correction: IdCorrection,
+        roster: Roster,
+        deal: D,
+        shares: S,
+    ) -> Self {
         Self {
             inner,
             correction,
@@ -226,13 +377,15 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
                 bid: 0.0,
                 free: 0.0,
             },
-            rank: [0; T],
+            deal,
             capacity: 0.0,
             anonymous: false,
-            left: [0; T],
+            shares,
         }
     }
+}
 
+impl<M: CompetitionModel, D: DealStore, S: ShareStore> IdOwnedIn<M, D, S> {
     /// The capacity this robot assumes of the other robots for the shares `p_j` (its own
     /// capacity: the presets give every robot the same). Not finite or negative: 0.
     pub fn assume_capacity(&mut self, capacity: f32) {
@@ -241,70 +394,6 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         } else {
             0.0
         };
-    }
-
-    /// The owners' shares `p_j` as counts out of [`VIRTUAL`] in `self.left` (module header).
-    /// Its buffers (6 bytes a task) live in this frame alone.
-    #[inline(never)]
-    fn owner_shares(&mut self, scn: &Scenario<'_>) {
-        let n = scn.len();
-        let w = scn.world();
-        let robots = w.robots.max(1) as usize;
-        // task index by rank, and the bids from one virtual position
-        let mut order = [0u16; T];
-        for (j, &r) in self.rank.iter().enumerate().take(n) {
-            if let Some(slot) = order.get_mut(usize::from(r)) {
-                *slot = j as u16;
-            }
-        }
-        let mut vbids = [0.0f32; T];
-        for c in self.left.iter_mut() {
-            *c = 0;
-        }
-        // an owner's first OWNER_MAX tasks by rank (T/N: 4 at the small preset, 16 at the large)
-        let mut own = [0u16; OWNER_MAX];
-        for m in 0..VIRTUAL {
-            let (px, py) = virtual_point(m, w.width, w.height);
-            for (b, t) in vbids.iter_mut().zip(scn.tasks().iter()) {
-                *b = crate::bids::bid(px, py, t, w.eps);
-            }
-            for o in 0..robots.min(n) {
-                // the owner's tasks (ranks o, o + N, …), by bid (insertion sort, ties by index)
-                let mut k = 0usize;
-                let mut r = o;
-                while r < n && k < own.len() {
-                    let j = order.get(r).copied().unwrap_or(0);
-                    let bj = vbids.get(usize::from(j)).copied().unwrap_or(0.0);
-                    let mut i = k;
-                    while i > 0 {
-                        let prev = own.get(i - 1).copied().unwrap_or(0);
-                        let bp = vbids.get(usize::from(prev)).copied().unwrap_or(0.0);
-                        if bp > bj || (bp == bj && prev < j) {
-                            break;
-                        }
-                        if let Some(slot) = own.get_mut(i) {
-                            *slot = prev;
-                        }
-                        i -= 1;
-                    }
-                    if let Some(slot) = own.get_mut(i) {
-                        *slot = j;
-                    }
-                    k += 1;
-                    r += robots;
-                }
-                let mut load = 0.0f32;
-                for &j in own.iter().take(k) {
-                    let bj = vbids.get(usize::from(j)).copied().unwrap_or(0.0);
-                    if load + bj <= self.capacity {
-                        load += bj;
-                        if let Some(c) = self.left.get_mut(usize::from(j)) {
-                            *c += 1;
-                        }
-                    }
-                }
-            }
-        }
     }
 
     /// The roster entry in use.
@@ -334,7 +423,13 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         if !self.correction.is_valid() {
             return Err(IdError::Core(Error::InvalidParameter));
         }
-        deal_ranks(scn, &mut self.rank)?;
+        self.deal.deal(scn)?;
+        if scn.len() > self.shares.capacity() {
+            return Err(IdError::Core(Error::TooManyTasks {
+                tasks: scn.len(),
+                capacity: self.shares.capacity(),
+            }));
+        }
         self.inner.prepare(scn)?;
         let now = self.correction.at(scn.world().robots);
         if now.total().partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {
@@ -342,7 +437,7 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         }
         self.now = now;
         if now.free > 0.0 {
-            self.owner_shares(scn);
+            self.shares.shares(scn, self.deal.ranks(), self.capacity);
         }
         self.world = Some(*scn.world());
         let checked = self.set_roster(self.roster);
@@ -364,15 +459,23 @@ impl<M: CompetitionModel, const T: usize> IdOwned<M, T> {
         Ok(())
     }
 
+    /// Lets go of the stores' working memory after [`Self::begin`] (the ranks and the shares'
+    /// counts stay): the caller may reuse it, e.g. as the decision's scratch.
+    pub fn release(&mut self) {
+        self.deal.release();
+        self.shares.release();
+    }
+
     /// Whether task `j` is this robot's own in the prepared deal.
     pub fn is_own(&self, j: usize) -> bool {
-        self.rank
+        self.deal
+            .ranks()
             .get(j)
             .is_some_and(|&r| owner(r, self.roster.robots) == self.roster.id)
     }
 }
 
-impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
+impl<M: CompetitionModel, D: DealStore, S: ShareStore> CompetitionModel for IdOwnedIn<M, D, S> {
     /// [`IdOwned::begin`], with every refusal as a core [`Error`] (a refused roster is
     /// [`Error::InvalidParameter`]).
     fn prepare(&mut self, scn: &Scenario<'_>) -> Result<()> {
@@ -401,7 +504,7 @@ impl<M: CompetitionModel, const T: usize> CompetitionModel for IdOwned<M, T> {
         };
         let bonus = if self.is_own(j) { a.own } else { 0.0 };
         let left = if bonus == 0.0 && a.free > 0.0 {
-            let taken = self.left.get(j).copied().unwrap_or(0);
+            let taken = self.shares.left().get(j).copied().unwrap_or(0);
             a.free * (1.0 - f32::from(taken) * (1.0 / VIRTUAL as f32))
         } else {
             0.0
@@ -429,10 +532,10 @@ pub enum Decided {
 /// # Errors
 /// The core's refusal of the scenario, the robot or the correction ([`IdError::Core`]'s
 /// error); the choice is then not usable (keep the previous one).
-pub fn decide_or_anonymous<M: CompetitionModel, const T: usize, const C: usize>(
+pub fn decide_or_anonymous<M: CompetitionModel, D: DealStore, S: ShareStore, const C: usize>(
     scn: &Scenario<'_>,
     robot: &Robot,
-    rule: &mut IdOwned<M, T>,
+    rule: &mut IdOwnedIn<M, D, S>,
     scratch: &mut Scratch<C>,
     out: &mut Choice<C>,
 ) -> Result<Decided> {
@@ -571,23 +674,109 @@ mod tests {
         let mut m = IdOwned::<_, 16>::new(Greedy, c, Roster { id: 0, robots: 4 });
         m.assume_capacity(1e9);
         m.begin(&scn).unwrap();
-        assert!(m.left.iter().all(|&c| usize::from(c) == VIRTUAL));
+        assert!(m.shares.iter().all(|&c| usize::from(c) == VIRTUAL));
         m.assume_capacity(0.0);
         m.begin(&scn).unwrap();
-        assert!(m.left.iter().all(|&c| c == 0));
+        assert!(m.shares.iter().all(|&c| c == 0));
         m.assume_capacity(1.0);
         m.begin(&scn).unwrap();
-        let total: usize = m.left.iter().map(|&c| usize::from(c)).sum();
+        let total: usize = m.shares.iter().map(|&c| usize::from(c)).sum();
         assert!(total > 0 && total < VIRTUAL * t.len());
         // the same shares from another robot's roster entry: they depend on the tasks only
-        let before = m.left;
+        let before = m.shares;
         m.set_roster(Roster { id: 3, robots: 4 }).unwrap();
         m.begin(&scn).unwrap();
-        assert_eq!(m.left, before);
+        assert_eq!(m.shares, before);
         for k in 0..VIRTUAL {
             let (x, y) = virtual_point(k, 10.0, 10.0);
             assert!((0.0..10.0).contains(&x) && (0.0..10.0).contains(&y));
         }
+    }
+
+    #[test]
+    fn slices_decide_as_arrays() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let c = IdCorrection::constant(1.0, 0.05, 0.0, 0.1, 0.5);
+        for id in 0..4 {
+            let roster = Roster { id, robots: 4 };
+            let robot = Robot {
+                x: 2.0 + id as f32,
+                y: 3.0,
+                capacity: 1.0,
+            };
+            let mut arrays = IdOwned::<_, 16>::new(Greedy, c, roster);
+            arrays.assume_capacity(robot.capacity);
+            arrays.begin(&scn).unwrap();
+            let (mut rank, mut keys, mut left, mut order, mut bids) =
+                ([0u16; 16], [7u64; 16], [9u8; 16], [3u16; 16], [1.0f32; 16]);
+            let mut slices = IdOwnedSlices::with_store(
+                Greedy,
+                c,
+                roster,
+                DealSlices {
+                    rank: &mut rank,
+                    keys: &mut keys,
+                },
+                ShareSlices {
+                    left: &mut left,
+                    order: &mut order,
+                    bids: &mut bids,
+                },
+            );
+            slices.assume_capacity(robot.capacity);
+            slices.begin(&scn).unwrap();
+            slices.release();
+            assert!(slices.deal.keys.is_empty() && slices.shares.bids.is_empty());
+            assert_eq!(slices.shares.left(), &arrays.shares[..]);
+            assert_eq!(slices.deal.ranks(), &arrays.deal[..]);
+            for (j, task) in t.iter().enumerate() {
+                let b = crate::bids::bid(robot.x, robot.y, task, 0.5);
+                assert_eq!(
+                    slices.competing_bid(&scn, j, &robot, b).to_bits(),
+                    arrays.competing_bid(&scn, j, &robot, b).to_bits()
+                );
+                assert_eq!(slices.is_own(j), arrays.is_own(j));
+            }
+        }
+    }
+
+    #[test]
+    fn short_slices_are_a_typed_error() {
+        let t = tasks();
+        let scn = Scenario::new(&t, world(4)).unwrap();
+        let c = IdCorrection::constant(1.0, 0.05, 0.0, 0.1, 0.5);
+        let (mut rank, mut keys, mut more, mut left, mut order, mut bids) = (
+            [0u16; 16],
+            [0u64; 8],
+            [0u64; 16],
+            [0u8; 15],
+            [0u16; 16],
+            [0.0f32; 16],
+        );
+        let mut short = IdOwnedSlices::with_store(
+            Greedy,
+            c,
+            Roster { id: 0, robots: 4 },
+            DealSlices {
+                rank: &mut rank,
+                keys: &mut keys,
+            },
+            ShareSlices {
+                left: &mut left,
+                order: &mut order,
+                bids: &mut bids,
+            },
+        );
+        let too_many = |capacity| {
+            Err(IdError::Core(Error::TooManyTasks {
+                tasks: 16,
+                capacity,
+            }))
+        };
+        assert_eq!(short.begin(&scn), too_many(8));
+        short.deal.keys = &mut more;
+        assert_eq!(short.begin(&scn), too_many(15));
     }
 
     #[test]
