@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The C firmware's CI (called by test.sh; docs/integration.md, "The C firmware"):
 #   setup; ONE image per machine (netduinoplus2: STM32F405, Cortex-M4F, T <= 4096; microbit:
-#   nRF51822, Cortex-M0, T <= 64), none with a `core::panicking` symbol; every case of
+#   nRF51822, Cortex-M0, T <= 64) and the STM32F405's `ids` image (netduinoplus2-ids:
+#   formica_decide_id, T <= 64), none with a `core::panicking` symbol; every case of
 #   cases.txt on each of its machines: weights flashed into their own sector, the task
 #   stream fed over the UART; the robot's output (less `# ` lines) must equal the host's run
 #   of the same loop through the same C entry points (`fmc host`) byte for byte, and its first
@@ -28,8 +29,8 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
 step "images"
-declare -A cap=([netduinoplus2]=4096 [microbit]=64)
-for m in netduinoplus2 microbit; do
+declare -A cap=([netduinoplus2]=4096 [microbit]=64 [netduinoplus2-ids]=64)
+for m in netduinoplus2 microbit netduinoplus2-ids; do
   if bash "$here/build.sh" "$m" >"$work/$m.build" 2>&1; then
     ok "$m: firmware-c/build/$m.elf"
   else
@@ -73,10 +74,12 @@ while read -r case machines weights sim items; do
   for m in $ms; do
     out="$work/$case.$m.out"
     st=0
-    "$here/run.sh" --machine "$m" --elf "$here/build/$m.elf" --weights "$w" --tasks "$stream" \
+    ids=(); fallback_model=amf-paper
+    [ "${m%-ids}" != "$m" ] && ids=(--ids) fallback_model=id-deal
+    "$here/run.sh" --machine "${m%-ids}" --elf "$here/build/$m.elf" --weights "$w" --tasks "$stream" \
       >"$out" 2>"$out.err" || st=$?
     "$fmc" host --weights "$([ "$w" = none ] && echo - || echo "$w")" --tasks "$stream" \
-      --capacity "${cap[$m]}" >"$work/$case.$m.host" 2>"$out.herr" || st=99
+      --capacity "${cap[$m]}" "${ids[@]}" >"$work/$case.$m.host" 2>"$out.herr" || st=99
     grep -v '^#' "$out" >"$work/$case.$m.image"
     if [ "$st" = 0 ] && cmp -s "$work/$case.$m.image" "$work/$case.$m.host"; then
       ok "$case on $m: the robot's output = the host's run of the same loop, byte for byte"
@@ -96,7 +99,7 @@ while read -r case machines weights sim items; do
     fb=""
     if grep -q '^# ready .* fallback ' "$out"; then
       fb=" fallback"
-      if grep -q '^model amf-paper$' "$out"; then ok "$case on $m: fallback, decided with amf-paper"; else bad "$case on $m: fallback without its decision"; fi
+      if grep -q "^model $fallback_model\$" "$out"; then ok "$case on $m: fallback, decided with $fallback_model"; else bad "$case on $m: fallback without its decision"; fi
     elif [ "${case#fallback}" != "$case" ]; then
       bad "$case on $m: no fallback"
     fi
@@ -123,6 +126,19 @@ for m in netduinoplus2 microbit; do
       if [ -n "$ram" ] && [ "$ram" -le 16384 ]; then ok "$m $case: arena + scratch + stack $ram <= 16384 B"; else bad "$m $case: arena + scratch + stack ${ram:-?} > 16384 B"; fi
     fi
   done
+done
+# the ids image: formica-id from the ID blob, id-deal without one (RAM budget only: its decision
+# stack is reported, docs/integration.md)
+for c in "id-small-r0 id-w8a8" "id-deal-small-r0 none"; do
+  read -r case weights <<<"$c"
+  out="$work/$case.ids.count"
+  "$here/run.sh" --machine netduinoplus2 --elf "$here/build/netduinoplus2-ids.elf" \
+    --weights "$(wfile "$weights")" --tasks "$root/firmware/inputs/small-r0.bin" --count >"$out" 2>/dev/null
+  insns="$(awk '$2 == "insn_count" && $3 == "interval" && $4 == 0 { print $5 }' "$out")"
+  stack="$(awk '$2 == "decision" { print $6 }' "$out")"
+  ram="$(awk '$2 == "decision" { print $8 + $10 + $6 }' "$out")"
+  echo "# measure netduinoplus2-ids $case tasks 64 insns_decide ${insns:-?} stack $stack ram $ram"
+  if [ -n "$ram" ] && [ "$ram" -le 16384 ]; then ok "netduinoplus2-ids $case: arena + scratch + stack $ram <= 16384 B"; else bad "netduinoplus2-ids $case: arena + scratch + stack ${ram:-?} > 16384 B"; fi
 done
 # T = 4096 streams within 64 KiB: arena + scratch + the decision's stack (the task list is the
 # caller's, here the frame buffer)

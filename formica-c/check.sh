@@ -34,25 +34,30 @@ else
   bad "host staticlib"
 fi
 for t in thumbv7em-none-eabihf thumbv6m-none-eabi; do
-  if cargo clippy --release --quiet -p formica-c --lib --target "$t" --no-default-features \
-    --features panic-handler --manifest-path "$root/Cargo.toml" -- -D warnings; then
-    ok "clippy -D warnings, $t (staticlib features)"
-  else
-    bad "clippy -D warnings, $t"
-  fi
+  for f in panic-handler panic-handler,ids; do
+    if cargo clippy --release --quiet -p formica-c --lib --target "$t" --no-default-features \
+      --features "$f" --manifest-path "$root/Cargo.toml" -- -D warnings; then
+      ok "clippy -D warnings, $t (staticlib features $f)"
+    else
+      bad "clippy -D warnings, $t (features $f)"
+    fi
+  done
 done
 lib="$target/release/libformica.a"
 exe="$gen/test_decide"
-if cc -std=c11 -O1 -Wall -Wextra -Werror -I "$here/include" "$here/tests/c/test_decide.c" \
+if cc -std=c11 -O1 -Wall -Wextra -Werror -DFORMICA_IDS -I "$here/include" "$here/tests/c/test_decide.c" \
   "$lib" -lpthread -ldl -lm -o "$exe"; then
   ok "tests/c/test_decide.c compiles (-Wall -Wextra -Werror) and links libformica.a"
   if "$exe"; then ok "C self-test"; else bad "C self-test"; fi
   fw="$root/firmware"
   for c in "int8-small-r0 robot-w8a8 small-r0" "best-small-r5 best-w8a8 small-r5" \
-    "small-r0 - small-r0" "large-r0 - large-r0" "int8-large-r128 robot-w8a8 large-r128"; do
-    read -r case w input <<<"$c"
+    "small-r0 - small-r0" "large-r0 - large-r0" "int8-large-r128 robot-w8a8 large-r128" \
+    "id-small-r0 id-w8a8 small-r0 --id" "id-small-r11 id-w8a8 small-r11 --id" \
+    "id-bad-roster id-w8a8 small-r0-id16 --id" "id-deal-small-r0 - small-r0 --id" \
+    "id-deal-bad-roster - small-r0-id16 --id"; do
+    read -r case w input mode <<<"$c"
     wf=-; [ "$w" != - ] && wf="$fw/inputs/$w.fmw"
-    if "$exe" "$wf" "$fw/inputs/$input.bin" >"$gen/$case.report" &&
+    if "$exe" ${mode:+"$mode"} "$wf" "$fw/inputs/$input.bin" >"$gen/$case.report" &&
       cmp -s "$gen/$case.report" "$fw/expected/$case.report"; then
       ok "C program's report for $case = firmware/expected/$case.report"
     else

@@ -29,7 +29,16 @@
 #define STACK_PAINT 0xC0DE57ACu
 
 static _Alignas(8) uint8_t arena[ARENA_BYTES];
+#if defined(FORMICA_IDS)
+/* the `ids` image: formica_decide_id, the robot's ID the message's robot index (formica_id_sizes:
+ * the rule's 3 bytes a task, 8-aligned, then 14 of working memory the decision reuses) */
+static _Alignas(8) uint8_t scratch[(3 * CAPACITY + 7) / 8 * 8 + 8 * CAPACITY +
+                                   (2 * CAPACITY + 3) / 4 * 4 + 4 * CAPACITY];
+#define SIZES formica_id_sizes
+#else
 static _Alignas(4) uint8_t scratch[(10 * CAPACITY + 3) / 4 * 4];
+#define SIZES formica_sizes
+#endif
 /* header, payload, CRC: the payload starts at byte 12, 4-aligned, so tasks are read in place */
 static _Alignas(4) uint8_t frame[FORMICA_FRAME_OVERHEAD + MAX_PAYLOAD];
 static uint16_t chosen_buf[2][CAPACITY];
@@ -124,7 +133,7 @@ static uint32_t lowest_used(void) {
 static void info_decision(uint32_t tasks, uint32_t stack) {
   struct FormicaSizes sz;
   size_t n = 0;
-  if (formica_sizes(tasks ? tasks : 1, &sz) != FORMICA_STATUS_OK) return;
+  if (SIZES(tasks ? tasks : 1, &sz) != FORMICA_STATUS_OK) return;
   n = put_str(text, n, TEXT_BYTES, "# decision tasks ");
   n = put_u32(text, n, TEXT_BYTES, tasks);
   n = put_str(text, n, TEXT_BYTES, " stack ");
@@ -151,8 +160,13 @@ static void on_tasks(uint32_t len) {
   paint();
   uint32_t sp = sp_now();
   marker_begin();
+#if defined(FORMICA_IDS)
+  s = formica_decide_id(arena, &hd.world, &hd.robot, hd.robot_index, tasks, hd.tasks, scratch,
+                        sizeof scratch, next, CAPACITY, &count, bids, hs, CAPACITY);
+#else
   s = formica_decide(arena, &hd.world, &hd.robot, tasks, hd.tasks, scratch, sizeof scratch,
                      next, CAPACITY, &count, bids, hs, CAPACITY);
+#endif
   marker_end();
   uint32_t stack = sp - lowest_used();
   if (stack > stack_max) stack_max = stack;
@@ -202,7 +216,7 @@ int main(void) {
   const uint8_t *region = (const uint8_t *)WEIGHTS_ADDR;
   enum FormicaStatus ext = formica_blob_extent(region, WEIGHTS_BYTES, &blob_len);
   struct FormicaSizes sz;
-  if (formica_sizes(CAPACITY, &sz) != FORMICA_STATUS_OK || sz.arena_bytes > sizeof arena ||
+  if (SIZES(CAPACITY, &sz) != FORMICA_STATUS_OK || sz.arena_bytes > sizeof arena ||
       sz.scratch_bytes > sizeof scratch) {
     size_t m = put_str(text, 0, TEXT_BYTES, "# ready error: the arena needs ");
     m = put_u32(text, m, TEXT_BYTES, (uint32_t)sz.arena_bytes);
@@ -217,7 +231,11 @@ int main(void) {
   /* "# ready" and how the weights were taken (fallback: why) */
   size_t n = 0;
   n = put_str(text, n, TEXT_BYTES, "# ready model ");
+#if defined(FORMICA_IDS)
+  n = put_str(text, n, TEXT_BYTES, formica_id_model_name(arena));
+#else
   n = put_str(text, n, TEXT_BYTES, formica_model_name(arena));
+#endif
   n = put_str(text, n, TEXT_BYTES, s == FORMICA_STATUS_FALLBACK ? " fallback " : " weights ");
   n = put_str(text, n, TEXT_BYTES,
               formica_status_message((uint32_t)(ext == FORMICA_STATUS_OK

@@ -60,9 +60,9 @@ typedef enum FormicaFrameKind {
 } FormicaFrameKind;
 
 /*
- How a call ended. `FORMICA_STATUS_OK` and `FORMICA_STATUS_FALLBACK` are successes
- (`formica_status_is_ok`); every other value is a refusal that left the caller's outputs
- as they were (the previous decision stands). `formica_status_message` gives a static
+ How a call ended. `FORMICA_STATUS_OK`, `FORMICA_STATUS_FALLBACK` and
+ `FORMICA_STATUS_ROSTER_REFUSED` are successes (`formica_status_is_ok`); every other value
+ is a refusal that left the caller's outputs as they were (the previous decision stands). `formica_status_message` gives a static
  message for each.
  */
 typedef enum FormicaStatus {
@@ -100,6 +100,11 @@ typedef enum FormicaStatus {
    */
   FORMICA_STATUS_BUFFERS_OVERLAP = 7,
   /*
+   Done without the robot's ID (`formica_decide_id`): the core refused its roster entry
+   (ID ≥ N, N < 2), so the blob's anonymous rule decided (greedy without weights).
+   */
+  FORMICA_STATUS_ROSTER_REFUSED = 8,
+  /*
    The world says the swarm has no robots.
    */
   FORMICA_STATUS_ZERO_ROBOTS = 10,
@@ -131,6 +136,10 @@ typedef enum FormicaStatus {
    The world and rewards give a zero or infinite bid scale.
    */
   FORMICA_STATUS_DEGENERATE_SCALE = 17,
+  /*
+   The weights carry the ID rule (`formica-id`): decide with `formica_decide_id`.
+   */
+  FORMICA_STATUS_ROSTER_REQUIRED = 18,
   /*
    Weights: the blob ends inside its framing.
    */
@@ -319,7 +328,8 @@ uint32_t formica_blob_format_version(void);
 const char *formica_status_message(uint32_t status);
 
 /*
- 1 for `FORMICA_STATUS_OK` and `FORMICA_STATUS_FALLBACK` (the call did its work), else 0.
+ 1 for `FORMICA_STATUS_OK`, `FORMICA_STATUS_FALLBACK` and `FORMICA_STATUS_ROSTER_REFUSED`
+ (the call did its work), else 0.
  */
 int32_t formica_status_is_ok(uint32_t status);
 
@@ -330,6 +340,18 @@ int32_t formica_status_is_ok(uint32_t status);
  `out` is NULL or points to a `FormicaSizes`.
  */
 enum FormicaStatus formica_sizes(uint32_t capacity, struct FormicaSizes *out);
+
+#if defined(FORMICA_IDS)
+/*
+ The arena and scratch [`formica_decide_id`] needs for a task capacity (1 … 65 535): the
+ arena of [`formica_sizes`]; a scratch of 17 bytes a task and a little padding, 8-aligned
+ (the rule's 3 bytes a task, and 14 of working memory that the decision reuses).
+
+ # Safety
+ `out` is NULL or points to a `FormicaSizes`.
+ */
+enum FormicaStatus formica_id_sizes(uint32_t capacity, struct FormicaSizes *out);
+#endif
 
 /*
  The length of the weight blob at the start of a region of `region_len` bytes (for a blob
@@ -372,12 +394,25 @@ enum FormicaStatus formica_weights_status(void *arena);
 
 /*
  The name of the model that decides in reports: `formica-w8a8` or `amf-paper` (the
- fallback); `""` for an arena that is not initialised.
+ fallback), `formica-id-w8a8` for an ID blob (which only [`formica_decide_id`] runs); `""`
+ for an arena that is not initialised.
 
  # Safety
  As [`formica_weights_status`].
  */
 const char *formica_model_name(void *arena);
+
+#if defined(FORMICA_IDS)
+/*
+ The name of the model [`formica_decide_id`] decides with for a roster entry the core takes:
+ `formica-id-w8a8` (an ID blob) or `id-deal` (no ID blob); `""` for an arena that is not
+ initialised.
+
+ # Safety
+ As [`formica_weights_status`].
+ */
+const char *formica_id_model_name(void *arena);
+#endif
 
 /*
  One decision. `tasks[0 .. task_count]` (at most the init capacity) with `world` and this
@@ -409,6 +444,38 @@ enum FormicaStatus formica_decide(void *arena,
                                   float *bids,
                                   float *h,
                                   uint32_t values_len);
+
+#if defined(FORMICA_IDS)
+/*
+ One decision of the robot with ID `id` in a swarm of `world->robots` (its roster entry),
+ as [`formica_decide`] otherwise, with a scratch of [`formica_id_sizes`]' bytes, 8-aligned.
+
+ With an ID blob (`formica-host export` of a `train --ids` model) the learned `formica-id`
+ decides: `FORMICA_STATUS_OK`. Without one (none, refused, or an anonymous blob) `id-deal`
+ decides, which needs only the roster entry: `FORMICA_STATUS_FALLBACK`. A roster entry the
+ core refuses (ID ≥ N, N < 2) makes the blob's anonymous rule decide (greedy without an ID
+ blob): `FORMICA_STATUS_ROSTER_REFUSED`, a success. The report ([`formica_report_write`])
+ names the rule that decided: `formica-id-w8a8`, `id-deal` or `formica-w8a8`. Any other
+ status leaves the outputs untouched.
+
+ # Safety
+ As [`formica_decide`].
+ */
+enum FormicaStatus formica_decide_id(void *arena,
+                                     const struct FormicaWorld *world,
+                                     const struct FormicaRobot *robot,
+                                     uint32_t id,
+                                     const struct FormicaTask *tasks,
+                                     uint32_t task_count,
+                                     void *scratch,
+                                     size_t scratch_len,
+                                     uint16_t *chosen,
+                                     uint32_t chosen_len,
+                                     uint32_t *chosen_count,
+                                     float *bids,
+                                     float *h,
+                                     uint32_t values_len);
+#endif
 
 /*
  Writes the decision report of docs/firmware.md ("Report format": model, robot, tasks,

@@ -58,6 +58,12 @@ use formica_core::{
     decide_prepared_into, CompetitionModel, DensityCompetition, Error, Robot, Scenario,
     ScratchSlices, Task, World,
 };
+#[cfg(feature = "ids")]
+use formica_core::{
+    id_deal::{DealSlices, DealStore, IdDealIn, IdError},
+    id_rule::{IdCorrection, IdOwnedSlices, ShareSlices},
+    roster::Roster,
+};
 use formica_fw_report::checksum::Fnv1a64;
 use formica_fw_report::{Input, Outcome, Report};
 
@@ -193,6 +199,12 @@ struct Context {
     /// The core's error of the last refused decision.
     last_error: Option<Error>,
     model: Model,
+    /// The report name of the rule that made the last decision (NUL-terminated).
+    decided: &'static [u8],
+    /// The ID blob's correction (`formica-id`, [`formica_decide_id`]): the learned model is
+    /// then the blob's anonymous rule, which [`formica_decide`] refuses to run alone.
+    #[cfg(feature = "ids")]
+    id: Option<IdCorrection>,
     /// The learned model's rows laid out for the DSP loops (borrowed by `model`).
     tables: DspTables,
 }
@@ -201,6 +213,12 @@ struct Context {
 const FALLBACK_NAME: &[u8] = b"amf-paper\0";
 /// The learned model's name in reports (`formica_core::quant::model_name(8)`).
 const LEARNED_NAME: &[u8] = b"formica-w8a8\0";
+/// `formica-id`'s name in reports (`formica_core::quant::id_model_name(8)`).
+#[cfg(feature = "ids")]
+const ID_NAME: &[u8] = b"formica-id-w8a8\0";
+/// The ID fallback's name in reports ([`formica_decide_id`] without an ID blob).
+#[cfg(feature = "ids")]
+const ID_DEAL_NAME: &[u8] = b"id-deal\0";
 
 fn name_str(n: &'static [u8]) -> &'static str {
     core::str::from_utf8(n.split_last().map_or(&[][..], |(_, s)| s)).unwrap_or("")
@@ -208,6 +226,61 @@ fn name_str(n: &'static [u8]) -> &'static str {
 
 const fn scratch_bytes(capacity: usize) -> usize {
     (capacity * 10).div_ceil(4) * 4
+}
+
+/// Where [`formica_decide_id`]'s scratch keeps the rule's state (the deal's ranks, 2 bytes a
+/// task, then the owners' shares, 1): its working memory starts at this offset, 8-aligned.
+#[cfg(feature = "ids")]
+const fn id_kept_bytes(capacity: usize) -> usize {
+    (capacity * 3).div_ceil(8) * 8
+}
+
+/// [`formica_decide_id`]'s scratch: the rule's state, then the rule's working memory (the
+/// deal's keys, 8 bytes a task, and the owners' shares' order and bids, 2 + 4), whose bytes
+/// the decision ([`scratch_bytes`], 10) takes over once the rule has let go of it.
+#[cfg(feature = "ids")]
+const fn id_scratch_bytes(capacity: usize) -> usize {
+    id_kept_bytes(capacity) + id_bids_at(capacity) + 4 * capacity
+}
+
+/// Where the owners' shares' bids start in the rule's working memory (after the keys and the
+/// order), 4-aligned.
+#[cfg(feature = "ids")]
+const fn id_bids_at(capacity: usize) -> usize {
+    8 * capacity + (2 * capacity).div_ceil(4) * 4
+}
+
+/// The ID rule's state (ranks, shares' counts) and working memory (keys; order, bids) in the
+/// scratch at `sp`, for `n` tasks, the working memory from byte `work`.
+///
+/// # Safety
+/// `sp` is 8-aligned and points to `id_scratch_bytes(n)` writable bytes that nothing else
+/// uses while the slices live; `work = id_kept_bytes(n)`.
+#[cfg(feature = "ids")]
+#[allow(clippy::type_complexity)]
+unsafe fn id_slices<'a>(
+    sp: *mut u8,
+    n: usize,
+    work: usize,
+) -> (
+    (&'a mut [u16], &'a mut [u8]),
+    &'a mut [u64],
+    &'a mut [u16],
+    &'a mut [f32],
+) {
+    // SAFETY: disjoint ranges inside the caller's id_scratch_bytes(n), each aligned for its
+    // type (8-aligned base, offsets multiples of the type's size).
+    unsafe {
+        (
+            (
+                core::slice::from_raw_parts_mut(sp.cast::<u16>(), n),
+                core::slice::from_raw_parts_mut(sp.add(2 * n), n),
+            ),
+            core::slice::from_raw_parts_mut(sp.add(work).cast::<u64>(), n),
+            core::slice::from_raw_parts_mut(sp.add(work + 8 * n).cast::<u16>(), n),
+            core::slice::from_raw_parts_mut(sp.add(work + id_bids_at(n)).cast::<f32>(), n),
+        )
+    }
 }
 
 fn aligned<T>(p: *const T) -> bool {
@@ -271,7 +344,8 @@ pub extern "C" fn formica_status_message(status: u32) -> *const c_char {
         .cast()
 }
 
-/// 1 for `FORMICA_STATUS_OK` and `FORMICA_STATUS_FALLBACK` (the call did its work), else 0.
+/// 1 for `FORMICA_STATUS_OK`, `FORMICA_STATUS_FALLBACK` and `FORMICA_STATUS_ROSTER_REFUSED`
+/// (the call did its work), else 0.
 #[no_mangle]
 pub extern "C" fn formica_status_is_ok(status: u32) -> i32 {
     i32::from(FormicaStatus::from_raw(status).is_some_and(FormicaStatus::is_ok))
@@ -298,6 +372,27 @@ pub unsafe extern "C" fn formica_sizes(capacity: u32, out: *mut FormicaSizes) ->
     // SAFETY: checked non-NULL and aligned; the caller's FormicaSizes.
     unsafe { out.write(sizes) };
     FormicaStatus::Ok
+}
+
+/// The arena and scratch [`formica_decide_id`] needs for a task capacity (1 … 65 535): the
+/// arena of [`formica_sizes`]; a scratch of 17 bytes a task and a little padding, 8-aligned
+/// (the rule's 3 bytes a task, and 14 of working memory that the decision reuses).
+///
+/// # Safety
+/// `out` is NULL or points to a `FormicaSizes`.
+#[cfg(feature = "ids")]
+#[no_mangle]
+pub unsafe extern "C" fn formica_id_sizes(capacity: u32, out: *mut FormicaSizes) -> FormicaStatus {
+    // SAFETY: forwarded contract.
+    let s = unsafe { formica_sizes(capacity, out) };
+    if s == FormicaStatus::Ok {
+        // SAFETY: written by formica_sizes: non-NULL and aligned.
+        unsafe {
+            (*out).scratch_bytes = id_scratch_bytes(capacity as usize);
+            (*out).scratch_align = align_of::<u64>();
+        }
+    }
+    s
 }
 
 /// Reads a canonical LEB128 varint of at most 5 bytes at `at`: (value, next offset).
@@ -408,13 +503,18 @@ pub unsafe extern "C" fn formica_init(
     // SAFETY: the tables field of the zeroed context; it lives as long as the arena, which
     // outlives every use of the model that borrows it (contract: the arena does not move).
     let tables: &'static mut DspTables = unsafe { &mut *ptr::addr_of_mut!((*ctx).tables) };
-    let (model, weights, weights_error) = match learned(bytes, tables) {
-        Ok(m) => (Model::Learned(m), FormicaStatus::Ok, None),
+    let (model, weights, weights_error, id) = match learned(bytes, tables) {
+        Ok((m, id)) => (Model::Learned(m), FormicaStatus::Ok, None, id),
         Err(e) => (
             Model::Fallback(DensityCompetition::amf_paper()),
             FormicaStatus::from(e),
             Some(e),
+            IdPart::default(),
         ),
+    };
+    let decided = match model {
+        Model::Learned(_) => LEARNED_NAME,
+        Model::Fallback(_) => FALLBACK_NAME,
     };
     // SAFETY: fields of the caller's aligned, writable context, written before the magic.
     unsafe {
@@ -423,6 +523,11 @@ pub unsafe extern "C" fn formica_init(
         ptr::addr_of_mut!((*ctx).weights).write(weights);
         ptr::addr_of_mut!((*ctx).weights_error).write(weights_error);
         ptr::addr_of_mut!((*ctx).last_error).write(None);
+        ptr::addr_of_mut!((*ctx).decided).write(decided);
+        #[cfg(feature = "ids")]
+        ptr::addr_of_mut!((*ctx).id).write(id);
+        #[cfg(not(feature = "ids"))]
+        let () = id;
         ptr::addr_of_mut!((*ctx).magic).write(ARENA_MAGIC);
     }
     if weights == FormicaStatus::Ok {
@@ -432,13 +537,32 @@ pub unsafe extern "C" fn formica_init(
     }
 }
 
-/// The learned model from validated bytes, its rows laid out in `tables`. Never inlined: the
-/// temporaries of building it stay out of the caller's frame.
+/// What an ID blob adds to the learned model: its correction (nothing without `ids`).
+#[cfg(feature = "ids")]
+type IdPart = Option<IdCorrection>;
+/// What an ID blob adds to the learned model: its correction (nothing without `ids`).
+#[cfg(not(feature = "ids"))]
+type IdPart = ();
+
+/// The learned model from validated bytes, its rows laid out in `tables`, and an ID blob's
+/// correction (the model is then the blob's anonymous rule). Never inlined: the temporaries
+/// of building it stay out of the caller's frame.
 #[inline(never)]
-fn learned(bytes: &'static [u8], tables: &'static mut DspTables) -> Result<Learned, BlobError> {
+fn learned(
+    bytes: &'static [u8],
+    tables: &'static mut DspTables,
+) -> Result<(Learned, IdPart), BlobError> {
     let weights = RobotQuantWeights::<i8>::new(Blob::parse(bytes)?)?.with_dsp_tables(tables);
-    let rule = weights.rule();
-    Ok(Deployed::new(RobotQuantModel::new(weights), rule))
+    #[cfg(feature = "ids")]
+    {
+        let id = weights.blob().id_correction();
+        Ok((RobotQuantModel::new(weights).deployed_anonymous(), id))
+    }
+    #[cfg(not(feature = "ids"))]
+    {
+        let rule = weights.rule();
+        Ok((Deployed::new(RobotQuantModel::new(weights), rule), ()))
+    }
 }
 
 /// Why the arena's weights were refused (`FORMICA_STATUS_OK` if they were not), or
@@ -456,7 +580,8 @@ pub unsafe extern "C" fn formica_weights_status(arena: *mut c_void) -> FormicaSt
 }
 
 /// The name of the model that decides in reports: `formica-w8a8` or `amf-paper` (the
-/// fallback); `""` for an arena that is not initialised.
+/// fallback), `formica-id-w8a8` for an ID blob (which only [`formica_decide_id`] runs); `""`
+/// for an arena that is not initialised.
 ///
 /// # Safety
 /// As [`formica_weights_status`].
@@ -470,7 +595,29 @@ pub unsafe extern "C" fn formica_model_name(arena: *mut c_void) -> *const c_char
     n.as_ptr().cast()
 }
 
+/// The name of the model [`formica_decide_id`] decides with for a roster entry the core takes:
+/// `formica-id-w8a8` (an ID blob) or `id-deal` (no ID blob); `""` for an arena that is not
+/// initialised.
+///
+/// # Safety
+/// As [`formica_weights_status`].
+#[cfg(feature = "ids")]
+#[no_mangle]
+pub unsafe extern "C" fn formica_id_model_name(arena: *mut c_void) -> *const c_char {
+    // SAFETY: forwarded contract.
+    let n: &[u8] = match unsafe { context(arena) } {
+        Ok(c) if c.id.is_some() && matches!(c.model, Model::Learned(_)) => ID_NAME,
+        Ok(_) => ID_DEAL_NAME,
+        Err(_) => b"\0",
+    };
+    n.as_ptr().cast()
+}
+
 fn model_name(c: &Context) -> &'static [u8] {
+    #[cfg(feature = "ids")]
+    if c.id.is_some() {
+        return ID_NAME;
+    }
     match c.model {
         Model::Learned(_) => LEARNED_NAME,
         Model::Fallback(_) => FALLBACK_NAME,
@@ -518,6 +665,69 @@ pub unsafe extern "C" fn formica_decide(
     match unsafe {
         decide_checked(
             ctx,
+            None,
+            arena,
+            world,
+            robot,
+            tasks,
+            task_count,
+            scratch,
+            scratch_len,
+            chosen,
+            chosen_len,
+            chosen_count,
+            bids,
+            h,
+            values_len,
+        )
+    } {
+        Ok(s) => s,
+        Err(s) => s,
+    }
+}
+
+/// One decision of the robot with ID `id` in a swarm of `world->robots` (its roster entry),
+/// as [`formica_decide`] otherwise, with a scratch of [`formica_id_sizes`]' bytes, 8-aligned.
+///
+/// With an ID blob (`formica-host export` of a `train --ids` model) the learned `formica-id`
+/// decides: `FORMICA_STATUS_OK`. Without one (none, refused, or an anonymous blob) `id-deal`
+/// decides, which needs only the roster entry: `FORMICA_STATUS_FALLBACK`. A roster entry the
+/// core refuses (ID ≥ N, N < 2) makes the blob's anonymous rule decide (greedy without an ID
+/// blob): `FORMICA_STATUS_ROSTER_REFUSED`, a success. The report ([`formica_report_write`])
+/// names the rule that decided: `formica-id-w8a8`, `id-deal` or `formica-w8a8`. Any other
+/// status leaves the outputs untouched.
+///
+/// # Safety
+/// As [`formica_decide`].
+#[cfg(feature = "ids")]
+#[no_mangle]
+#[allow(clippy::too_many_arguments)]
+pub unsafe extern "C" fn formica_decide_id(
+    arena: *mut c_void,
+    world: *const FormicaWorld,
+    robot: *const FormicaRobot,
+    id: u32,
+    tasks: *const FormicaTask,
+    task_count: u32,
+    scratch: *mut c_void,
+    scratch_len: usize,
+    chosen: *mut u16,
+    chosen_len: u32,
+    chosen_count: *mut u32,
+    bids: *mut f32,
+    h: *mut f32,
+    values_len: u32,
+) -> FormicaStatus {
+    // SAFETY: forwarded contract.
+    let ctx = match unsafe { context(arena) } {
+        Ok(c) => c,
+        Err(s) => return s,
+    };
+    // SAFETY: forwarded contract.
+    match unsafe {
+        decide_checked(
+            ctx,
+            Some(id),
             arena,
             world,
             robot,
@@ -545,6 +755,7 @@ pub unsafe extern "C" fn formica_decide(
 #[allow(clippy::too_many_arguments)]
 unsafe fn decide_checked(
     ctx: &mut Context,
+    id: Option<u32>,
     arena: *mut c_void,
     world: *const FormicaWorld,
     robot: *const FormicaRobot,
@@ -578,7 +789,16 @@ unsafe fn decide_checked(
     }
     let sp = scratch as *mut f32;
     check_ptr(sp)?;
-    let need = scratch_bytes(n);
+    #[cfg(feature = "ids")]
+    let (need, work) = match id {
+        Some(_) => {
+            check_ptr(scratch as *mut u64)?;
+            (id_scratch_bytes(n), id_kept_bytes(n))
+        }
+        None => (scratch_bytes(n), 0),
+    };
+    #[cfg(not(feature = "ids"))]
+    let (need, work) = (scratch_bytes(n), 0usize);
     if scratch_len < need || chosen_len < task_count {
         return Err(FormicaStatus::BufferTooSmall);
     }
@@ -607,20 +827,29 @@ unsafe fn decide_checked(
     }
     // SAFETY: every pointer checked non-NULL and aligned above, the lengths are the caller's
     // (contract), and the mutable regions do not overlap each other or the arena.
-    let (world, robot, tasks, values, weights, order, out, h_out) = unsafe {
+    let (world, robot, tasks, out, h_out) = unsafe {
         let w = *world;
         let r = *robot;
         let t = core::slice::from_raw_parts(tasks.cast::<Task>(), n);
-        let values = core::slice::from_raw_parts_mut(sp, n);
-        let weights = core::slice::from_raw_parts_mut(sp.add(n), n);
-        let order = core::slice::from_raw_parts_mut(sp.add(2 * n).cast::<u16>(), n);
         let out = core::slice::from_raw_parts_mut(chosen, n);
         let h_out = if h.is_null() {
             None
         } else {
             Some(core::slice::from_raw_parts_mut(h, n))
         };
-        (w, r, t, values, weights, order, out, h_out)
+        (w, r, t, out, h_out)
+    };
+    // the decision's scratch (values, bids, order: 10 bytes a task) from byte `work` on
+    // SAFETY: `work + 10·n ≤ need ≤ scratch_len`, `work` a multiple of 8 (the scratch is
+    // 4-aligned, 8-aligned for an ID decision); made only after the ID rule's working memory,
+    // which shares these bytes, was let go (`rule.release()`).
+    let decision_scratch = || unsafe {
+        let sp = sp.cast::<u8>().add(work).cast::<f32>();
+        ScratchSlices {
+            values: core::slice::from_raw_parts_mut(sp, n),
+            weights: core::slice::from_raw_parts_mut(sp.add(n), n),
+            order: core::slice::from_raw_parts_mut(sp.add(2 * n).cast::<u16>(), n),
+        }
     };
     let world = World {
         width: world.width,
@@ -641,37 +870,160 @@ unsafe fn decide_checked(
         Ok(s) => s,
         Err(e) => return Err(refuse(ctx, e)),
     };
-    let scratch = ScratchSlices {
-        values,
-        weights,
-        order,
-    };
-    if let Err(e) = robot
-        .check(scn.world())
-        .and_then(|()| prepare(&mut ctx.model, &scn))
-    {
+    if let Err(e) = robot.check(scn.world()) {
         return Err(refuse(ctx, e));
     }
-    let (decided, ok) = match &ctx.model {
-        Model::Learned(m) => (
-            decide_prepared_into(&scn, &robot, m, scratch, out, h_out),
-            FormicaStatus::Ok,
-        ),
-        Model::Fallback(m) => (
-            decide_prepared_into(&scn, &robot, m, scratch, out, h_out),
-            FormicaStatus::Fallback,
-        ),
+    let decided = match id {
+        #[cfg(feature = "ids")]
+        Some(id) => {
+            // SAFETY: the scratch's first `need` bytes, 8-aligned (checked), apart from the
+            // decision's outputs (checked); the decision's slices come after the rule lets go.
+            let (kept, keys, order, bids) = unsafe { id_slices(sp.cast::<u8>(), n, work) };
+            let roster = Roster {
+                id,
+                robots: scn.world().robots,
+            };
+            let deal = DealSlices { rank: kept.0, keys };
+            let shares = ShareSlices {
+                left: kept.1,
+                order,
+                bids,
+            };
+            let correction = ctx.id;
+            decide_id(
+                &mut ctx.model,
+                correction,
+                &scn,
+                &robot,
+                roster,
+                (deal, shares),
+                decision_scratch,
+                out,
+                h_out,
+            )
+        }
+        _ => decide_anonymous(ctx, &scn, &robot, decision_scratch, out, h_out),
     };
-    let k = decided.map_err(|e| refuse(ctx, e))?;
+    let (k, ok, name) = decided.map_err(|e| refuse(ctx, e))?;
     if !bids.is_null() {
-        // SAFETY: the bids are the scratch's weights, n floats from `sp + n`, written by
-        // decide_into; `bids` holds n floats (checked) and does not overlap the scratch.
-        unsafe { ptr::copy_nonoverlapping(sp.add(n), bids, n) };
+        // SAFETY: the bids are the decision scratch's weights, n floats from byte
+        // `work + 4·n`, written by the decision; `bids` holds n floats (checked) and does not
+        // overlap the scratch.
+        unsafe {
+            ptr::copy_nonoverlapping(sp.cast::<u8>().add(work).cast::<f32>().add(n), bids, n)
+        };
     }
+    ctx.decided = name;
     // SAFETY: checked non-NULL and aligned.
     unsafe { chosen_count.write(k as u32) };
     ctx.last_error = None;
     Ok(ok)
+}
+
+/// A decision, the status it ends with and the report name of the rule that made it.
+type Decided = Result<(usize, FormicaStatus, &'static [u8]), Error>;
+
+/// The decision after the model's set-level pass (`decide_prepared_into`). Never inlined: its
+/// frame and the pass's ([`prepare`]) are each on the stack alone.
+#[inline(never)]
+fn decide_prepared<M: CompetitionModel>(
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    model: &M,
+    scratch: ScratchSlices<'_>,
+    out: &mut [u16],
+    h: Option<&mut [f32]>,
+) -> Result<usize, Error> {
+    decide_prepared_into(scn, robot, model, scratch, out, h)
+}
+
+/// [`formica_decide`]'s decision after the checks. Inlined: its locals join the caller's
+/// frame rather than adding one to the set-level pass's chain (the deepest).
+#[inline(always)]
+fn decide_anonymous<'s>(
+    ctx: &mut Context,
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    scratch: impl FnOnce() -> ScratchSlices<'s>,
+    out: &mut [u16],
+    h: Option<&mut [f32]>,
+) -> Decided {
+    #[cfg(feature = "ids")]
+    if ctx.id.is_some() {
+        return Err(Error::RosterRequired);
+    }
+    prepare(&mut ctx.model, scn)?;
+    match &ctx.model {
+        Model::Learned(m) => Ok((
+            decide_prepared(scn, robot, m, scratch(), out, h)?,
+            FormicaStatus::Ok,
+            LEARNED_NAME,
+        )),
+        Model::Fallback(m) => Ok((
+            decide_prepared(scn, robot, m, scratch(), out, h)?,
+            FormicaStatus::Fallback,
+            FALLBACK_NAME,
+        )),
+    }
+}
+
+/// [`formica_decide_id`]'s decision after the checks: `formica-id` with an ID blob's
+/// correction, else `id-deal`; a roster entry the core refuses makes the blob's anonymous
+/// rule (or, without one, greedy) decide.
+#[cfg(feature = "ids")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn decide_id<'s>(
+    model: &mut Model,
+    correction: Option<IdCorrection>,
+    scn: &Scenario<'_>,
+    robot: &Robot,
+    roster: Roster,
+    (deal, shares): (DealSlices<'_>, ShareSlices<'_>),
+    scratch: impl FnOnce() -> ScratchSlices<'s>,
+    out: &mut [u16],
+    h: Option<&mut [f32]>,
+) -> Decided {
+    match (model, correction) {
+        (Model::Learned(m), Some(c)) => {
+            let mut rule = IdOwnedSlices::with_store(m, c, roster, deal, shares);
+            rule.assume_capacity(robot.capacity);
+            let (ok, name) = match begin_id(&mut rule, scn) {
+                Ok(()) => (FormicaStatus::Ok, ID_NAME),
+                Err(IdError::Roster(_)) => (FormicaStatus::RosterRefused, LEARNED_NAME),
+                Err(IdError::Core(e)) => return Err(e),
+            };
+            rule.release();
+            Ok((
+                decide_prepared(scn, robot, &rule, scratch(), out, h)?,
+                ok,
+                name,
+            ))
+        }
+        _ => {
+            let mut rule = IdDealIn::with_store(roster, deal);
+            rule.prepare(scn)?;
+            rule.store_mut().release();
+            let ok = if rule.refused().is_some() {
+                FormicaStatus::RosterRefused
+            } else {
+                FormicaStatus::Fallback
+            };
+            Ok((
+                decide_prepared(scn, robot, &rule, scratch(), out, h)?,
+                ok,
+                ID_DEAL_NAME,
+            ))
+        }
+    }
+}
+
+/// The ID rule's set-level work (the deal, the model's pass, the owners' shares). Never
+/// inlined, as [`prepare`].
+#[cfg(feature = "ids")]
+#[inline(never)]
+fn begin_id(rule: &mut IdOwnedSlices<'_, &mut Learned>, scn: &Scenario<'_>) -> Result<(), IdError> {
+    rule.begin(scn)
 }
 
 /// The model's set-level pass. Never inlined: its working memory (for the learned model, the
@@ -777,7 +1129,7 @@ pub unsafe extern "C" fn formica_report_write(
         )
     };
     let report = Report {
-        model: name_str(model_name(ctx)),
+        model: name_str(ctx.decided),
         robot: hd.map(|x| x.robot_index),
         tasks: hd.map(|x| x.tasks),
         outcome: Outcome::Decided {

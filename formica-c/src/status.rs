@@ -5,9 +5,9 @@ use formica_core::blob::BlobError;
 use formica_core::Error;
 use formica_fw_report::InputError;
 
-/// How a call ended. `FORMICA_STATUS_OK` and `FORMICA_STATUS_FALLBACK` are successes
-/// (`formica_status_is_ok`); every other value is a refusal that left the caller's outputs
-/// as they were (the previous decision stands). `formica_status_message` gives a static
+/// How a call ended. `FORMICA_STATUS_OK`, `FORMICA_STATUS_FALLBACK` and
+/// `FORMICA_STATUS_ROSTER_REFUSED` are successes (`formica_status_is_ok`); every other value
+/// is a refusal that left the caller's outputs as they were (the previous decision stands). `formica_status_message` gives a static
 /// message for each.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,6 +29,9 @@ pub enum FormicaStatus {
     CapacityOutOfRange = 6,
     /// Output buffers overlap each other, the scratch or the arena.
     BuffersOverlap = 7,
+    /// Done without the robot's ID (`formica_decide_id`): the core refused its roster entry
+    /// (ID ≥ N, N < 2), so the blob's anonymous rule decided (greedy without weights).
+    RosterRefused = 8,
     /// The world says the swarm has no robots.
     ZeroRobots = 10,
     /// The task list is empty.
@@ -45,6 +48,8 @@ pub enum FormicaStatus {
     InvalidParameter = 16,
     /// The world and rewards give a zero or infinite bid scale.
     DegenerateScale = 17,
+    /// The weights carry the ID rule (`formica-id`): decide with `formica_decide_id`.
+    RosterRequired = 18,
     /// Weights: the blob ends inside its framing.
     BlobTruncated = 30,
     /// Weights: not a weight blob (bad magic; an erased or empty sector).
@@ -81,7 +86,7 @@ pub enum FormicaStatus {
 
 impl FormicaStatus {
     /// Every status, in declaration order (tests, the header check).
-    pub const ALL: [FormicaStatus; 32] = {
+    pub const ALL: [FormicaStatus; 34] = {
         use FormicaStatus::*;
         [
             Ok,
@@ -92,6 +97,7 @@ impl FormicaStatus {
             NotInitialised,
             CapacityOutOfRange,
             BuffersOverlap,
+            RosterRefused,
             ZeroRobots,
             NoTasks,
             TooManyTasks,
@@ -100,6 +106,7 @@ impl FormicaStatus {
             InvalidRobot,
             InvalidParameter,
             DegenerateScale,
+            RosterRequired,
             BlobTruncated,
             BlobBadMagic,
             BlobUnsupportedVersion,
@@ -136,6 +143,9 @@ impl FormicaStatus {
             NotInitialised => "the arena was not initialised by formica_init\0",
             CapacityOutOfRange => "task capacity outside 1..65535\0",
             BuffersOverlap => "output buffers overlap each other, the scratch or the arena\0",
+            RosterRefused => {
+                "decided without the ID: the roster entry was refused (ID >= N or N < 2)\0"
+            }
             ZeroRobots => "the swarm has zero robots\0",
             NoTasks => "the task list is empty\0",
             TooManyTasks => "more tasks than the capacity given to init\0",
@@ -144,6 +154,7 @@ impl FormicaStatus {
             InvalidRobot => "the robot's position or capacity is invalid\0",
             InvalidParameter => "a model parameter is out of range\0",
             DegenerateScale => "workspace, swarm size and rewards give a degenerate bid scale\0",
+            RosterRequired => "the weights carry the ID rule: decide with formica_decide_id\0",
             BlobTruncated => "weights: blob truncated\0",
             BlobBadMagic => "weights: not a weight blob (bad magic)\0",
             BlobUnsupportedVersion => "weights: unsupported blob format version\0",
@@ -175,6 +186,7 @@ impl FormicaStatus {
             NotInitialised => "not-initialised",
             CapacityOutOfRange => "capacity-out-of-range",
             BuffersOverlap => "buffers-overlap",
+            RosterRefused => "roster-refused",
             ZeroRobots => "zero-robots",
             NoTasks => "no-tasks",
             TooManyTasks => "too-many-tasks",
@@ -183,6 +195,7 @@ impl FormicaStatus {
             InvalidRobot => "invalid-robot",
             InvalidParameter => "invalid-parameter",
             DegenerateScale => "degenerate-scale",
+            RosterRequired => "roster-required",
             BlobTruncated => "blob-truncated",
             BlobBadMagic => "blob-bad-magic",
             BlobUnsupportedVersion => "blob-unsupported-version",
@@ -202,9 +215,12 @@ impl FormicaStatus {
         }
     }
 
-    /// True for the two successes.
+    /// True for the three successes.
     pub const fn is_ok(self) -> bool {
-        matches!(self, FormicaStatus::Ok | FormicaStatus::Fallback)
+        matches!(
+            self,
+            FormicaStatus::Ok | FormicaStatus::Fallback | FormicaStatus::RosterRefused
+        )
     }
 }
 
@@ -219,6 +235,7 @@ impl From<Error> for FormicaStatus {
             Error::InvalidRobot { .. } => FormicaStatus::InvalidRobot,
             Error::InvalidParameter => FormicaStatus::InvalidParameter,
             Error::DegenerateScale => FormicaStatus::DegenerateScale,
+            Error::RosterRequired => FormicaStatus::RosterRequired,
             // the core's enum is non-exhaustive: a future variant is a parameter refusal
             _ => FormicaStatus::InvalidParameter,
         }

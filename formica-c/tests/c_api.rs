@@ -517,3 +517,138 @@ fn statuses_have_messages_names_and_round_trip() {
     );
     assert_eq!(formica_core::quant::model_name(8), "formica-w8a8");
 }
+
+#[test]
+fn ids_decide_as_the_rust_api() {
+    use formica_core::id_deal::IdDealModel;
+    use formica_core::id_rule::{decide_or_anonymous, Decided};
+    use formica_core::roster::Roster;
+    let blob = leak(read("firmware/inputs/id-w8a8.fmw"));
+    let msg = read("firmware/inputs/small-r0.bin");
+    let input = formica_fw_report::Input::parse(&msg).unwrap();
+    let tasks: Vec<_> = input.tasks().collect();
+    let hd = *input.header();
+    let scn = Scenario::new(&tasks, hd.world).unwrap();
+    let words: Vec<FormicaTask> = tasks
+        .iter()
+        .map(|t| FormicaTask {
+            x: t.x,
+            y: t.y,
+            reward: t.reward,
+        })
+        .collect();
+    let world = FormicaWorld {
+        width: hd.world.width,
+        height: hd.world.height,
+        robots: hd.world.robots,
+        eps: hd.world.eps,
+    };
+    let me = FormicaRobot {
+        x: hd.robot.x,
+        y: hd.robot.y,
+        capacity: hd.robot.capacity,
+    };
+    let mut sz = FormicaSizes::default();
+    assert_eq!(unsafe { formica_id_sizes(64, &mut sz) }, FormicaStatus::Ok);
+    assert_eq!((sz.scratch_bytes, sz.scratch_align), (1088, 8));
+    let mut scratch = vec![0u64; sz.scratch_bytes / 8];
+    let decide_c = |arena: *mut core::ffi::c_void, scratch: &mut [u64], id: u32| {
+        let (mut chosen, mut h) = ([0u16; 64], [0f32; 64]);
+        let mut count = 0;
+        let s = unsafe {
+            formica_decide_id(
+                arena,
+                &world,
+                &me,
+                id,
+                words.as_ptr(),
+                64,
+                scratch.as_mut_ptr().cast(),
+                scratch.len() * 8,
+                chosen.as_mut_ptr(),
+                64,
+                &mut count,
+                std::ptr::null_mut(),
+                h.as_mut_ptr(),
+                64,
+            )
+        };
+        (s, chosen[..count as usize].to_vec(), h.map(f32::to_bits))
+    };
+    // formica-id from the ID blob, for every ID and one refused (ID = N)
+    let (mut r, s) = Robot::new(64, Some(blob));
+    assert_eq!(s, FormicaStatus::Ok);
+    let name = |p: *const core::ffi::c_char| unsafe { CStr::from_ptr(p) }.to_str().unwrap();
+    assert_eq!(
+        name(unsafe { formica_model_name(r.arena()) }),
+        "formica-id-w8a8"
+    );
+    for id in 0..=16u32 {
+        let roster = Roster { id, robots: 16 };
+        let model = RobotQuantModel::<i8, 64>::from_bytes(blob).unwrap();
+        let mut rule = Box::new(model.deployed_id::<64>(roster).unwrap());
+        let (mut sc, mut out) = (Scratch::<64>::new(), Choice::<64>::new());
+        let decided = decide_or_anonymous(&scn, &hd.robot, &mut rule, &mut sc, &mut out).unwrap();
+        let (s, chosen, h) = decide_c(r.arena(), &mut scratch, id);
+        let want = match decided {
+            Decided::Id => FormicaStatus::Ok,
+            Decided::Anonymous(_) => FormicaStatus::RosterRefused,
+        };
+        assert_eq!(
+            (s, id == 16),
+            (want, want == FormicaStatus::RosterRefused),
+            "ID {id}"
+        );
+        assert_eq!(chosen, out.as_slice(), "ID {id}");
+        let want_h: Vec<u32> = (0..64)
+            .map(|j| {
+                use formica_core::CompetitionModel;
+                rule.competing_bid(&scn, j, &hd.robot, sc.bids()[j])
+                    .to_bits()
+            })
+            .collect();
+        assert_eq!(h.to_vec(), want_h, "ID {id}");
+    }
+    // the anonymous entry point refuses an ID blob, and the outputs stay
+    let mut count = 7;
+    let mut chosen = [9u16; 64];
+    let s = unsafe {
+        formica_decide(
+            r.arena(),
+            &world,
+            &me,
+            words.as_ptr(),
+            64,
+            scratch.as_mut_ptr().cast(),
+            scratch.len() * 8,
+            chosen.as_mut_ptr(),
+            64,
+            &mut count,
+            std::ptr::null_mut(),
+            std::ptr::null_mut(),
+            0,
+        )
+    };
+    assert_eq!((s, count, chosen[0]), (FormicaStatus::RosterRequired, 7, 9));
+    // without weights, and with an anonymous blob: id-deal
+    let anonymous = leak(read("firmware/inputs/best-w8a8.fmw"));
+    for blob in [None, Some(anonymous)] {
+        let (mut r, _) = Robot::new(64, blob);
+        for id in [0u32, 5, 16] {
+            let mut m = IdDealModel::<64>::new(Roster { id, robots: 16 });
+            let (mut sc, mut out) = (Scratch::<64>::new(), Choice::<64>::new());
+            decide(&scn, &hd.robot, &mut m, &mut sc, &mut out).unwrap();
+            let (s, chosen, _) = decide_c(r.arena(), &mut scratch, id);
+            let want = if id == 16 {
+                FormicaStatus::RosterRefused
+            } else {
+                FormicaStatus::Fallback
+            };
+            assert_eq!(s, want, "ID {id}");
+            assert_eq!(chosen, out.as_slice(), "ID {id}");
+        }
+    }
+    // a short ID scratch
+    let s = decide_c(r.arena(), &mut scratch[..1], 0).0;
+    assert_eq!(s, FormicaStatus::BufferTooSmall);
+}

@@ -10,10 +10,12 @@
 //!     unknown-kind                a well-formed frame of kind 0x7f
 //!     end                         the END frame
 //! fmc decode FILE               prints the payloads of the frames a robot sent, in order
-//! fmc host --weights W|- --tasks STREAM --capacity N
+//! fmc host --weights W|- --tasks STREAM --capacity N [--ids]
 //!                               the reference: runs the C firmware's loop (firmware-c/src/
 //!                               main.c) on the host through the C entry points and prints
 //!                               what `decode` prints of the robot's output, less `#` lines
+//!                               (--ids: the `ids` image's loop, formica_decide_id with the
+//!                               message's robot index as the ID)
 //! fmc feed --socket PATH --tasks STREAM --out FILE
 //!                               connects to QEMU's UART socket, waits for the robot's ready
 //!                               frame, sends STREAM, stores what comes back until QEMU exits
@@ -65,12 +67,13 @@ fn run() -> Result<()> {
             let weights = opt(rest, "--weights")?;
             let tasks = std::fs::read(opt(rest, "--tasks")?)?;
             let cap: u32 = opt(rest, "--capacity")?.parse()?;
+            let ids = rest.iter().any(|a| a == "--ids");
             let blob = if weights == "-" {
                 Vec::new()
             } else {
                 std::fs::read(&weights).with_context(|| format!("reading {weights}"))?
             };
-            let out = host(&blob, &tasks, cap)?;
+            let out = host(&blob, &tasks, cap, ids)?;
             let text = decode(&out);
             for line in text.lines().filter(|l| !l.starts_with('#')) {
                 println!("{line}");
@@ -178,7 +181,9 @@ fn decode(bytes: &[u8]) -> String {
 /// A robot on the host: firmware-c/src/main.c's loop over the C entry points.
 struct HostRobot {
     arena: Vec<u64>,
-    scratch: Vec<u32>,
+    scratch: Vec<u64>,
+    /// The `ids` image: `formica_decide_id`, the robot index as the ID.
+    ids: bool,
     chosen: [Vec<u16>; 2],
     current: usize,
     previous: Option<usize>,
@@ -268,21 +273,40 @@ impl HostRobot {
         let cap = self.cap;
         // SAFETY: every buffer is the robot's own, of the lengths given.
         let s = unsafe {
-            formica_decide(
-                self.arena.as_mut_ptr().cast(),
-                &hd.world,
-                &hd.robot,
-                tasks,
-                hd.tasks,
-                self.scratch.as_mut_ptr().cast(),
-                self.scratch.len() * 4,
-                self.chosen[next].as_mut_ptr(),
-                cap,
-                &mut count,
-                self.bids.as_mut_ptr(),
-                self.hs.as_mut_ptr(),
-                cap,
-            )
+            if self.ids {
+                formica_decide_id(
+                    self.arena.as_mut_ptr().cast(),
+                    &hd.world,
+                    &hd.robot,
+                    hd.robot_index,
+                    tasks,
+                    hd.tasks,
+                    self.scratch.as_mut_ptr().cast(),
+                    self.scratch.len() * 8,
+                    self.chosen[next].as_mut_ptr(),
+                    cap,
+                    &mut count,
+                    self.bids.as_mut_ptr(),
+                    self.hs.as_mut_ptr(),
+                    cap,
+                )
+            } else {
+                formica_decide(
+                    self.arena.as_mut_ptr().cast(),
+                    &hd.world,
+                    &hd.robot,
+                    tasks,
+                    hd.tasks,
+                    self.scratch.as_mut_ptr().cast(),
+                    self.scratch.len() * 8,
+                    self.chosen[next].as_mut_ptr(),
+                    cap,
+                    &mut count,
+                    self.bids.as_mut_ptr(),
+                    self.hs.as_mut_ptr(),
+                    cap,
+                )
+            }
         };
         if formica_status_is_ok(s as u32) == 0 {
             return self.refuse(s);
@@ -317,15 +341,23 @@ impl HostRobot {
 
 /// Runs the firmware's loop over `stream` (ends at END or at the end of the bytes) and returns
 /// the bytes the robot sent.
-fn host(blob: &[u8], stream: &[u8], cap: u32) -> Result<Vec<u8>> {
+fn host(blob: &[u8], stream: &[u8], cap: u32, ids: bool) -> Result<Vec<u8>> {
     let mut sizes = FormicaSizes::default();
     // SAFETY: a valid out pointer.
-    if unsafe { formica_sizes(cap, &mut sizes) } != FormicaStatus::Ok {
+    let s = unsafe {
+        if ids {
+            formica_id_sizes(cap, &mut sizes)
+        } else {
+            formica_sizes(cap, &mut sizes)
+        }
+    };
+    if s != FormicaStatus::Ok {
         bail!("capacity {cap} refused");
     }
     let mut r = HostRobot {
         arena: vec![0u64; sizes.arena_bytes.div_ceil(8)],
-        scratch: vec![0u32; sizes.scratch_bytes.div_ceil(4)],
+        scratch: vec![0u64; sizes.scratch_bytes.div_ceil(8)],
+        ids,
         chosen: [vec![0u16; cap as usize], vec![0u16; cap as usize]],
         current: 0,
         previous: None,

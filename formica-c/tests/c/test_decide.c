@@ -7,6 +7,8 @@
  *                                     with the weight blob WEIGHTS ("-" for none: fallback)
  *                                     and prints the report (check.sh compares it with
  *                                     firmware/expected/)
+ *   test_decide --id WEIGHTS INPUT    the same with formica_decide_id, the robot's ID the
+ *                                     message's robot index (built with -DFORMICA_IDS)
  * Exit status 0 when every check passed. */
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,7 +27,7 @@ static int failures = 0;
 
 /* caller-owned memory: one arena and one scratch, no allocator needed by the library */
 static _Alignas(16) unsigned char arena[16384];
-static _Alignas(16) unsigned char scratch[65536];
+static _Alignas(16) unsigned char scratch[73728]; /* formica_id_sizes(4096) */
 static _Alignas(4) unsigned char payload[4096 * 12 + 64];
 
 static size_t read_file(const char *path, unsigned char *buf, size_t cap) {
@@ -104,10 +106,31 @@ static int self_test(void) {
   static _Alignas(16) unsigned char other[16384];
   CHECK(formica_decide(other, &world, &me, tasks, 2, scratch, sizeof scratch, chosen, 4,
                        &count, NULL, NULL, 0) == FORMICA_STATUS_NOT_INITIALISED);
+#if defined(FORMICA_IDS)
+  /* robots that know their ID: no weights, so id-deal decides (or greedy for a refused ID) */
+  CHECK(formica_id_sizes(64, &sz) == FORMICA_STATUS_OK);
+  CHECK(sz.scratch_bytes == 1088 && sz.scratch_align == 8);
+  CHECK(formica_id_sizes(4096, &sz) == FORMICA_STATUS_OK && sz.scratch_bytes <= sizeof scratch);
+  struct FormicaWorld two = {300.0f, 200.0f, 2, 0.5f};
+  count = 99;
+  s = formica_decide_id(arena, &two, &me, 1, tasks, 2, scratch, sizeof scratch, chosen, 4, &count,
+                        bids, h, 2);
+  CHECK(s == FORMICA_STATUS_FALLBACK && count == 1);
+  s = formica_decide_id(arena, &two, &me, 2, tasks, 2, scratch, sizeof scratch, chosen, 4, &count,
+                        bids, h, 2);
+  CHECK(s == FORMICA_STATUS_ROSTER_REFUSED && formica_status_is_ok(s) && count == 1 &&
+        chosen[0] == 1 && h[0] == 0.0f);
+  count = 42;
+  CHECK(formica_decide_id(arena, &two, &me, 0, tasks, 2, scratch + 4, 1000, chosen, 4, &count,
+                          NULL, NULL, 0) == FORMICA_STATUS_MISALIGNED);
+  CHECK(formica_decide_id(arena, &two, &me, 0, tasks, 2, scratch, 16, chosen, 4, &count, NULL,
+                          NULL, 0) == FORMICA_STATUS_BUFFER_TOO_SMALL);
+  CHECK(count == 42);
+#endif
   return failures;
 }
 
-static int decide_file(const char *weights, const char *input) {
+static int decide_file(int ids, const char *weights, const char *input) {
   static unsigned char blob[1 << 16];
   size_t blob_len = 0;
   if (strcmp(weights, "-") != 0) blob_len = read_file(weights, blob, sizeof blob);
@@ -124,8 +147,16 @@ static int decide_file(const char *weights, const char *input) {
   static uint16_t chosen[4096];
   static float bids[4096], h[4096];
   uint32_t count = 0;
-  s = formica_decide(arena, &hd.world, &hd.robot, tasks, hd.tasks, scratch, sizeof scratch,
-                     chosen, 4096, &count, bids, h, 4096);
+#if defined(FORMICA_IDS)
+  if (ids)
+    s = formica_decide_id(arena, &hd.world, &hd.robot, hd.robot_index, tasks, hd.tasks, scratch,
+                          sizeof scratch, chosen, 4096, &count, bids, h, 4096);
+  else
+#else
+  if (ids) return 2;
+#endif
+    s = formica_decide(arena, &hd.world, &hd.robot, tasks, hd.tasks, scratch, sizeof scratch,
+                       chosen, 4096, &count, bids, h, 4096);
   static char text[65536];
   size_t n = 0;
   if (!formica_status_is_ok(s)) {
@@ -141,7 +172,8 @@ static int decide_file(const char *weights, const char *input) {
 }
 
 int main(int argc, char **argv) {
-  if (argc == 3) return decide_file(argv[1], argv[2]);
+  if (argc == 3) return decide_file(0, argv[1], argv[2]);
+  if (argc == 4 && strcmp(argv[1], "--id") == 0) return decide_file(1, argv[2], argv[3]);
   int f = self_test();
   printf("test_decide: %d failed\n", f);
   return f != 0;
