@@ -5,8 +5,9 @@
 //! formica-fuzz TARGET --execs N [--seed S] [--corpus DIR]
 //!   TARGET frame   frame::parse_header / frame::check / formica_frame_* on mutated frames
 //!          blob    formica_blob_extent + formica_init (the core's blob check) on mutated blobs
-//!          capi    formica_input_parse + formica_decide + formica_report_write on mutated
-//!                  tasks messages, with the learned model and the fallback, and random
+//!          capi    formica_input_parse + formica_decide or formica_decide_id (the message's
+//!                  robot index as the ID) + formica_report_write on mutated tasks messages,
+//!                  with the learned model, an ID blob and the fallback, and random
 //!                  pointer/length/alignment arguments
 //! ```
 //! Mutations: bit flips, byte sets to edge values, 32-bit words set to edge floats (NaN, ±∞,
@@ -231,7 +232,7 @@ fn blob_one(d: &[u8], arena: &mut Arena) {
     assert_eq!(s == FormicaStatus::Ok, w == FormicaStatus::Ok);
 }
 
-fn capi_one(rng: &mut Rng, d: &[u8], arenas: &mut [Arena; 2]) {
+fn capi_one(rng: &mut Rng, d: &[u8], arenas: &mut [Arena; 3]) {
     // a 4-aligned copy (and sometimes a misaligned one)
     let mut words = vec![0u32; d.len() / 4 + 2];
     let off = if rng.below(16) == 0 { 1 } else { 0 };
@@ -266,18 +267,20 @@ fn capi_one(rng: &mut Rng, d: &[u8], arenas: &mut [Arena; 2]) {
         return;
     }
     let n = hd.tasks;
-    let arena = &mut arenas[rng.below(2)];
+    let arena = &mut arenas[rng.below(3)];
     let cap = 64u32;
-    let mut scratch = vec![0u32; 10 * cap as usize / 4 + 2];
+    // formica_decide_id's scratch (17 bytes a task) holds formica_decide's (10)
+    let mut scratch = vec![0u64; 17 * cap as usize / 8 + 2];
+    let with_id = rng.below(2) == 0;
     let mut chosen = vec![0xffffu16; cap as usize];
     let mut bids = vec![0f32; cap as usize];
     let mut hs = vec![0f32; cap as usize];
     let mut count = 0xdead_beefu32;
     // random argument faults: short buffers, NULLs
     let scratch_len = if rng.below(16) == 0 {
-        rng.below(700)
+        rng.below(1200)
     } else {
-        scratch.len() * 4
+        scratch.len() * 8
     };
     let chosen_len = if rng.below(16) == 0 {
         rng.below(70) as u32
@@ -291,21 +294,41 @@ fn capi_one(rng: &mut Rng, d: &[u8], arenas: &mut [Arena; 2]) {
     };
     // SAFETY: every buffer is ours, of at least the length given.
     let s = unsafe {
-        formica_decide(
-            arena.0.as_mut_ptr().cast(),
-            &hd.world,
-            &hd.robot,
-            tasks,
-            n,
-            scratch.as_mut_ptr().cast(),
-            scratch_len,
-            chosen.as_mut_ptr(),
-            chosen_len,
-            &mut count,
-            bids.as_mut_ptr(),
-            hp,
-            cap,
-        )
+        if with_id {
+            // the message's robot index as the ID (mutated: often ≥ N)
+            formica_decide_id(
+                arena.0.as_mut_ptr().cast(),
+                &hd.world,
+                &hd.robot,
+                hd.robot_index,
+                tasks,
+                n,
+                scratch.as_mut_ptr().cast(),
+                scratch_len,
+                chosen.as_mut_ptr(),
+                chosen_len,
+                &mut count,
+                bids.as_mut_ptr(),
+                hp,
+                cap,
+            )
+        } else {
+            formica_decide(
+                arena.0.as_mut_ptr().cast(),
+                &hd.world,
+                &hd.robot,
+                tasks,
+                n,
+                scratch.as_mut_ptr().cast(),
+                scratch_len,
+                chosen.as_mut_ptr(),
+                chosen_len,
+                &mut count,
+                bids.as_mut_ptr(),
+                hp,
+                cap,
+            )
+        }
     };
     if formica_status_is_ok(s as u32) == 1 {
         // invariants: distinct indices below n, the chosen bids fit the capacity
@@ -385,11 +408,18 @@ fn main() -> ExitCode {
     // SAFETY: a valid out pointer.
     unsafe { formica_sizes(64, &mut sizes) };
     let words = sizes.arena_bytes.div_ceil(8);
-    let mut arenas = [Arena(vec![0; words]), Arena(vec![0; words])];
+    let mut arenas = [
+        Arena(vec![0; words]),
+        Arena(vec![0; words]),
+        Arena(vec![0; words]),
+    ];
     if target == "capi" {
         let blob =
             std::fs::read(here.join("../firmware/inputs/robot-w8a8.fmw")).unwrap_or_default();
         let leaked: &'static [u8] = Box::leak(blob.into_boxed_slice());
+        let id_blob =
+            std::fs::read(here.join("../firmware/inputs/id-w8a8.fmw")).unwrap_or_default();
+        let id_leaked: &'static [u8] = Box::leak(id_blob.into_boxed_slice());
         // SAFETY: arenas and a blob that lives for the whole run.
         unsafe {
             formica_init(
@@ -405,6 +435,13 @@ fn main() -> ExitCode {
                 64,
                 std::ptr::null(),
                 0,
+            );
+            formica_init(
+                arenas[2].0.as_mut_ptr().cast(),
+                words * 8,
+                64,
+                id_leaked.as_ptr(),
+                id_leaked.len(),
             );
         }
     }
