@@ -39,23 +39,24 @@ check "build fw-input" cargo build --release --quiet -p formica-fw-tools --targe
 # Budgets of issue 5 for the measured cases: key, limit.
 budgets() {
   case "$1" in
-    # the image alone in 64 KiB of flash at T = 64; RAM: statics + painted stack, and at
-    # T = 4096 without the received task list (docs/firmware.md, "Measurements")
+    # 64 KiB of flash at T = 64 (the image, and with its weights); RAM: statics + painted
+    # stack, and at T = 4096 without the received task list (docs/firmware.md, "Measurements")
     small-r0) echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     large-r0) echo "ram_total_less_tasks 65536" ;;
-    int8-small-r0) echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
-    best-small-r0) echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
-    # formica-id: issue 15's budget (RAM and instructions; its flash is a target below)
-    id-small-r0 | id-deal-small-r0) echo "ram_total 16384"; echo "insns_decide 1000000" ;;
+    int8-small-r0 | best-small-r0)
+      echo "flash_image 65536"; echo "flash_total 65536"; echo "ram_total 16384"
+      echo "insns_decide 1000000" ;;
+    # formica-id: issue 15's budget and the image in 64 KiB (with its weights: a target below)
+    id-small-r0 | id-deal-small-r0)
+      echo "flash_image 65536"; echo "ram_total 16384"; echo "insns_decide 1000000" ;;
     int8-large-r0) echo "ram_total_less_tasks 65536" ;;
   esac
 }
-# Targets reported, not counted: the image and its weights together in 64 KiB at T = 64
-# (missed: docs/firmware.md, "int8 measurements").
+# Targets reported, not counted: the ids image and its weights together in 64 KiB at T = 64
+# (missed: docs/firmware.md, "`formica-id`: the `ids` build").
 targets() {
   case "$1" in
-    int8-small-r0 | best-small-r0) echo "flash_total 65536" ;;
-    id-small-r0) echo "flash_image 65536" ;;
+    id-small-r0) echo "flash_total 65536" ;;
   esac
 }
 wfile() {

@@ -258,7 +258,9 @@ impl From<BlobError> for FormicaStatus {
             | B::UnsupportedActivation { .. }
             | B::ShapeMismatch { .. }
             | B::ActivationMismatch { .. } => FormicaStatus::BlobUnsupportedShape,
-            B::InvalidRule | B::UnknownRule { .. } => FormicaStatus::BlobInvalidRule,
+            B::InvalidRule | B::UnknownRule { .. } | B::RuleNotInBuild { .. } => {
+                FormicaStatus::BlobInvalidRule
+            }
             _ => FormicaStatus::BlobInvalidContent,
         }
     }

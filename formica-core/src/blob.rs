@@ -425,6 +425,12 @@ pub enum BlobError {
         /// Its tag.
         tag: u32,
     },
+    /// A deployment rule this build leaves out: the marginal rule with log-normal noise
+    /// (tag 1, σ > 0) without the feature `noise-rule`.
+    RuleNotInBuild {
+        /// Its tag.
+        tag: u32,
+    },
     /// An input scale that is not finite and positive.
     InvalidInputScale {
         /// Feature index.
@@ -525,6 +531,11 @@ impl fmt::Display for BlobError {
             }
             BlobError::InvalidRule => f.write_str("blob deployment rule is out of range"),
             BlobError::UnknownRule { tag } => write!(f, "blob deployment rule {tag} is unknown"),
+            BlobError::RuleNotInBuild { tag } => write!(
+                f,
+                "blob deployment rule {tag} (log-normal noise) is not in this build \
+                 (formica-core feature `noise-rule`)"
+            ),
             BlobError::InvalidInputScale { input } => {
                 write!(f, "blob input scale {input} is not finite and positive")
             }
@@ -935,6 +946,12 @@ fn check_payload(p: &Payload<'_>) -> Result<(), BlobError> {
     if !p.rule.is_valid() {
         return Err(BlobError::InvalidRule);
     }
+    #[cfg(not(feature = "noise-rule"))]
+    if let BlobRule::Marginal { sigma, .. } = p.rule {
+        if sigma > 0.0 {
+            return Err(BlobError::RuleNotInBuild { tag: 1 });
+        }
+    }
     #[cfg(feature = "id-blob")]
     if p.id != NO_ID && !p.id.is_valid() {
         return Err(BlobError::InvalidIdSection);
@@ -1175,6 +1192,11 @@ mod tests {
         /// `blob` (a valid anonymous blob) with `insert` spliced in before its rule tag and the
         /// payload cut to `keep` bytes (all: `usize::MAX`), framed again with a correct CRC.
         fn spliced(blob: &[u8], insert: &[u8], keep: usize) -> Bytes {
+            replaced(blob, insert, 0, keep)
+        }
+
+        /// [`spliced`], with the `drop` bytes after the insertion point left out.
+        fn replaced(blob: &[u8], insert: &[u8], drop: usize, keep: usize) -> Bytes {
             let mut r = Reader::new(blob);
             let frame = read_frame(&mut r).unwrap();
             let mut pr = Reader::new(frame.payload);
@@ -1184,7 +1206,7 @@ mod tests {
             let mut body = Bytes::new();
             body.extend_from_slice(&frame.payload[..at]).unwrap();
             body.extend_from_slice(insert).unwrap();
-            body.extend_from_slice(&frame.payload[at..]).unwrap();
+            body.extend_from_slice(&frame.payload[at + drop..]).unwrap();
             body.truncate(keep.min(body.len()));
             let mut out = Bytes::new();
             out.extend_from_slice(&MAGIC).unwrap();
@@ -1222,6 +1244,45 @@ mod tests {
                     free: 0.1,
                 },
             }
+        }
+
+        /// The golden blob (quantile rule: tag 0 and two f32) with the marginal rule of noise
+        /// `sigma` (tag 1, σ, seed 7) instead.
+        fn with_noise(sigma: f32) -> Bytes {
+            let mut rule = Bytes::new();
+            rule.push(1).unwrap();
+            rule.extend_from_slice(&sigma.to_le_bytes()).unwrap();
+            rule.push(7).unwrap();
+            replaced(GOLDEN, &rule, 9, usize::MAX)
+        }
+
+        #[test]
+        fn the_noise_rule_is_in_the_build_or_refused() {
+            let (zero, half) = (with_noise(0.0), with_noise(0.5));
+            let deterministic = Blob::parse(&zero).unwrap();
+            assert_eq!(
+                deterministic.rule(),
+                BlobRule::Marginal {
+                    sigma: 0.0,
+                    seed: 7
+                }
+            );
+            let noisy = Blob::parse(&half);
+            #[cfg(feature = "noise-rule")]
+            assert_eq!(
+                noisy.map(|b| b.rule()),
+                Ok(BlobRule::Marginal {
+                    sigma: 0.5,
+                    seed: 7
+                })
+            );
+            #[cfg(not(feature = "noise-rule"))]
+            assert_eq!(noisy.err(), Some(BlobError::RuleNotInBuild { tag: 1 }));
+            let noise = crate::marginal::Noise {
+                sigma: 0.5,
+                seed: 7,
+            };
+            assert_eq!(noise.check().is_ok(), cfg!(feature = "noise-rule"));
         }
 
         #[cfg(not(feature = "id-blob"))]

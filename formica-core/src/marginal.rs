@@ -540,12 +540,13 @@ impl Noise {
         seed: 0,
     };
 
-    /// Checks σ: finite and non-negative.
+    /// Checks σ: finite and non-negative (without the feature `noise-rule`: zero).
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] otherwise.
     pub fn check(&self) -> Result<()> {
-        if self.sigma.is_finite() && self.sigma >= 0.0 {
+        let built = cfg!(feature = "noise-rule") || self.sigma == 0.0;
+        if self.sigma.is_finite() && self.sigma >= 0.0 && built {
             Ok(())
         } else {
             Err(Error::InvalidParameter)
@@ -558,12 +559,21 @@ impl Noise {
         if self.sigma.is_nan() || self.sigma <= 0.0 {
             return 1.0;
         }
-        let z = normal_draw(robot_seed(self.seed, robot), j as u64);
-        let f = libm::expf(self.sigma * (z - Z_CLIP));
-        if f.is_finite() {
-            f.min(1.0)
-        } else {
+        // without the feature σ > 0 never passes `check` (a model refuses to prepare)
+        #[cfg(not(feature = "noise-rule"))]
+        {
+            let _ = (robot, j);
             1.0
+        }
+        #[cfg(feature = "noise-rule")]
+        {
+            let z = normal_draw(robot_seed(self.seed, robot), j as u64);
+            let f = libm::expf(self.sigma * (z - Z_CLIP));
+            if f.is_finite() {
+                f.min(1.0)
+            } else {
+                1.0
+            }
         }
     }
 }
@@ -947,6 +957,7 @@ mod tests {
         }
     }
 
+    #[cfg(feature = "noise-rule")]
     #[test]
     fn noise_is_local_reproducible_and_bounded() {
         let a = Robot {
