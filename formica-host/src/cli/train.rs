@@ -760,10 +760,11 @@ fn run_train_ids(args: &TrainArgs, cfg: &TrainConfig, out: &std::path::Path) -> 
     let c = report.correction;
     println!(
         "formica-id correction (validation seed of training seed {}): {:?} \
-         (validation objective {:.4}); {:?} ({:.4}); fit {:.1} s",
+         (validation objective {:.4} small, {:.4} at 64 x 256); {:?} ({:.4}); fit {:.1} s",
         args.seed,
         c.small,
         report.validation[0],
+        report.mid,
         c.large,
         report.validation[1],
         start.elapsed().as_secs_f64()

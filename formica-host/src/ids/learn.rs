@@ -6,10 +6,12 @@
 //!   the correction, then the anonymous checkpoint's own bytes, CRC-32 over all of it);
 //! - [`FormicaIdPolicy`]: the method `formica-id` (every robot decides with its own roster
 //!   entry; a refused entry falls back to greedy, counted in `RunInfo::status`);
-//! - [`fit`]: the correction's two scalars picked on a grid, per swarm size, by the mean swarm
-//!   objective on validation scenarios of the training domain, from a stream derived from the
-//!   training seed (never an evaluation seed). Deterministic: rayon splits the scenarios, the
-//!   sums are taken in scenario order, ties go to the first grid point.
+//! - [`fit`]: the correction's two anchors picked on a grid by the mean swarm objective on
+//!   validation scenarios of the training domain, from a stream derived from the training
+//!   seed (never an evaluation seed): the first on the small preset and 64 × 256 together,
+//!   the second on the large preset ([`FitConfig`]). Every robot's anonymous ĥ is computed
+//!   once per scenario and shared by the grid points. Deterministic: rayon splits the
+//!   scenarios, the sums are taken in scenario order, ties go to the first grid point.
 
 use super::{greedy_decision, RosterAssignment};
 use crate::checkpoint::{crc32, Checkpoint, CheckpointError};
@@ -218,6 +220,63 @@ impl<M: CompetitionModel> CompetitionModel for Prepared<'_, M> {
     }
 }
 
+/// Every robot's ĥ from a prepared inner model, computed once and read back: the fit scores
+/// every grid point of a scenario on the same anonymous answers (robot-major rows of `t`
+/// tasks; [`Rows::select`] picks the robot). The same bits as asking the inner model, which
+/// is deterministic and sees the same bid.
+struct Rows {
+    h: Vec<f32>,
+    t: usize,
+    robot: std::cell::Cell<usize>,
+}
+
+impl Rows {
+    /// The inner model's ĥ of every robot of `scn` on every task.
+    fn of(scn: &ScenarioData, core: &Scenario<'_>, inner: &Inner) -> Result<Self, PolicyError> {
+        let t = core.len();
+        let mut h = vec![0.0f32; scn.robots.len() * t];
+        let (mut values, mut weights, mut order) =
+            (vec![0.0f32; t], vec![0.0f32; t], vec![0u16; t]);
+        let mut out = vec![0u16; t];
+        for (robot, row) in scn.robots.iter().zip(h.chunks_mut(t.max(1))) {
+            let slices = formica_core::decide::ScratchSlices {
+                values: &mut values,
+                weights: &mut weights,
+                order: &mut order,
+            };
+            formica_core::decide::decide_prepared_into(
+                core,
+                robot,
+                &Prepared(inner),
+                slices,
+                &mut out,
+                Some(row),
+            )?;
+        }
+        Ok(Self {
+            h,
+            t,
+            robot: std::cell::Cell::new(0),
+        })
+    }
+
+    fn select(&self, k: usize) {
+        self.robot.set(k);
+    }
+}
+
+impl CompetitionModel for &Rows {
+    fn prepare(&mut self, _scn: &Scenario<'_>) -> formica_core::Result<()> {
+        Ok(())
+    }
+    fn competing_bid(&self, _scn: &Scenario<'_>, j: usize, _robot: &Robot, _bid: f32) -> f32 {
+        self.h
+            .get(self.robot.get() * self.t + j)
+            .copied()
+            .unwrap_or(0.0)
+    }
+}
+
 impl FormicaIdPolicy {
     /// The method of an anonymous checkpoint and a correction.
     ///
@@ -286,8 +345,21 @@ impl FormicaIdPolicy {
         correction: IdCorrection,
         roster: &RosterAssignment,
     ) -> Result<(Allocation, usize), PolicyError> {
+        Self::decide_all_with(scn, core, Prepared(inner), correction, roster, |_, _| {})
+    }
+
+    /// [`Self::decide_all`] over any prepared inner model; `select(inner, k)` runs before
+    /// robot k decides (the fit's cached rows switch to robot k's there).
+    fn decide_all_with<M: CompetitionModel>(
+        scn: &ScenarioData,
+        core: &Scenario<'_>,
+        inner: M,
+        correction: IdCorrection,
+        roster: &RosterAssignment,
+        select: impl Fn(&M, usize),
+    ) -> Result<(Allocation, usize), PolicyError> {
         let mut rule = Box::new(IdOwned::<_, HOST_MAX_TASKS>::new(
-            Prepared(inner),
+            inner,
             correction,
             roster
                 .entry(0)
@@ -308,6 +380,7 @@ impl FormicaIdPolicy {
                 (_, None) => false,
             };
             if entry {
+                select(&rule.inner, k);
                 decide_prepared(core, robot, &*rule, &mut scratch, &mut out)?;
                 per_robot.push(out.to_vec());
             } else {
@@ -367,7 +440,13 @@ impl Policy for FormicaIdPolicy {
     }
 }
 
-/// Settings of [`fit`].
+/// Settings of [`fit`] (docs/ids.md §3b, "Training").
+///
+/// The correction's first anchor is fitted on two scales of the same task density (four
+/// tasks and the same area per robot), `small` and `mid`, by the sum of their mean
+/// objectives as shares of their bounds Σ C (so each scale counts alike), and placed at
+/// `mid`'s swarm size; the second anchor is fitted on `large` and placed at its swarm size.
+/// Between the two the weights follow ln N ([`IdCorrection::at`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitConfig {
     /// Candidate own-task bonuses.
@@ -380,26 +459,38 @@ pub struct FitConfig {
     pub bid: Vec<f32>,
     /// Candidate weights of the owner's share of leaving a task.
     pub free: Vec<f32>,
-    /// Validation scenarios at the small anchor (the small preset).
+    /// Validation scenarios of the first anchor's smaller scale (the small preset).
     pub small: (ScenarioParams, u64),
-    /// Validation scenarios at the large anchor (the trainer's mid-size family).
+    /// Validation scenarios of the first anchor's larger scale (64 × 256 on 600 × 400: the
+    /// small preset with 4 × the robots, tasks and area); none (0 scenarios) places the
+    /// first anchor at `small`'s swarm size.
+    pub mid: (ScenarioParams, u64),
+    /// Validation scenarios of the second anchor (the large preset).
     pub large: (ScenarioParams, u64),
+}
+
+/// The scale of [`FitConfig::mid`]: the small preset with 64 robots, 256 tasks on 600 × 400.
+pub fn mid_scale() -> ScenarioParams {
+    ScenarioParams {
+        robots: 64,
+        tasks: 256,
+        width: 600.0,
+        height: 400.0,
+        ..ScenarioParams::preset(Preset::Small)
+    }
 }
 
 impl Default for FitConfig {
     fn default() -> Self {
-        let mid = crate::train::best_scales()
-            .first()
-            .map(|s| s.params)
-            .unwrap_or_else(|| ScenarioParams::preset(Preset::Small));
         Self {
-            own: vec![0.25, 0.5, 1.0, 4.0],
+            own: vec![0.0, 0.1, 0.25, 0.5, 1.0, 4.0],
             floor: vec![0.0],
             anon: vec![0.0, 0.1, 0.3, 1.0],
-            bid: vec![0.01, 0.1, 0.5],
+            bid: vec![0.0, 0.01, 0.1, 0.5],
             free: vec![0.0, 0.1],
             small: (ScenarioParams::preset(Preset::Small), 64),
-            large: (mid, 8),
+            mid: (mid_scale(), 16),
+            large: (ScenarioParams::preset(Preset::Large), 4),
         }
     }
 }
@@ -409,10 +500,13 @@ impl Default for FitConfig {
 pub struct FitReport {
     /// The picked correction.
     pub correction: IdCorrection,
-    /// Mean validation objective of the pick at each anchor (small, large).
+    /// Mean validation objective of the pick on `small` (first anchor) and `large` (second).
     pub validation: [f64; 2],
-    /// Every grid point (its `robots` is 0) with its mean validation objective (small, large).
-    pub grid: Vec<(Anchor, f64, f64)>,
+    /// Mean validation objective of the first anchor on `mid` (0 without mid scenarios).
+    pub mid: f64,
+    /// Every grid point (its `robots` is 0) with its mean validation objective on `small`,
+    /// `mid` and `large`.
+    pub grid: Vec<(Anchor, [f64; 3])>,
 }
 
 /// The validation seed of training seed `seed` (a stream of the training domain no step
@@ -421,7 +515,27 @@ pub fn validation_seed(seed: u64) -> u64 {
     seed ^ 0x4944_5f46_4954_0000 // "ID_FIT"
 }
 
-/// Fits the correction of `base` (module header).
+/// Σ C of a scale's scenarios (robots × capacity; the mean capacity when it is drawn).
+fn bound(params: &ScenarioParams) -> f64 {
+    let c = match params.capacity_max {
+        Some(hi) => 0.5 * (f64::from(params.capacity) + f64::from(hi)),
+        None => f64::from(params.capacity),
+    };
+    (f64::from(params.robots) * c).max(f64::MIN_POSITIVE)
+}
+
+/// The first index of the largest value (ties to the first grid point).
+fn argmax(v: &[f64]) -> usize {
+    let mut k = 0usize;
+    for (i, &x) in v.iter().enumerate() {
+        if v.get(k).is_some_and(|&b| x > b) {
+            k = i;
+        }
+    }
+    k
+}
+
+/// Fits the correction of `base` (module header, [`FitConfig`]).
 ///
 /// # Errors
 /// [`IdModelError`] for a checkpoint that does not deploy; a scenario the core refuses is
@@ -450,6 +564,9 @@ pub fn fit(base: &Checkpoint, seed: u64, cfg: &FitConfig) -> Result<FitReport, I
             }
         }
     }
+    if grid.is_empty() {
+        return Err(IdModelError::Corrupt("empty fit grid".into()));
+    }
     let vseed = validation_seed(seed);
     let score = |params: &ScenarioParams, n: u64| -> Result<Vec<f64>, IdModelError> {
         let per_scenario: Vec<Result<Vec<f64>, PolicyError>> = (0..n)
@@ -458,12 +575,18 @@ pub fn fit(base: &Checkpoint, seed: u64, cfg: &FitConfig) -> Result<FitReport, I
                 let scn = generate(params, Domain::Train, vseed, i);
                 let roster = RosterAssignment::by_index(&scn);
                 let core = Scenario::new(&scn.tasks, scn.world)?;
-                let inner = policy.inner(&core)?;
+                let rows = Rows::of(&scn, &core, &policy.inner(&core)?)?;
                 grid.iter()
                     .map(|a| {
                         let c = IdCorrection::constant(a.own, a.floor, a.anon, a.bid, a.free);
-                        let (alloc, _) =
-                            FormicaIdPolicy::decide_all(&scn, &core, &inner, c, &roster)?;
+                        let (alloc, _) = FormicaIdPolicy::decide_all_with(
+                            &scn,
+                            &core,
+                            &rows,
+                            c,
+                            &roster,
+                            |r, k| r.select(k),
+                        )?;
                         Ok(crate::formica::objective(&scn, &alloc).0)
                     })
                     .collect()
@@ -479,32 +602,35 @@ pub fn fit(base: &Checkpoint, seed: u64, cfg: &FitConfig) -> Result<FitReport, I
         Ok(sums.into_iter().map(|s| s / n.max(1) as f64).collect())
     };
     let small = score(&cfg.small.0, cfg.small.1)?;
+    let mid = score(&cfg.mid.0, cfg.mid.1)?;
     let large = score(&cfg.large.0, cfg.large.1)?;
-    let best = |v: &[f64]| {
-        let mut k = 0usize;
-        for (i, &x) in v.iter().enumerate() {
-            if x > v[k] {
-                k = i;
-            }
-        }
-        k
-    };
-    let (ks, kl) = (best(&small), best(&large));
-    let anchor = |params: &ScenarioParams, k: usize| Anchor {
-        robots: params.robots,
-        ..grid[k]
+    let (bs, bm) = (bound(&cfg.small.0), bound(&cfg.mid.0));
+    let with_mid = cfg.mid.1 > 0;
+    let first: Vec<f64> = small
+        .iter()
+        .zip(&mid)
+        .map(|(&s, &m)| s / bs + if with_mid { m / bm } else { 0.0 })
+        .collect();
+    let (ks, kl) = (argmax(&first), argmax(&large));
+    let at = |k: usize, robots: u32| Anchor { robots, ..grid[k] };
+    let first_robots = if with_mid {
+        cfg.mid.0.robots.max(cfg.small.0.robots)
+    } else {
+        cfg.small.0.robots
     };
     let correction = IdCorrection {
-        small: anchor(&cfg.small.0, ks),
-        large: anchor(&cfg.large.0, kl),
+        small: at(ks, first_robots),
+        large: at(kl, cfg.large.0.robots.max(first_robots)),
     };
+    let pick = |v: &[f64], k: usize| v.get(k).copied().unwrap_or(0.0);
     Ok(FitReport {
         correction,
-        validation: [small[ks], large[kl]],
+        validation: [pick(&small, ks), pick(&large, kl)],
+        mid: if with_mid { pick(&mid, ks) } else { 0.0 },
         grid: grid
             .iter()
-            .zip(small.iter().zip(large.iter()))
-            .map(|(&a, (&s, &l))| (a, s, l))
+            .enumerate()
+            .map(|(i, &a)| (a, [pick(&small, i), pick(&mid, i), pick(&large, i)]))
             .collect(),
     })
 }
@@ -627,6 +753,36 @@ mod tests {
     }
 
     #[test]
+    fn cached_rows_decide_as_the_inner_model() {
+        // the fit's shared ĥ rows give every grid point the decisions of the policy itself
+        let p = FormicaIdPolicy::new(
+            &untrained(),
+            IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0),
+        )
+        .unwrap();
+        for params in [ScenarioParams::preset(Preset::Small), mid_scale()] {
+            let scn = generate(&params, Domain::Train, 9, 0);
+            let roster = RosterAssignment::by_index(&scn);
+            let core = Scenario::new(&scn.tasks, scn.world).unwrap();
+            let inner = p.inner(&core).unwrap();
+            let rows = Rows::of(&scn, &core, &inner).unwrap();
+            for c in [
+                IdCorrection::constant(0.0, 0.0, 1.0, 0.0, 0.0),
+                IdCorrection::constant(0.25, 0.0, 0.3, 0.5, 0.0),
+                IdCorrection::constant(1.0, 0.1, 0.1, 0.01, 0.1),
+            ] {
+                let direct = FormicaIdPolicy::decide_all(&scn, &core, &inner, c, &roster).unwrap();
+                let cached =
+                    FormicaIdPolicy::decide_all_with(&scn, &core, &rows, c, &roster, |r, k| {
+                        r.select(k)
+                    })
+                    .unwrap();
+                assert_eq!(direct.0.per_robot, cached.0.per_robot);
+            }
+        }
+    }
+
+    #[test]
     fn policy_runs_falls_back_and_fit_is_deterministic() {
         let base = untrained();
         let p =
@@ -676,6 +832,7 @@ mod tests {
             bid: vec![0.0],
             free: vec![0.0],
             small: (ScenarioParams::preset(Preset::Small), 2),
+            mid: (mid_scale(), 1),
             large: (ScenarioParams::preset(Preset::Small), 1),
         };
         let f1 = fit(&base, 5, &cfg).unwrap();
@@ -683,5 +840,28 @@ mod tests {
         assert_eq!(f1, f2);
         assert_eq!(f1.grid.len(), 4);
         assert!(f1.correction.is_valid());
+        // the first anchor sits at the mid scale's N, the second at the large scale's
+        assert_eq!(
+            (f1.correction.small.robots, f1.correction.large.robots),
+            (64, 64)
+        );
+        // without mid scenarios the first anchor is the small preset's alone
+        let small_only = fit(
+            &base,
+            5,
+            &FitConfig {
+                mid: (mid_scale(), 0),
+                ..cfg.clone()
+            },
+        )
+        .unwrap();
+        assert_eq!(small_only.correction.small.robots, 16);
+        assert_eq!(small_only.mid, 0.0);
+        let best_small = small_only
+            .grid
+            .iter()
+            .map(|g| g.1[0])
+            .fold(f64::MIN, f64::max);
+        assert_eq!(small_only.validation[0], best_small);
     }
 }
