@@ -72,7 +72,8 @@ pub struct IdModel {
     pub base: Checkpoint,
     /// The fitted correction.
     pub correction: IdCorrection,
-    /// Mean validation objective at each anchor (small, large) of the picked correction.
+    /// Mean validation objective of the picked correction on the small preset (first anchor)
+    /// and the large preset (second anchor) ([`FitReport::validation`]).
     pub validation: [f64; 2],
 }
 
