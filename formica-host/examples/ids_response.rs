@@ -2,7 +2,9 @@
 //! every task against the other robots playing the deal (own tasks by bid, then the others'
 //! tasks by bid) on M virtual positions, `v_kj(b) = ∫_0^b Π_{i≠k} F_ij(y) dy` as in `id-br`,
 //! but one response to the deal, no sweep. Each robot then fills by `v_kj/b_kj` (or own
-//! tasks first). On validation scenarios of the training domain:
+//! tasks first); and a second deal for the spare capacity (the task of rank r is also robot
+//! (r + shift) mod N's second choice, shift 1 or N/2). On validation scenarios of the
+//! training domain:
 //! `ids_response SEED SCENARIOS M [small|mid]`.
 use formica_core::id_deal::{deal_ranks, owner};
 use formica_host::ids::learn::{mid_scale, validation_seed};
@@ -39,7 +41,7 @@ fn deal_fill(bids: &[f32], own: &[bool], cap: f32) -> Vec<u16> {
     fill(first.chain(rest), bids, cap)
 }
 
-fn run(scn: &ScenarioData, m: usize) -> anyhow::Result<[f64; 3]> {
+fn run(scn: &ScenarioData, m: usize) -> anyhow::Result<[f64; 5]> {
     let core = formica_core::Scenario::new(&scn.tasks, scn.world)?;
     let mut rank = Box::new([0u16; HOST_MAX_TASKS]);
     deal_ranks(&core, &mut rank)?;
@@ -117,10 +119,28 @@ fn run(scn: &ScenarioData, m: usize) -> anyhow::Result<[f64; 3]> {
     let (deal, _) = IdDealPolicy::default().allocate(scn)?;
     let obj =
         |a: Vec<Vec<u16>>| formica_host::formica::objective(scn, &Allocation { per_robot: a }).0;
+    // a second deal for the spare capacity: task of rank r is also robot (r + shift) mod N's
+    // second choice; own tasks by bid, then second-choice tasks by bid, then the rest by bid
+    let second = |shift: usize| -> Vec<Vec<u16>> {
+        (0..n)
+            .map(|k| {
+                let b = &bids[k * t..(k + 1) * t];
+                let o = by_desc(b);
+                let own = |j: usize| owners[j] as usize == k;
+                let sec = |j: usize| (usize::from(rank[j]) + shift) % n == k;
+                let first = o.iter().copied().filter(|&j| own(j));
+                let mid = o.iter().copied().filter(|&j| !own(j) && sec(j));
+                let rest = o.iter().copied().filter(|&j| !own(j) && !sec(j));
+                fill(first.chain(mid).chain(rest), b, scn.robots[k].capacity)
+            })
+            .collect()
+    };
     Ok([
         formica_host::formica::objective(scn, &deal).0,
         obj(resp),
         obj(resp_own),
+        obj(second(1)),
+        obj(second(n / 2)),
     ])
 }
 
@@ -134,7 +154,7 @@ fn main() -> anyhow::Result<()> {
         _ => ScenarioParams::preset(Preset::Small),
     };
     let t0 = std::time::Instant::now();
-    let rows: Vec<[f64; 3]> = (0..count)
+    let rows: Vec<[f64; 5]> = (0..count)
         .into_par_iter()
         .map(|i| {
             run(
@@ -146,12 +166,16 @@ fn main() -> anyhow::Result<()> {
     let mean = |c: usize| rows.iter().map(|r| r[c]).sum::<f64>() / rows.len().max(1) as f64;
     let wins = |c: usize| rows.iter().filter(|r| r[c] > r[0]).count();
     println!(
-        "M = {m}, {count} scenarios: id-deal {:.4}; response by v/b {:.4} ({} wins vs id-deal); own first, then v/b {:.4} ({} wins); {:.1} s",
+        "M = {m}, {count} scenarios: id-deal {:.4}; response by v/b {:.4} ({} wins vs id-deal); own first, then v/b {:.4} ({} wins); second deal +1 {:.4} ({} wins), +N/2 {:.4} ({} wins); {:.1} s",
         mean(0),
         mean(1),
         wins(1),
         mean(2),
         wins(2),
+        mean(3),
+        wins(3),
+        mean(4),
+        wins(4),
         t0.elapsed().as_secs_f64()
     );
     Ok(())
