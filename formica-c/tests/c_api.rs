@@ -143,20 +143,12 @@ fn reports_equal_firmware_sims_committed_ones() {
     }
 }
 
-#[test]
-fn the_same_decision_as_the_rust_api() {
-    let blob = leak(read("firmware/inputs/best-w8a8.fmw"));
-    let msg = read("firmware/inputs/small-r5.bin");
-    let input = formica_fw_report::Input::parse(&msg).unwrap();
-    let tasks: Vec<_> = input.tasks().collect();
-    let hd = *input.header();
-    let scn = Scenario::new(&tasks, hd.world).unwrap();
-    let w = RobotQuantWeights::<i8>::from_bytes(blob).unwrap();
-    let mut model = Deployed::new(RobotQuantModel::<i8, 64>::new(w), w.rule());
-    let (mut scratch, mut out) = (Scratch::<64>::new(), Choice::<64>::new());
-    decide(&scn, &hd.robot, &mut model, &mut scratch, &mut out).unwrap();
-    let (mut r, _) = Robot::new(64, Some(blob));
-    let words: Vec<FormicaTask> = tasks
+/// The C interface's view of a tasks message's tasks and header.
+fn c_inputs(
+    tasks: &[formica_core::Task],
+    hd: &formica_fw_report::input::Header,
+) -> (Vec<FormicaTask>, FormicaWorld, FormicaRobot) {
+    let words = tasks
         .iter()
         .map(|t| FormicaTask {
             x: t.x,
@@ -175,6 +167,23 @@ fn the_same_decision_as_the_rust_api() {
         y: hd.robot.y,
         capacity: hd.robot.capacity,
     };
+    (words, world, me)
+}
+
+#[test]
+fn the_same_decision_as_the_rust_api() {
+    let blob = leak(read("firmware/inputs/best-w8a8.fmw"));
+    let msg = read("firmware/inputs/small-r5.bin");
+    let input = formica_fw_report::Input::parse(&msg).unwrap();
+    let tasks: Vec<_> = input.tasks().collect();
+    let hd = *input.header();
+    let scn = Scenario::new(&tasks, hd.world).unwrap();
+    let w = RobotQuantWeights::<i8>::from_bytes(blob).unwrap();
+    let mut model = Deployed::new(RobotQuantModel::<i8, 64>::new(w), w.rule());
+    let (mut scratch, mut out) = (Scratch::<64>::new(), Choice::<64>::new());
+    decide(&scn, &hd.robot, &mut model, &mut scratch, &mut out).unwrap();
+    let (mut r, _) = Robot::new(64, Some(blob));
+    let (words, world, me) = c_inputs(&tasks, &hd);
     let (mut chosen, mut bids) = ([0u16; 64], [0f32; 64]);
     let mut count = 0;
     let s = unsafe {
@@ -529,25 +538,7 @@ fn ids_decide_as_the_rust_api() {
     let tasks: Vec<_> = input.tasks().collect();
     let hd = *input.header();
     let scn = Scenario::new(&tasks, hd.world).unwrap();
-    let words: Vec<FormicaTask> = tasks
-        .iter()
-        .map(|t| FormicaTask {
-            x: t.x,
-            y: t.y,
-            reward: t.reward,
-        })
-        .collect();
-    let world = FormicaWorld {
-        width: hd.world.width,
-        height: hd.world.height,
-        robots: hd.world.robots,
-        eps: hd.world.eps,
-    };
-    let me = FormicaRobot {
-        x: hd.robot.x,
-        y: hd.robot.y,
-        capacity: hd.robot.capacity,
-    };
+    let (words, world, me) = c_inputs(&tasks, &hd);
     let mut sz = FormicaSizes::default();
     assert_eq!(unsafe { formica_id_sizes(64, &mut sz) }, FormicaStatus::Ok);
     assert_eq!((sz.scratch_bytes, sz.scratch_align), (1088, 8));
