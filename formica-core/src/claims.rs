@@ -68,8 +68,9 @@
 //! | 0–1 | sender robot index, u16 |
 //! | 2 | bits 0–6: claim count n (at most [`MAX_CLAIMS`]); bit 7 ([`COMPLETE`]): the message lists every claim the sender holds |
 //! | 3 + 6k .. 9 + 6k | claim k: task index u16, bid f32 (IEEE 754 bits) |
+//! | 3 + 6n .. 11 + 6n | optional: the sender's position x, y (f32 each; [`Claims::position`]) |
 //!
-//! A message is exactly `3 + 6n` bytes. A message is dropped whole, with a typed
+//! A message is exactly `3 + 6n` bytes, or `11 + 6n` with a finite position. A message is dropped whole, with a typed
 //! [`DropReason`] counted in [`DropCounts`], if it is malformed, comes from an index outside
 //! the swarm or from the robot itself, names a task outside the task list, or carries a NaN,
 //! negative or infinite bid; the robot keeps working on what it had.
@@ -96,6 +97,8 @@ pub const MIN_PACKET_BYTES: usize = HEADER_BYTES + CLAIM_BYTES;
 pub const MAX_CLAIMS: usize = 127;
 /// Bit 7 of the count byte: the message lists every claim its sender holds.
 pub const COMPLETE: u8 = 0x80;
+/// Bytes of the optional position trailer (x and y, f32 each; [`Claims::position`]).
+pub const POSITION_BYTES: usize = 8;
 /// The fewest distinct senders on which [`Claims::end_last_round`] trusts its estimate of the
 /// robots in range (one sender is one link to judge the radio by). Chosen among 0, 2, 3
 /// and 4 on seed-2 scenarios (docs/network.md).
@@ -296,6 +299,11 @@ pub struct Claims<const T: usize> {
     /// once with at least this probability ([`Claims::range_share`]): the radio then lost
     /// few packets, and few messages mean few robots in range (default 0: off).
     pub link_share: f32,
+    /// The robot's own position, which [`Claims::encode`] appends to a message after its
+    /// claims when the packet has room for it ([`POSITION_BYTES`]; default `None`: never).
+    /// A receiver then knows the sender's bid on every task
+    /// ([`crate::claims_auction::locate`]).
+    pub position: Option<(f32, f32)>,
     round: u32,
     received: u32,
     /// Senders heard since [`Claims::start`], one bit per index modulo 256.
@@ -361,6 +369,7 @@ impl<const T: usize> Claims<T> {
             repack_until: 0,
             repack_room: MAX_CLAIMS,
             link_share: 0.0,
+            position: None,
             round: 0,
             received: 0,
             senders: [0; SENDER_BYTES],
@@ -608,7 +617,16 @@ impl<const T: usize> Claims<T> {
                 *d = s;
             }
         }
-        HEADER_BYTES + n * CLAIM_BYTES
+        let end = HEADER_BYTES + n * CLAIM_BYTES;
+        if let (Some((x, y)), Some(slot)) = (self.position, buf.get_mut(end..end + POSITION_BYTES))
+        {
+            let (x, y) = (x.to_bits().to_le_bytes(), y.to_bits().to_le_bytes());
+            for (d, s) in slot.iter_mut().zip(x.iter().chain(y.iter())) {
+                *d = *s;
+            }
+            return end + POSITION_BYTES;
+        }
+        end
     }
 
     /// Reads one received message (module header): validates it whole, then keeps each claim
@@ -739,7 +757,12 @@ impl<const T: usize> Claims<T> {
             return Err(DropReason::Malformed);
         };
         let n = usize::from(count & !COMPLETE);
-        if msg.len() != HEADER_BYTES + n * CLAIM_BYTES {
+        let claims_end = HEADER_BYTES + n * CLAIM_BYTES;
+        if msg.len() == claims_end + POSITION_BYTES {
+            if !position_at(msg, claims_end).is_some_and(|(x, y)| x.is_finite() && y.is_finite()) {
+                return Err(DropReason::Malformed);
+            }
+        } else if msg.len() != claims_end {
             return Err(DropReason::Malformed);
         }
         let robot = u16::from_le_bytes([r0, r1]);
@@ -929,6 +952,49 @@ impl<const T: usize> Claims<T> {
 }
 
 impl<const T: usize> Claims<T> {
+    /// Forgets every claim heard so far (what was counted is kept): a robot that holds a
+    /// decision computed from the senders' positions ([`crate::claims_auction`]) planned
+    /// with what they would hold, and their earlier claims no longer say it.
+    pub fn forget_heard(&mut self) {
+        self.heard_bid = [0.0; T];
+        self.heard_robot = [NO_ROBOT; T];
+    }
+
+    /// Holds `decision` (task indices, in order) instead of the current claims, taking each
+    /// task that fits the capacity with this robot's own `bids` and skipping the others
+    /// (a decision computed from a located position, [`crate::claims_auction`], may exceed
+    /// the capacity by a rounding); what was heard and counted is kept. Returns what changed.
+    ///
+    /// # Errors
+    /// [`ClaimsError::Bids`] for a short bid row, [`ClaimsError::StartTask`] for an index
+    /// outside the task list (the state then holds nothing).
+    pub fn hold_decision(
+        &mut self,
+        decision: &[u16],
+        bids: &[f32],
+    ) -> Result<RoundChange, ClaimsError> {
+        let before = self.held;
+        self.held = [false; T];
+        self.load = 0.0;
+        if bids.len() < usize::from(self.tasks) {
+            return Err(ClaimsError::Bids);
+        }
+        let cap = f64::from(self.capacity);
+        for &j in decision {
+            let Some(h) = self.held.get_mut(usize::from(j)).filter(|_| j < self.tasks) else {
+                self.held = [false; T];
+                self.load = 0.0;
+                return Err(ClaimsError::StartTask);
+            };
+            let b = f64::from(bids.get(usize::from(j)).copied().unwrap_or(0.0));
+            if !*h && b > 0.0 && self.load + b <= cap {
+                *h = true;
+                self.load += b;
+            }
+        }
+        Ok(self.changes_since(&before, 0))
+    }
+
     /// Ends the last round of a budget (method `formica-claims`, module header "Last
     /// round"): if fewer than `min_heard` messages were read since the start, and (with
     /// [`Claims::link_share`] set) the robot does not estimate that it heard the robots in
@@ -992,6 +1058,16 @@ impl<const T: usize> Default for RefillScratch<T> {
     fn default() -> Self {
         Self::new()
     }
+}
+
+/// The position trailer at byte `at` of a message, if the message holds one there.
+pub(crate) fn position_at(msg: &[u8], at: usize) -> Option<(f32, f32)> {
+    let b = msg.get(at..at + POSITION_BYTES)?;
+    let f = |i: usize| {
+        let w = [*b.get(i)?, *b.get(i + 1)?, *b.get(i + 2)?, *b.get(i + 3)?];
+        Some(f32::from_bits(u32::from_le_bytes(w)))
+    };
+    Some((f(0)?, f(4)?))
 }
 
 /// Claim `k` of a message whose length was checked.
@@ -1457,6 +1533,61 @@ mod tests {
         // one sender is too few to judge the radio by
         let c = heard_twice(0.3, &[0]);
         assert!(!c.holds(0) && c.holds(2));
+    }
+
+    #[test]
+    fn the_position_rides_after_the_claims_when_the_packet_has_room() {
+        let bids = [0.1, 0.3, 0.2, 0.05];
+        let mut c = Claims::<4>::new(1, 3, 4, 1.0).unwrap();
+        c.start(&[1, 2], &bids).unwrap();
+        c.position = Some((12.5, -0.0));
+        let mut buf = [0u8; 60];
+        let n = c.encode(&bids, &bids, &mut buf);
+        assert_eq!(n, HEADER_BYTES + 2 * CLAIM_BYTES + POSITION_BYTES);
+        assert_eq!(position_at(&buf[..n], 15), Some((12.5, -0.0)));
+        // a receiver reads the claims as before
+        let mut r = Claims::<4>::new(0, 3, 4, 1.0).unwrap();
+        r.start(&[], &bids).unwrap();
+        assert_eq!(r.receive(&buf[..n]), Ok(2));
+        assert_eq!(r.heard(1), (0.3, 1));
+        // no room for it: the claims alone
+        let mut short = [0u8; 20];
+        assert_eq!(c.encode(&bids, &bids, &mut short), 15);
+        // a non-finite position, or a trailer of another length, is malformed
+        let mut bad = buf;
+        bad[15..19].copy_from_slice(&f32::NAN.to_bits().to_le_bytes());
+        assert_eq!(r.receive(&bad[..n]), Err(DropReason::Malformed));
+        assert_eq!(r.receive(&buf[..n - 1]), Err(DropReason::Malformed));
+        assert_eq!(r.drops().malformed, 2);
+    }
+
+    #[test]
+    fn a_held_decision_fits_the_own_bids_and_forgetting_keeps_the_counts() {
+        let bids = [0.25, 0.2, 0.2, 0.1];
+        let mut c = Claims::<4>::new(0, 2, 4, 0.5).unwrap();
+        c.start(&[3], &bids).unwrap();
+        c.receive(&msg(1, &[(0, 0.9)])).unwrap();
+        // 0 and 1 fit (0.45), 2 would exceed 0.5: skipped; 3 is released
+        let change = c.hold_decision(&[0, 1, 2], &bids).unwrap();
+        assert_eq!(
+            change,
+            RoundChange {
+                dropped: 1,
+                added: 2
+            }
+        );
+        assert!(c.holds(0) && c.holds(1) && !c.holds(2) && !c.holds(3));
+        assert!((c.load() - 0.45).abs() < 1e-7);
+        assert_eq!(c.hold_decision(&[9], &bids), Err(ClaimsError::StartTask));
+        assert_eq!(c.held().count(), 0);
+        assert_eq!(c.hold_decision(&[0], &bids[..2]), Err(ClaimsError::Bids));
+        // forgetting what was heard keeps what was counted
+        assert_eq!(c.heard(0), (0.9, 1));
+        c.forget_heard();
+        assert_eq!(
+            (c.heard(0), c.received(), c.senders()),
+            ((0.0, NO_ROBOT), 1, 1.0)
+        );
     }
 
     #[test]

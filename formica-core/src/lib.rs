@@ -80,6 +80,7 @@
 pub mod bids;
 pub mod blob;
 pub mod claims;
+pub mod claims_auction;
 pub mod crc;
 pub mod decide;
 pub mod density;

@@ -72,6 +72,7 @@ pub const METHODS: &[&str] = &[
     "formica-claims-bid",
     "formica-claims-rule",
     "formica-claims-heard",
+    "formica-claims-unlocated",
     "greedy-claims",
 ];
 

@@ -86,6 +86,11 @@ pub enum Refill {
     /// it is [`Refill::Repack`] (the rule's decision, repacking, releases: what settles best).
     /// With K = 0 it executes the rule's decision.
     Budgeted,
+    /// [`Refill::Budgeted`], and a robot that located enough of the others from their
+    /// claims ([`formica_core::claims_auction::locate`], [`LOCATED_SHARE`]) ends each round
+    /// holding its own share of the sequential greedy auction among the robots it located
+    /// ([`formica_core::claims_auction::auction_share`]): `formica-claims-located`.
+    Located,
     /// By bid, descending (ties: lower task): `greedy-claims` and `formica-claims-bid`.
     Bid,
     /// By bid, and the robot also repacks while the budget leaves the rounds to settle
@@ -103,11 +108,17 @@ pub enum Refill {
 }
 
 impl Refill {
+    /// [`Refill::Budgeted`] or [`Refill::Located`]: greedy's claims, the rule's last round.
+    pub fn budgeted(self) -> bool {
+        matches!(self, Refill::Budgeted | Refill::Located)
+    }
+
     /// The refill of a `formica-claims*` method name (`formica-claims`, `-repack`, `-bid`,
     /// `-rule`, `-heard`); `None` for any other name.
     pub fn of_method(name: &str) -> Option<Self> {
         match name {
-            "formica-claims" => Some(Refill::Budgeted),
+            "formica-claims" => Some(Refill::Located),
+            "formica-claims-unlocated" => Some(Refill::Budgeted),
             "formica-claims-repack" => Some(Refill::Repack),
             "formica-claims-bid" => Some(Refill::Bid),
             "formica-claims-rule" => Some(Refill::Rule),
@@ -161,7 +172,7 @@ impl Start {
             bids: Vec::with_capacity(n),
             values: Vec::with_capacity(n),
             refill,
-            repack: matches!(refill, Refill::Repack | Refill::Budgeted),
+            repack: matches!(refill, Refill::Repack | Refill::Budgeted | Refill::Located),
             priority: Vec::with_capacity(n),
             orders: Vec::with_capacity(n),
             initial: Vec::with_capacity(n),
@@ -177,9 +188,11 @@ impl Start {
             decide_prepared(&core, robot, &model, &mut scratch, &mut choice)?;
             let (v, b) = (&scratch.values()[..t], &scratch.bids()[..t]);
             let k = match refill {
-                Refill::Budgeted | Refill::Bid | Refill::Repack | Refill::Heard => {
-                    preference_order(b, b, robot.capacity, &mut order)
-                }
+                Refill::Budgeted
+                | Refill::Located
+                | Refill::Bid
+                | Refill::Repack
+                | Refill::Heard => preference_order(b, b, robot.capacity, &mut order),
                 Refill::Rule => preference_order(v, b, robot.capacity, &mut order),
             };
             start.orders.push(order[..k].to_vec());
@@ -193,7 +206,7 @@ impl Start {
                 b.to_vec()
             });
             start.fallback.push(choice.to_vec());
-            start.initial.push(if refill == Refill::Budgeted {
+            start.initial.push(if refill.budgeted() {
                 // greedy's decision: the knapsack by bid
                 let (k, _) = greedy_fill_into(b, b, robot.capacity, &mut order, &mut claim);
                 claim[..k].to_vec()
@@ -292,7 +305,7 @@ pub fn rounds_from(
         _ if (0..n).any(|i| net.neighbours(i).len() + 1 < n) => 0,
         Some(k) => {
             let windows = match start.refill {
-                Refill::Budgeted => BUDGETED_REPACK_WINDOWS,
+                Refill::Budgeted | Refill::Located => BUDGETED_REPACK_WINDOWS,
                 _ => 1,
             };
             let w = net.settle_window(full).saturating_mul(swarm_factor(n));
@@ -317,10 +330,14 @@ pub fn rounds_from(
         };
         st.start(initial, &bids[i])
             .map_err(|e| PolicyError::Other(e.to_string()))?;
-        if start.refill == Refill::Budgeted {
+        if start.refill.budgeted() {
             // a robot that heard few senders but heard them well trusts its claims: few
             // robots were in range, the radio lost little (Claims::link_share)
             st.link_share = FALLBACK_SHARE as f32;
+        }
+        if start.refill == Refill::Located && rounds.is_some() {
+            // the messages carry the sender's position when the packet has room
+            st.position = Some((start.robots[i].x, start.robots[i].y));
         }
         if start.repack && repack_until > 0 {
             // releases only with repacking: a robot that dropped a beaten task also stops
@@ -343,7 +360,12 @@ pub fn rounds_from(
     let mut scratch = Box::new(RefillScratch::<HOST_MAX_TASKS>::new());
     // Refill::Budgeted's robots locate the senders they hear on the task list they know
     let located = match start.refill {
-        Refill::Budgeted => Some(start.scenario()?),
+        Refill::Budgeted | Refill::Located => Some(start.scenario()?),
+        _ => None,
+    };
+    let mut auction = match (start.refill, &located) {
+        // without a budget the protocol settles higher from the rule's start with repacking
+        (Refill::Located, Some(core)) if rounds.is_some() => Some(LocatedAuction::new(n, t, *core)),
         _ => None,
     };
     for round in 1..=limit {
@@ -355,6 +377,9 @@ pub fn rounds_from(
                 msgs[k].extend_from_slice(&buf[..len]);
             }
         }
+        if let (Some(a), Some(core)) = (auction.as_mut(), &located) {
+            a.locate_senders(&msgs, core, &start.capacities);
+        }
         for (k, m) in msgs.iter().enumerate() {
             if m.is_empty() {
                 continue; // nothing claimed, nothing to say
@@ -363,6 +388,9 @@ pub fn rounds_from(
             for &r in &out {
                 // a refused message is counted by the receiver's core
                 let r = r as usize;
+                if let Some(a) = auction.as_mut() {
+                    a.heard(r, k);
+                }
                 let _ = match &located {
                     Some(core) => states[r].receive_located(m, core, &start.robots[r]),
                     None => states[r].receive(m),
@@ -373,8 +401,20 @@ pub fn rounds_from(
         for (i, st) in states.iter_mut().enumerate() {
             if net.alive(i, round) {
                 let last = rounds == Some(round);
+                if let Some(a) = auction.as_mut() {
+                    if a.grew(i) {
+                        let share = a.share(i, start.capacities[i], &orders[i]);
+                        let c = st
+                            .hold_decision(&share, &bids[i])
+                            .map_err(|e| PolicyError::Other(e.to_string()))?;
+                        // the claims heard so far were the senders' starts, not their shares
+                        st.forget_heard();
+                        changed |= c.dropped > 0 || c.added > 0;
+                        continue;
+                    }
+                }
                 let c = match start.refill {
-                    Refill::Budgeted if last => st
+                    Refill::Budgeted | Refill::Located if last => st
                         .end_last_round(
                             &bids[i],
                             &start.values[i],
@@ -384,9 +424,11 @@ pub fn rounds_from(
                         )
                         .map_err(|e| PolicyError::Other(e.to_string()))?,
                     Refill::Heard => st.end_round_valued(&bids[i], &start.values[i], &mut scratch),
-                    Refill::Budgeted | Refill::Bid | Refill::Repack | Refill::Rule => {
-                        st.end_round(&bids[i], &orders[i])
-                    }
+                    Refill::Budgeted
+                    | Refill::Located
+                    | Refill::Bid
+                    | Refill::Repack
+                    | Refill::Rule => st.end_round(&bids[i], &orders[i]),
                 };
                 changed |= c.dropped > 0 || c.added > 0;
             }
@@ -422,6 +464,148 @@ pub fn rounds_from(
         allocation: Allocation { per_robot },
         counts: net.counts(),
     })
+}
+
+/// [`Refill::Located`] holds its auction share when it located at least this share of the
+/// other robots from their claims.
+pub const LOCATED_SHARE: f64 = 0.8;
+
+/// A robot, its located position and its capacity (the bits of the f32s).
+type ListKey = (usize, u32, u32, u32);
+
+/// What the robots of [`Refill::Located`] located, and the bid lists of the located
+/// positions (each computed once: every receiver locates a message at the same point).
+struct LocatedAuction<'s> {
+    core: formica_core::Scenario<'s>,
+    /// This round's located senders.
+    now: Vec<Option<(f32, f32)>>,
+    /// Per receiver, the last located position of each sender it heard.
+    known: Vec<Vec<Option<(f32, f32)>>>,
+    /// Each robot's position as located from its own last locatable message.
+    own: Vec<Option<(f32, f32)>>,
+    /// Per robot, the senders it had located at the end of the previous round.
+    count: Vec<usize>,
+    /// Bid list and bid row per (robot, position, capacity).
+    lists: std::collections::HashMap<ListKey, (Vec<u16>, Vec<f32>)>,
+    tasks: usize,
+}
+
+impl<'s> LocatedAuction<'s> {
+    fn new(n: usize, tasks: usize, core: formica_core::Scenario<'s>) -> Self {
+        Self {
+            core,
+            now: vec![None; n],
+            known: vec![vec![None; n]; n],
+            own: vec![None; n],
+            count: vec![0; n],
+            lists: std::collections::HashMap::new(),
+            tasks,
+        }
+    }
+
+    fn locate_senders(
+        &mut self,
+        msgs: &[Vec<u8>],
+        core: &formica_core::Scenario<'_>,
+        capacities: &[f32],
+    ) {
+        let t = self.tasks;
+        let (mut b, mut o, mut d) = (vec![0f32; t], vec![0u16; t], vec![0u16; t]);
+        let mut s = formica_core::claims_auction::LocateScratch {
+            bids: &mut b,
+            order: &mut o,
+            decision: &mut d,
+        };
+        for (k, m) in msgs.iter().enumerate() {
+            self.now[k] = if m.is_empty() {
+                None
+            } else {
+                formica_core::claims_auction::locate(m, core, capacities[k], &mut s)
+            };
+            if self.now[k].is_some() {
+                self.own[k] = self.now[k];
+            }
+        }
+    }
+
+    fn heard(&mut self, r: usize, k: usize) {
+        if let Some(p) = self.now[k] {
+            self.known[r][k] = Some(p);
+        }
+    }
+
+    /// Whether robot i located at least [`LOCATED_SHARE`] of the others and more than at
+    /// the end of the previous round (then it holds its auction share; else the protocol
+    /// goes on from what it holds).
+    fn grew(&mut self, i: usize) -> bool {
+        let located = self.known[i].iter().filter(|p| p.is_some()).count();
+        let before = std::mem::replace(&mut self.count[i], located);
+        located > before && self.enough(i)
+    }
+
+    fn enough(&self, i: usize) -> bool {
+        let n = self.known.len();
+        let located = self.known[i].iter().filter(|p| p.is_some()).count();
+        n > 1 && located as f64 >= LOCATED_SHARE * (n - 1) as f64
+    }
+
+    /// Robot i's share of the auction among the robots it located (itself at its own
+    /// located position; if it could not be located, nobody plans with it, and it takes in
+    /// `order` what the auction leaves).
+    fn share(&mut self, i: usize, capacity: f32, order: &[u16]) -> Vec<u16> {
+        let mut robots: Vec<(usize, (f32, f32))> = Vec::new();
+        for (k, p) in self.known[i].iter().enumerate() {
+            let p = if k == i { self.own[i] } else { *p };
+            if let Some(p) = p {
+                robots.push((k, p));
+            }
+        }
+        let t = self.tasks;
+        for &(k, (x, y)) in &robots {
+            let key = (k, x.to_bits(), y.to_bits(), capacity.to_bits());
+            self.lists.entry(key).or_insert_with(|| {
+                let (mut list, mut row) = (vec![0u16; t], vec![0f32; t]);
+                let len = formica_core::claims_auction::bid_list(
+                    &self.core, x, y, capacity, &mut row, &mut list,
+                );
+                list.truncate(len);
+                (list, row)
+            });
+        }
+        let entries: Vec<&(Vec<u16>, Vec<f32>)> = robots
+            .iter()
+            .map(|&(k, (x, y))| &self.lists[&(k, x.to_bits(), y.to_bits(), capacity.to_bits())])
+            .collect();
+        let m = robots.len();
+        let me = robots.iter().position(|&(k, _)| k == i);
+        let (mut head, mut heap, mut load, mut taken) =
+            (vec![0u32; m], vec![0u32; m], vec![0f64; m], vec![false; t]);
+        let mut out = vec![0u16; t];
+        let mut s = formica_core::claims_auction::ShareScratch {
+            head: &mut head,
+            heap: &mut heap,
+            load: &mut load,
+            taken: &mut taken,
+        };
+        let k = formica_core::claims_auction::auction_share(
+            m,
+            me,
+            |r| &entries[r].0[..],
+            |r, j| entries[r].1[usize::from(j)],
+            |_| capacity,
+            &mut s,
+            &mut out,
+        )
+        .unwrap_or(0);
+        match me {
+            Some(_) => out[..k].to_vec(),
+            None => order
+                .iter()
+                .copied()
+                .filter(|&j| !taken[usize::from(j)])
+                .collect(),
+        }
+    }
 }
 
 /// A claims method as a [`Policy`] (module header).
@@ -535,7 +719,8 @@ pub fn formica_claims_from(
 ) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
     let model = model_from_checkpoint(ckpt)?;
     let name = match refill {
-        Refill::Budgeted => "formica-claims",
+        Refill::Budgeted => "formica-claims-unlocated",
+        Refill::Located => "formica-claims",
         Refill::Repack => "formica-claims-repack",
         Refill::Bid => "formica-claims-bid",
         Refill::Heard => "formica-claims-heard",
@@ -650,13 +835,74 @@ mod tests {
     }
 
     /// Every refill.
-    const REFILLS: [Refill; 5] = [
+    const REFILLS: [Refill; 6] = [
         Refill::Bid,
         Refill::Rule,
         Refill::Repack,
         Refill::Heard,
         Refill::Budgeted,
+        Refill::Located,
     ];
+
+    /// On a radio that delivers every message, one round of `formica-claims` tells every
+    /// robot where every other is, and each executes its share of the sequential auction:
+    /// the swarm executes the auction's allocation.
+    #[test]
+    fn one_perfect_round_of_located_claims_is_the_auction() {
+        let small = ScenarioParams::preset(Preset::Small);
+        let wide = ScenarioParams {
+            robots: 40,
+            tasks: 200,
+            width: 500.0,
+            height: 400.0,
+            ..small
+        };
+        for (p, seeds) in [(&small, 0..12u64), (&wide, 0..3)] {
+            for s in seeds {
+                let scn = generate(p, Domain::Eval, 5, s);
+                let caps: Vec<f32> = scn.robots.iter().map(|r| r.capacity).collect();
+                let (mut want, _) =
+                    crate::auction::sequential_auction(&scn.bid_matrix(), scn.tasks.len(), &caps);
+                want.per_robot.iter_mut().for_each(|t| t.sort_unstable());
+                for k in [1, 3] {
+                    let net = NetConfig {
+                        rounds: Some(k),
+                        ..NetConfig::default()
+                    };
+                    let m = ClaimsPolicy::new("m", Share, net, Refill::Located).unwrap();
+                    let (mut a, info) = m.allocate(&scn).unwrap();
+                    a.per_robot.iter_mut().for_each(|t| t.sort_unstable());
+                    assert_eq!(a, want, "scenario {s}, {k} rounds");
+                    // one packet per robot per round, the position included
+                    let c = info.net.unwrap();
+                    assert!(c.packets <= u64::from(k) * scn.robots.len() as u64);
+                }
+            }
+        }
+    }
+
+    /// Under loss each robot plans with the robots it located: feasible, reproducible, and
+    /// the unlocated protocol where it located too few.
+    #[test]
+    fn lossy_located_claims_are_feasible_and_reproducible() {
+        let p = ScenarioParams::preset(Preset::Small);
+        for s in 0..6 {
+            let scn = generate(&p, Domain::Eval, 6, s);
+            let bids = scn.bid_matrix();
+            for (loss, k) in [(0.1, 1), (0.3, 2), (0.9, 3)] {
+                let net = NetConfig {
+                    rounds: Some(k),
+                    loss,
+                    ..NetConfig::default()
+                };
+                let m = ClaimsPolicy::new("m", Share, net, Refill::Located).unwrap();
+                let (a, _) = m.allocate(&scn).unwrap();
+                let (b, _) = m.allocate(&scn).unwrap();
+                assert_eq!(a, b, "scenario {s}, loss {loss}");
+                evaluate(&scn, &bids, &a).unwrap();
+            }
+        }
+    }
 
     /// A competition model whose ĥ is a task-dependent share of the bid, so that the
     /// rule's value/weight order differs from the bid order.
