@@ -44,6 +44,9 @@ pub enum ShareError {
     Scratch,
     /// The robot's own index is not one of the robots of the auction.
     Me,
+    /// The swarm is empty or larger than the robots a [`Located`] holds, or the robot's
+    /// index is not below its size.
+    Robots,
 }
 
 impl fmt::Display for ShareError {
@@ -51,6 +54,7 @@ impl fmt::Display for ShareError {
         f.write_str(match self {
             ShareError::Scratch => "auction scratch shorter than the robots or tasks",
             ShareError::Me => "the robot is not among the auction's robots",
+            ShareError::Robots => "swarm size or robot index outside what this state holds",
         })
     }
 }
@@ -311,6 +315,91 @@ fn claims_pair_at(
         crate::knapsack::greedy_fill_into(row, row, capacity, scratch.order, scratch.decision);
     let got = scratch.decision.get(..k).unwrap_or_default();
     k == 2 && got.contains(&j0) && got.contains(&j1)
+}
+
+/// What one robot located (module header): the last located position of each sender it
+/// read, its own (from its own message, as the others locate it), and how many others it
+/// had located at the end of the previous round. Fixed size: `R` robots, 9 bytes each.
+#[derive(Debug, Clone)]
+pub struct Located<const R: usize> {
+    me: u16,
+    robots: u16,
+    pos: [(f32, f32); R],
+    known: [bool; R],
+    before: u16,
+}
+
+impl<const R: usize> Located<R> {
+    /// Nothing located, for robot `me` of a swarm of `robots`.
+    ///
+    /// # Errors
+    /// [`ShareError::Robots`] if `robots` is 0 or above `R`, or `me ≥ robots`.
+    pub const fn new(me: u16, robots: u16) -> Result<Self, ShareError> {
+        if robots == 0 || robots as usize > R || me >= robots {
+            return Err(ShareError::Robots);
+        }
+        Ok(Self {
+            me,
+            robots,
+            pos: [(0.0, 0.0); R],
+            known: [false; R],
+            before: 0,
+        })
+    }
+
+    /// Notes a message read from `sender` (or sent by this robot, `sender` = its own
+    /// index), located at `at` ([`locate`]; `None`: not locatable, nothing changes). A
+    /// sender outside the swarm is ignored.
+    pub fn note(&mut self, sender: u16, at: Option<(f32, f32)>) {
+        let Some(p) = at else { return };
+        if sender >= self.robots {
+            return;
+        }
+        let k = usize::from(sender);
+        if let (Some(slot), Some(known)) = (self.pos.get_mut(k), self.known.get_mut(k)) {
+            *slot = p;
+            *known = true;
+        }
+    }
+
+    /// The other robots located so far.
+    pub fn others(&self) -> u16 {
+        let n = self
+            .known
+            .iter()
+            .take(usize::from(self.robots))
+            .filter(|&&k| k)
+            .count();
+        let own = self
+            .known
+            .get(usize::from(self.me))
+            .copied()
+            .unwrap_or(false);
+        (n - usize::from(own)) as u16
+    }
+
+    /// Ends a round: whether the robot located more others than at the end of the previous
+    /// round and at least the share `bar` of the N − 1 others (then it holds its share of
+    /// the auction, [`auction_share`]; else it goes on with what it holds).
+    pub fn end_round(&mut self, bar: f64) -> bool {
+        let now = self.others();
+        let grew = now > self.before;
+        self.before = now;
+        let others = f64::from(self.robots.saturating_sub(1));
+        self.robots > 1 && grew && f64::from(now) >= bar * others
+    }
+
+    /// The located robots, this one included if it located its own message, by index
+    /// ascending (the auction's order of robots), with their positions.
+    pub fn robots(&self) -> impl Iterator<Item = (u16, (f32, f32))> + '_ {
+        self.known
+            .iter()
+            .zip(self.pos.iter())
+            .take(usize::from(self.robots))
+            .enumerate()
+            .filter(|(_, (&k, _))| k)
+            .map(|(r, (_, &p))| (r as u16, p))
+    }
 }
 
 /// The bid list of a robot at `(x, y)` with capacity `capacity` on the tasks of `scn`: the
@@ -634,6 +723,30 @@ mod tests {
                 assert_eq!(&out[..k], want.as_slice(), "cap {cap} robot {me}");
             }
         }
+    }
+
+    #[test]
+    fn a_robot_holds_its_share_when_it_located_more_and_enough() {
+        assert_eq!(Located::<4>::new(0, 5).err(), Some(ShareError::Robots));
+        assert_eq!(Located::<4>::new(4, 4).err(), Some(ShareError::Robots));
+        let mut l = Located::<8>::new(1, 5).unwrap();
+        l.note(1, Some((1.0, 2.0))); // its own message
+        l.note(0, Some((3.0, 4.0)));
+        l.note(2, None); // not locatable
+        l.note(9, Some((0.0, 0.0))); // outside the swarm
+        assert_eq!(l.others(), 1);
+        // 1 of 4 others: below half
+        assert!(!l.end_round(0.5));
+        l.note(3, Some((5.0, 6.0)));
+        assert!(l.end_round(0.5)); // 2 of 4, more than before
+        assert!(!l.end_round(0.5)); // nothing new
+        l.note(3, Some((5.0, 6.0)));
+        assert!(!l.end_round(0.5)); // heard again, no one new
+        let got: heapless::Vec<(u16, (f32, f32)), 8> = l.robots().collect();
+        assert_eq!(
+            got.as_slice(),
+            &[(0, (3.0, 4.0)), (1, (1.0, 2.0)), (3, (5.0, 6.0))]
+        );
     }
 
     #[test]

@@ -37,6 +37,7 @@ use crate::network::{NetConfig, NetCounts, NetError, Network, NET_ROUND_CAP};
 use crate::policy::{Allocation, Policy, PolicyError, RunInfo, HOST_MAX_TASKS};
 use crate::scenario::ScenarioData;
 use formica_core::claims::{claims_per_packet, Claims, RefillScratch, CLAIM_BYTES, HEADER_BYTES};
+use formica_core::claims_auction::Located;
 use formica_core::knapsack::{greedy_fill_into, preference_order};
 use formica_core::marginal::{MarginalValue, Noise};
 use formica_core::quant::rule::RandomisedMarginal;
@@ -365,7 +366,7 @@ pub fn rounds_from(
     };
     let mut auction = match (start.refill, &located) {
         // without a budget the protocol settles higher from the rule's start with repacking
-        (Refill::Located, Some(core)) if rounds.is_some() => Some(LocatedAuction::new(n, t, *core)),
+        (Refill::Located, Some(core)) if rounds.is_some() => LocatedAuction::new(n, t, *core),
         _ => None,
     };
     for round in 1..=limit {
@@ -470,6 +471,10 @@ pub fn rounds_from(
 /// other robots from their claims.
 pub const LOCATED_SHARE: f64 = 0.8;
 
+/// The largest swarm whose robots locate each other ([`Refill::Located`]); a larger one runs
+/// the unlocated protocol. 9 bytes per robot and robot (36 KB per robot).
+pub const LOCATED_ROBOTS: usize = 4096;
+
 /// A robot, its located position and its capacity (the bits of the f32s).
 type ListKey = (usize, u32, u32, u32);
 
@@ -479,30 +484,31 @@ struct LocatedAuction<'s> {
     core: formica_core::Scenario<'s>,
     /// This round's located senders.
     now: Vec<Option<(f32, f32)>>,
-    /// Per receiver, the last located position of each sender it heard.
-    known: Vec<Vec<Option<(f32, f32)>>>,
-    /// Each robot's position as located from its own last locatable message.
-    own: Vec<Option<(f32, f32)>>,
-    /// Per robot, the senders it had located at the end of the previous round.
-    count: Vec<usize>,
+    /// Each robot's core state of what it located.
+    robots: Vec<Box<Located<LOCATED_ROBOTS>>>,
     /// Bid list and bid row per (robot, position, capacity).
     lists: std::collections::HashMap<ListKey, (Vec<u16>, Vec<f32>)>,
     tasks: usize,
 }
 
 impl<'s> LocatedAuction<'s> {
-    fn new(n: usize, tasks: usize, core: formica_core::Scenario<'s>) -> Self {
-        Self {
+    /// `None` for a swarm larger than [`LOCATED_ROBOTS`] (the unlocated protocol runs).
+    fn new(n: usize, tasks: usize, core: formica_core::Scenario<'s>) -> Option<Self> {
+        let size = u16::try_from(n).ok()?;
+        let robots = (0..size)
+            .map(|i| Located::new(i, size).ok().map(Box::new))
+            .collect::<Option<Vec<_>>>()?;
+        Some(Self {
             core,
             now: vec![None; n],
-            known: vec![vec![None; n]; n],
-            own: vec![None; n],
-            count: vec![0; n],
+            robots,
             lists: std::collections::HashMap::new(),
             tasks,
-        }
+        })
     }
 
+    /// Locates every message of the round once (every receiver computes the same point),
+    /// and each sender notes its own position.
     fn locate_senders(
         &mut self,
         msgs: &[Vec<u8>],
@@ -522,44 +528,29 @@ impl<'s> LocatedAuction<'s> {
             } else {
                 formica_core::claims_auction::locate(m, core, capacities[k], &mut s)
             };
-            if self.now[k].is_some() {
-                self.own[k] = self.now[k];
-            }
+            self.robots[k].note(k as u16, self.now[k]);
         }
     }
 
+    /// Robot r read robot k's message of this round.
     fn heard(&mut self, r: usize, k: usize) {
-        if let Some(p) = self.now[k] {
-            self.known[r][k] = Some(p);
-        }
+        self.robots[r].note(k as u16, self.now[k]);
     }
 
-    /// Whether robot i located at least [`LOCATED_SHARE`] of the others and more than at
-    /// the end of the previous round (then it holds its auction share; else the protocol
-    /// goes on from what it holds).
+    /// Whether robot i holds its auction share at the end of this round
+    /// ([`Located::end_round`] with [`LOCATED_SHARE`]).
     fn grew(&mut self, i: usize) -> bool {
-        let located = self.known[i].iter().filter(|p| p.is_some()).count();
-        let before = std::mem::replace(&mut self.count[i], located);
-        located > before && self.enough(i)
-    }
-
-    fn enough(&self, i: usize) -> bool {
-        let n = self.known.len();
-        let located = self.known[i].iter().filter(|p| p.is_some()).count();
-        n > 1 && located as f64 >= LOCATED_SHARE * (n - 1) as f64
+        self.robots[i].end_round(LOCATED_SHARE)
     }
 
     /// Robot i's share of the auction among the robots it located (itself at its own
     /// located position; if it could not be located, nobody plans with it, and it takes in
     /// `order` what the auction leaves).
     fn share(&mut self, i: usize, capacity: f32, order: &[u16]) -> Vec<u16> {
-        let mut robots: Vec<(usize, (f32, f32))> = Vec::new();
-        for (k, p) in self.known[i].iter().enumerate() {
-            let p = if k == i { self.own[i] } else { *p };
-            if let Some(p) = p {
-                robots.push((k, p));
-            }
-        }
+        let robots: Vec<(usize, (f32, f32))> = self.robots[i]
+            .robots()
+            .map(|(k, p)| (usize::from(k), p))
+            .collect();
         let t = self.tasks;
         for &(k, (x, y)) in &robots {
             let key = (k, x.to_bits(), y.to_bits(), capacity.to_bits());
