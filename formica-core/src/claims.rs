@@ -20,8 +20,9 @@
 //!
 //! # Last round
 //! [`Claims::end_last_round`] ends the last round of a known budget (method
-//! `formica-claims`, which claims greedy's decision so that each task goes to its highest
-//! bidder). What it adds there is never announced, so it refills by the communication-free
+//! `formica-claims-unlocated`, and `formica-claims` for a robot that located too few of the
+//! others, [`crate::claims_auction`]; both claim greedy's decision so that each task goes
+//! to its highest bidder). What it adds there is never announced, so it refills by the communication-free
 //! rule's values instead of by bid ([`Claims::end_round_valued`]: `b − c` on a task with a
 //! heard lower claim c, the rule's `b − ĥ` on one nobody claimed). And a robot that read
 //! fewer messages than the caller's threshold ([`Claims::received`]; the host's rule is

@@ -15,7 +15,8 @@
 //! | `formica-id` | robots know their IDs: the learned anonymous rule corrected by the deal's ownership, `--model PATH` from `train --ids` ([`crate::ids::learn`]) | no |
 //! | `id-br`   | robots know their IDs: per-ID best-response equilibrium on a shared virtual swarm ([`crate::ids::br`]) | no |
 //! | `cbba`    | CBBA (Choi, Brunet, How 2009) over the `--net-*` radio ([`crate::cbba`]) | radio |
-//! | `formica-claims` | rounds of one claims packet per robot from the robot's own bids; in the last round `formica`'s rule (`--model PATH`) refills, and is the decision of a robot that heard too little ([`crate::claims`]) | radio |
+//! | `formica-claims` | rounds of one claims packet per robot (its claims and position); a robot that located most of the swarm executes its share of the auction among them, one that did not runs `formica-claims-unlocated` ([`crate::claims`]) | radio |
+//! | `formica-claims-unlocated` | rounds of one claims packet per robot from the robot's own bids; in the last round `formica`'s rule (`--model PATH`) refills, and is the decision of a robot that heard too little | radio |
 //! | `formica-claims-repack` | `formica`'s decision, then the rounds, with repacking and releases | radio |
 //! | `formica-claims-bid` | `formica-claims-repack` without repacking or releases (refill by bid only) | radio |
 //! | `formica-claims-rule` | `formica-claims-bid` refilled in the rule's own order instead of by bid | radio |

@@ -1,5 +1,5 @@
-//! Methods `formica-claims` and `greedy-claims` (and the variants `formica-claims-repack`,
-//! `-bid`, `-rule`, `-heard`): each robot's own decision, then K rounds of the core's claims
+//! Methods `formica-claims` and `greedy-claims` (and the variants `formica-claims-unlocated`,
+//! `-repack`, `-bid`, `-rule`, `-heard`): each robot's own decision, then K rounds of the core's claims
 //! protocol ([`formica_core::claims`]) over the radio of [`crate::network`] (issue 17,
 //! docs/network.md).
 //!
@@ -8,7 +8,12 @@
 //! methods ([`Refill`]):
 //! - `greedy-claims` (the baseline issue 17 defines) claims greedy's decision and refills by
 //!   bid (`formica_core::knapsack::preference_order` with values = bids).
-//! - `formica-claims` with a budget K claims greedy's decision too (true bids: the protocol
+//! - `formica-claims` ([`Refill::Located`]) with a budget K is `formica-claims-unlocated`
+//!   (below) whose packets also carry the sender's position where they have room; a robot
+//!   that located at least [`LOCATED_SHARE`] of the others, more than a round before,
+//!   holds its share of the sequential auction among the robots it located
+//!   ([`formica_core::claims_auction`]). Without a budget it is `formica-claims-unlocated`.
+//! - `formica-claims-unlocated` ([`Refill::Budgeted`]) with a budget K claims greedy's decision too (true bids: the protocol
 //!   then gives each task to its highest bidder) and refills by bid; in round K it ends with
 //!   [`formica_core::claims::Claims::end_last_round`]: a robot that read fewer than
 //!   [`min_heard`] messages, and estimates that it heard the robots within its radio range
@@ -78,7 +83,7 @@ pub const BUDGETED_REPACK_WINDOWS: u32 = 3;
 /// How a claims method starts and refills.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refill {
-    /// `formica-claims`: the robot claims its own knapsack by bid (greedy's decision: true
+    /// `formica-claims-unlocated`: the robot claims its own knapsack by bid (greedy's decision: true
     /// bids, so the protocol resolves each task to its highest bidder) and refills by bid;
     /// in the last round of a budget it holds the rule's communication-free decision instead
     /// if it heard too little ([`FALLBACK_SHARE`]) and refills by the rule's values
@@ -87,10 +92,10 @@ pub enum Refill {
     /// it is [`Refill::Repack`] (the rule's decision, repacking, releases: what settles best).
     /// With K = 0 it executes the rule's decision.
     Budgeted,
-    /// [`Refill::Budgeted`], and a robot that located enough of the others from their
+    /// `formica-claims`: [`Refill::Budgeted`], and a robot that located enough of the others from their
     /// claims ([`formica_core::claims_auction::locate`], [`LOCATED_SHARE`]) ends each round
     /// holding its own share of the sequential greedy auction among the robots it located
-    /// ([`formica_core::claims_auction::auction_share`]): `formica-claims-located`.
+    /// ([`formica_core::claims_auction::auction_share`]).
     Located,
     /// By bid, descending (ties: lower task): `greedy-claims` and `formica-claims-bid`.
     Bid,
