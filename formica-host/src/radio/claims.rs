@@ -409,7 +409,9 @@ pub fn rounds_from(
                 let last = rounds == Some(round);
                 if let Some(a) = auction.as_mut() {
                     if a.grew(i) {
-                        let share = a.share(i, start.capacities[i], &orders[i]);
+                        let share = a
+                            .share(i, start.capacities[i], &orders[i])
+                            .map_err(|e| PolicyError::Other(e.to_string()))?;
                         let c = st
                             .hold_decision(&share, &bids[i])
                             .map_err(|e| PolicyError::Other(e.to_string()))?;
@@ -551,7 +553,12 @@ impl<'s> LocatedAuction<'s> {
     /// Robot i's share of the auction among the robots it located (itself at its own
     /// located position; if it could not be located, nobody plans with it, and it takes in
     /// `order` what the auction leaves).
-    fn share(&mut self, i: usize, capacity: f32, order: &[u16]) -> Vec<u16> {
+    fn share(
+        &mut self,
+        i: usize,
+        capacity: f32,
+        order: &[u16],
+    ) -> Result<Vec<u16>, formica_core::claims_auction::ShareError> {
         let robots: Vec<(usize, (f32, f32))> = self.robots[i]
             .robots()
             .map(|(k, p)| (usize::from(k), p))
@@ -591,16 +598,15 @@ impl<'s> LocatedAuction<'s> {
             |_| capacity,
             &mut s,
             &mut out,
-        )
-        .unwrap_or(0);
-        match me {
+        )?;
+        Ok(match me {
             Some(_) => out[..k].to_vec(),
             None => order
                 .iter()
                 .copied()
                 .filter(|&j| !taken[usize::from(j)])
                 .collect(),
-        }
+        })
     }
 }
 
