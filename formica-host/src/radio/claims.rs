@@ -1,5 +1,5 @@
-//! Methods `formica-claims` and `greedy-claims` (and the variants `formica-claims-repack`,
-//! `-bid`, `-rule`, `-heard`): each robot's own decision, then K rounds of the core's claims
+//! Methods `formica-claims` and `greedy-claims` (and the variants `formica-claims-unlocated`,
+//! `-repack`, `-bid`, `-rule`, `-heard`): each robot's own decision, then K rounds of the core's claims
 //! protocol ([`formica_core::claims`]) over the radio of [`crate::network`] (issue 17,
 //! docs/network.md).
 //!
@@ -8,7 +8,12 @@
 //! methods ([`Refill`]):
 //! - `greedy-claims` (the baseline issue 17 defines) claims greedy's decision and refills by
 //!   bid (`formica_core::knapsack::preference_order` with values = bids).
-//! - `formica-claims` with a budget K claims greedy's decision too (true bids: the protocol
+//! - `formica-claims` ([`Refill::Located`]) with a budget K is `formica-claims-unlocated`
+//!   (below) whose packets also carry the sender's position where they have room; a robot
+//!   that located at least [`LOCATED_SHARE`] of the others, more than a round before,
+//!   holds its share of the sequential auction among the robots it located
+//!   ([`formica_core::claims_auction`]). Without a budget it is `formica-claims-unlocated`.
+//! - `formica-claims-unlocated` ([`Refill::Budgeted`]) with a budget K claims greedy's decision too (true bids: the protocol
 //!   then gives each task to its highest bidder) and refills by bid; in round K it ends with
 //!   [`formica_core::claims::Claims::end_last_round`]: a robot that read fewer than
 //!   [`min_heard`] messages, and estimates that it heard the robots within its radio range
@@ -37,6 +42,7 @@ use crate::network::{NetConfig, NetCounts, NetError, Network, NET_ROUND_CAP};
 use crate::policy::{Allocation, Policy, PolicyError, RunInfo, HOST_MAX_TASKS};
 use crate::scenario::ScenarioData;
 use formica_core::claims::{claims_per_packet, Claims, RefillScratch, CLAIM_BYTES, HEADER_BYTES};
+use formica_core::claims_auction::Located;
 use formica_core::knapsack::{greedy_fill_into, preference_order};
 use formica_core::marginal::{MarginalValue, Noise};
 use formica_core::quant::rule::RandomisedMarginal;
@@ -77,7 +83,7 @@ pub const BUDGETED_REPACK_WINDOWS: u32 = 3;
 /// How a claims method starts and refills.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refill {
-    /// `formica-claims`: the robot claims its own knapsack by bid (greedy's decision: true
+    /// `formica-claims-unlocated`: the robot claims its own knapsack by bid (greedy's decision: true
     /// bids, so the protocol resolves each task to its highest bidder) and refills by bid;
     /// in the last round of a budget it holds the rule's communication-free decision instead
     /// if it heard too little ([`FALLBACK_SHARE`]) and refills by the rule's values
@@ -86,6 +92,11 @@ pub enum Refill {
     /// it is [`Refill::Repack`] (the rule's decision, repacking, releases: what settles best).
     /// With K = 0 it executes the rule's decision.
     Budgeted,
+    /// `formica-claims`: [`Refill::Budgeted`], and a robot that located enough of the others from their
+    /// claims ([`formica_core::claims_auction::locate`], [`LOCATED_SHARE`]) ends each round
+    /// holding its own share of the sequential greedy auction among the robots it located
+    /// ([`formica_core::claims_auction::auction_share`]).
+    Located,
     /// By bid, descending (ties: lower task): `greedy-claims` and `formica-claims-bid`.
     Bid,
     /// By bid, and the robot also repacks while the budget leaves the rounds to settle
@@ -103,11 +114,17 @@ pub enum Refill {
 }
 
 impl Refill {
+    /// [`Refill::Budgeted`] or [`Refill::Located`]: greedy's claims, the rule's last round.
+    pub fn budgeted(self) -> bool {
+        matches!(self, Refill::Budgeted | Refill::Located)
+    }
+
     /// The refill of a `formica-claims*` method name (`formica-claims`, `-repack`, `-bid`,
     /// `-rule`, `-heard`); `None` for any other name.
     pub fn of_method(name: &str) -> Option<Self> {
         match name {
-            "formica-claims" => Some(Refill::Budgeted),
+            "formica-claims" => Some(Refill::Located),
+            "formica-claims-unlocated" => Some(Refill::Budgeted),
             "formica-claims-repack" => Some(Refill::Repack),
             "formica-claims-bid" => Some(Refill::Bid),
             "formica-claims-rule" => Some(Refill::Rule),
@@ -161,7 +178,7 @@ impl Start {
             bids: Vec::with_capacity(n),
             values: Vec::with_capacity(n),
             refill,
-            repack: matches!(refill, Refill::Repack | Refill::Budgeted),
+            repack: matches!(refill, Refill::Repack | Refill::Budgeted | Refill::Located),
             priority: Vec::with_capacity(n),
             orders: Vec::with_capacity(n),
             initial: Vec::with_capacity(n),
@@ -177,9 +194,11 @@ impl Start {
             decide_prepared(&core, robot, &model, &mut scratch, &mut choice)?;
             let (v, b) = (&scratch.values()[..t], &scratch.bids()[..t]);
             let k = match refill {
-                Refill::Budgeted | Refill::Bid | Refill::Repack | Refill::Heard => {
-                    preference_order(b, b, robot.capacity, &mut order)
-                }
+                Refill::Budgeted
+                | Refill::Located
+                | Refill::Bid
+                | Refill::Repack
+                | Refill::Heard => preference_order(b, b, robot.capacity, &mut order),
                 Refill::Rule => preference_order(v, b, robot.capacity, &mut order),
             };
             start.orders.push(order[..k].to_vec());
@@ -193,7 +212,7 @@ impl Start {
                 b.to_vec()
             });
             start.fallback.push(choice.to_vec());
-            start.initial.push(if refill == Refill::Budgeted {
+            start.initial.push(if refill.budgeted() {
                 // greedy's decision: the knapsack by bid
                 let (k, _) = greedy_fill_into(b, b, robot.capacity, &mut order, &mut claim);
                 claim[..k].to_vec()
@@ -292,7 +311,7 @@ pub fn rounds_from(
         _ if (0..n).any(|i| net.neighbours(i).len() + 1 < n) => 0,
         Some(k) => {
             let windows = match start.refill {
-                Refill::Budgeted => BUDGETED_REPACK_WINDOWS,
+                Refill::Budgeted | Refill::Located => BUDGETED_REPACK_WINDOWS,
                 _ => 1,
             };
             let w = net.settle_window(full).saturating_mul(swarm_factor(n));
@@ -317,10 +336,14 @@ pub fn rounds_from(
         };
         st.start(initial, &bids[i])
             .map_err(|e| PolicyError::Other(e.to_string()))?;
-        if start.refill == Refill::Budgeted {
+        if start.refill.budgeted() {
             // a robot that heard few senders but heard them well trusts its claims: few
             // robots were in range, the radio lost little (Claims::link_share)
             st.link_share = FALLBACK_SHARE as f32;
+        }
+        if start.refill == Refill::Located && rounds.is_some() {
+            // the messages carry the sender's position when the packet has room
+            st.position = Some((start.robots[i].x, start.robots[i].y));
         }
         if start.repack && repack_until > 0 {
             // releases only with repacking: a robot that dropped a beaten task also stops
@@ -343,7 +366,12 @@ pub fn rounds_from(
     let mut scratch = Box::new(RefillScratch::<HOST_MAX_TASKS>::new());
     // Refill::Budgeted's robots locate the senders they hear on the task list they know
     let located = match start.refill {
-        Refill::Budgeted => Some(start.scenario()?),
+        Refill::Budgeted | Refill::Located => Some(start.scenario()?),
+        _ => None,
+    };
+    let mut auction = match (start.refill, &located) {
+        // without a budget the protocol settles higher from the rule's start with repacking
+        (Refill::Located, Some(core)) if rounds.is_some() => LocatedAuction::new(n, t, *core),
         _ => None,
     };
     for round in 1..=limit {
@@ -355,6 +383,9 @@ pub fn rounds_from(
                 msgs[k].extend_from_slice(&buf[..len]);
             }
         }
+        if let (Some(a), Some(core)) = (auction.as_mut(), &located) {
+            a.locate_senders(&msgs, core, &start.capacities);
+        }
         for (k, m) in msgs.iter().enumerate() {
             if m.is_empty() {
                 continue; // nothing claimed, nothing to say
@@ -363,6 +394,9 @@ pub fn rounds_from(
             for &r in &out {
                 // a refused message is counted by the receiver's core
                 let r = r as usize;
+                if let Some(a) = auction.as_mut() {
+                    a.heard(r, k);
+                }
                 let _ = match &located {
                     Some(core) => states[r].receive_located(m, core, &start.robots[r]),
                     None => states[r].receive(m),
@@ -373,8 +407,22 @@ pub fn rounds_from(
         for (i, st) in states.iter_mut().enumerate() {
             if net.alive(i, round) {
                 let last = rounds == Some(round);
+                if let Some(a) = auction.as_mut() {
+                    if a.grew(i) {
+                        let share = a
+                            .share(i, start.capacities[i], &orders[i])
+                            .map_err(|e| PolicyError::Other(e.to_string()))?;
+                        let c = st
+                            .hold_decision(&share, &bids[i])
+                            .map_err(|e| PolicyError::Other(e.to_string()))?;
+                        // the claims heard so far were the senders' starts, not their shares
+                        st.forget_heard();
+                        changed |= c.dropped > 0 || c.added > 0;
+                        continue;
+                    }
+                }
                 let c = match start.refill {
-                    Refill::Budgeted if last => st
+                    Refill::Budgeted | Refill::Located if last => st
                         .end_last_round(
                             &bids[i],
                             &start.values[i],
@@ -384,9 +432,11 @@ pub fn rounds_from(
                         )
                         .map_err(|e| PolicyError::Other(e.to_string()))?,
                     Refill::Heard => st.end_round_valued(&bids[i], &start.values[i], &mut scratch),
-                    Refill::Budgeted | Refill::Bid | Refill::Repack | Refill::Rule => {
-                        st.end_round(&bids[i], &orders[i])
-                    }
+                    Refill::Budgeted
+                    | Refill::Located
+                    | Refill::Bid
+                    | Refill::Repack
+                    | Refill::Rule => st.end_round(&bids[i], &orders[i]),
                 };
                 changed |= c.dropped > 0 || c.added > 0;
             }
@@ -422,6 +472,142 @@ pub fn rounds_from(
         allocation: Allocation { per_robot },
         counts: net.counts(),
     })
+}
+
+/// [`Refill::Located`] holds its auction share when it located at least this share of the
+/// other robots from their claims.
+pub const LOCATED_SHARE: f64 = 0.8;
+
+/// The largest swarm whose robots locate each other ([`Refill::Located`]); a larger one runs
+/// the unlocated protocol. 9 bytes per robot and robot (36 KB per robot).
+pub const LOCATED_ROBOTS: usize = 4096;
+
+/// A robot, its located position and its capacity (the bits of the f32s).
+type ListKey = (usize, u32, u32, u32);
+
+/// What the robots of [`Refill::Located`] located, and the bid lists of the located
+/// positions (each computed once: every receiver locates a message at the same point).
+struct LocatedAuction<'s> {
+    core: formica_core::Scenario<'s>,
+    /// This round's located senders.
+    now: Vec<Option<(f32, f32)>>,
+    /// Each robot's core state of what it located.
+    robots: Vec<Box<Located<LOCATED_ROBOTS>>>,
+    /// Bid list and bid row per (robot, position, capacity).
+    lists: std::collections::HashMap<ListKey, (Vec<u16>, Vec<f32>)>,
+    tasks: usize,
+}
+
+impl<'s> LocatedAuction<'s> {
+    /// `None` for a swarm larger than [`LOCATED_ROBOTS`] (the unlocated protocol runs).
+    fn new(n: usize, tasks: usize, core: formica_core::Scenario<'s>) -> Option<Self> {
+        let size = u16::try_from(n).ok()?;
+        let robots = (0..size)
+            .map(|i| Located::new(i, size).ok().map(Box::new))
+            .collect::<Option<Vec<_>>>()?;
+        Some(Self {
+            core,
+            now: vec![None; n],
+            robots,
+            lists: std::collections::HashMap::new(),
+            tasks,
+        })
+    }
+
+    /// Locates every message of the round once (every receiver computes the same point),
+    /// and each sender notes its own position.
+    fn locate_senders(
+        &mut self,
+        msgs: &[Vec<u8>],
+        core: &formica_core::Scenario<'_>,
+        capacities: &[f32],
+    ) {
+        let t = self.tasks;
+        let (mut b, mut o, mut d) = (vec![0f32; t], vec![0u16; t], vec![0u16; t]);
+        let mut s = formica_core::claims_auction::LocateScratch {
+            bids: &mut b,
+            order: &mut o,
+            decision: &mut d,
+        };
+        for (k, m) in msgs.iter().enumerate() {
+            self.now[k] = if m.is_empty() {
+                None
+            } else {
+                formica_core::claims_auction::locate(m, core, capacities[k], &mut s)
+            };
+            self.robots[k].note(k as u16, self.now[k]);
+        }
+    }
+
+    /// Robot r read robot k's message of this round.
+    fn heard(&mut self, r: usize, k: usize) {
+        self.robots[r].note(k as u16, self.now[k]);
+    }
+
+    /// Whether robot i holds its auction share at the end of this round
+    /// ([`Located::end_round`] with [`LOCATED_SHARE`]).
+    fn grew(&mut self, i: usize) -> bool {
+        self.robots[i].end_round(LOCATED_SHARE)
+    }
+
+    /// Robot i's share of the auction among the robots it located (itself at its own
+    /// located position; if it could not be located, nobody plans with it, and it takes in
+    /// `order` what the auction leaves).
+    fn share(
+        &mut self,
+        i: usize,
+        capacity: f32,
+        order: &[u16],
+    ) -> Result<Vec<u16>, formica_core::claims_auction::ShareError> {
+        let robots: Vec<(usize, (f32, f32))> = self.robots[i]
+            .robots()
+            .map(|(k, p)| (usize::from(k), p))
+            .collect();
+        let t = self.tasks;
+        for &(k, (x, y)) in &robots {
+            let key = (k, x.to_bits(), y.to_bits(), capacity.to_bits());
+            self.lists.entry(key).or_insert_with(|| {
+                let (mut list, mut row) = (vec![0u16; t], vec![0f32; t]);
+                let len = formica_core::claims_auction::bid_list(
+                    &self.core, x, y, capacity, &mut row, &mut list,
+                );
+                list.truncate(len);
+                (list, row)
+            });
+        }
+        let entries: Vec<&(Vec<u16>, Vec<f32>)> = robots
+            .iter()
+            .map(|&(k, (x, y))| &self.lists[&(k, x.to_bits(), y.to_bits(), capacity.to_bits())])
+            .collect();
+        let m = robots.len();
+        let me = robots.iter().position(|&(k, _)| k == i);
+        let (mut head, mut heap, mut load, mut taken) =
+            (vec![0u32; m], vec![0u32; m], vec![0f64; m], vec![false; t]);
+        let mut out = vec![0u16; t];
+        let mut s = formica_core::claims_auction::ShareScratch {
+            head: &mut head,
+            heap: &mut heap,
+            load: &mut load,
+            taken: &mut taken,
+        };
+        let k = formica_core::claims_auction::auction_share(
+            m,
+            me,
+            |r| &entries[r].0[..],
+            |r, j| entries[r].1[usize::from(j)],
+            |_| capacity,
+            &mut s,
+            &mut out,
+        )?;
+        Ok(match me {
+            Some(_) => out[..k].to_vec(),
+            None => order
+                .iter()
+                .copied()
+                .filter(|&j| !taken[usize::from(j)])
+                .collect(),
+        })
+    }
 }
 
 /// A claims method as a [`Policy`] (module header).
@@ -535,7 +721,8 @@ pub fn formica_claims_from(
 ) -> Result<Box<dyn ClaimsMethod>, FormicaClaimsError> {
     let model = model_from_checkpoint(ckpt)?;
     let name = match refill {
-        Refill::Budgeted => "formica-claims",
+        Refill::Budgeted => "formica-claims-unlocated",
+        Refill::Located => "formica-claims",
         Refill::Repack => "formica-claims-repack",
         Refill::Bid => "formica-claims-bid",
         Refill::Heard => "formica-claims-heard",
@@ -650,13 +837,74 @@ mod tests {
     }
 
     /// Every refill.
-    const REFILLS: [Refill; 5] = [
+    const REFILLS: [Refill; 6] = [
         Refill::Bid,
         Refill::Rule,
         Refill::Repack,
         Refill::Heard,
         Refill::Budgeted,
+        Refill::Located,
     ];
+
+    /// On a radio that delivers every message, one round of `formica-claims` tells every
+    /// robot where every other is, and each executes its share of the sequential auction:
+    /// the swarm executes the auction's allocation.
+    #[test]
+    fn one_perfect_round_of_located_claims_is_the_auction() {
+        let small = ScenarioParams::preset(Preset::Small);
+        let wide = ScenarioParams {
+            robots: 40,
+            tasks: 200,
+            width: 500.0,
+            height: 400.0,
+            ..small
+        };
+        for (p, seeds) in [(&small, 0..12u64), (&wide, 0..3)] {
+            for s in seeds {
+                let scn = generate(p, Domain::Eval, 5, s);
+                let caps: Vec<f32> = scn.robots.iter().map(|r| r.capacity).collect();
+                let (mut want, _) =
+                    crate::auction::sequential_auction(&scn.bid_matrix(), scn.tasks.len(), &caps);
+                want.per_robot.iter_mut().for_each(|t| t.sort_unstable());
+                for k in [1, 3] {
+                    let net = NetConfig {
+                        rounds: Some(k),
+                        ..NetConfig::default()
+                    };
+                    let m = ClaimsPolicy::new("m", Share, net, Refill::Located).unwrap();
+                    let (mut a, info) = m.allocate(&scn).unwrap();
+                    a.per_robot.iter_mut().for_each(|t| t.sort_unstable());
+                    assert_eq!(a, want, "scenario {s}, {k} rounds");
+                    // one packet per robot per round, the position included
+                    let c = info.net.unwrap();
+                    assert!(c.packets <= u64::from(k) * scn.robots.len() as u64);
+                }
+            }
+        }
+    }
+
+    /// Under loss each robot plans with the robots it located: feasible, reproducible, and
+    /// the unlocated protocol where it located too few.
+    #[test]
+    fn lossy_located_claims_are_feasible_and_reproducible() {
+        let p = ScenarioParams::preset(Preset::Small);
+        for s in 0..6 {
+            let scn = generate(&p, Domain::Eval, 6, s);
+            let bids = scn.bid_matrix();
+            for (loss, k) in [(0.1, 1), (0.3, 2), (0.9, 3)] {
+                let net = NetConfig {
+                    rounds: Some(k),
+                    loss,
+                    ..NetConfig::default()
+                };
+                let m = ClaimsPolicy::new("m", Share, net, Refill::Located).unwrap();
+                let (a, _) = m.allocate(&scn).unwrap();
+                let (b, _) = m.allocate(&scn).unwrap();
+                assert_eq!(a, b, "scenario {s}, loss {loss}");
+                evaluate(&scn, &bids, &a).unwrap();
+            }
+        }
+    }
 
     /// A competition model whose ĥ is a task-dependent share of the bid, so that the
     /// rule's value/weight order differs from the bid order.
