@@ -748,11 +748,14 @@ pub unsafe extern "C" fn formica_decide_id(
     }
 }
 
-/// [`formica_decide`] after the arena check.
+/// [`formica_decide`] after the arena check. Inlined into each entry point, whose `id` is a
+/// constant: a firmware that calls one of them keeps that path alone, and its frame holds
+/// that path's locals alone.
 ///
 /// # Safety
 /// As [`formica_decide`].
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 unsafe fn decide_checked(
     ctx: &mut Context,
     id: Option<u32>,
