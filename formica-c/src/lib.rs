@@ -657,16 +657,10 @@ pub unsafe extern "C" fn formica_decide(
     values_len: u32,
 ) -> FormicaStatus {
     // SAFETY: forwarded contract.
-    let ctx = match unsafe { context(arena) } {
-        Ok(c) => c,
-        Err(s) => return s,
-    };
-    // SAFETY: forwarded contract.
-    match unsafe {
+    unsafe {
         decide_checked(
-            ctx,
-            None,
             arena,
+            None,
             world,
             robot,
             tasks,
@@ -680,10 +674,8 @@ pub unsafe extern "C" fn formica_decide(
             h,
             values_len,
         )
-    } {
-        Ok(s) => s,
-        Err(s) => s,
     }
+    .unwrap_or_else(|s| s)
 }
 
 /// One decision of the robot with ID `id` in a swarm of `world->robots` (its roster entry),
@@ -719,16 +711,10 @@ pub unsafe extern "C" fn formica_decide_id(
     values_len: u32,
 ) -> FormicaStatus {
     // SAFETY: forwarded contract.
-    let ctx = match unsafe { context(arena) } {
-        Ok(c) => c,
-        Err(s) => return s,
-    };
-    // SAFETY: forwarded contract.
-    match unsafe {
+    unsafe {
         decide_checked(
-            ctx,
-            Some(id),
             arena,
+            Some(id),
             world,
             robot,
             tasks,
@@ -742,13 +728,12 @@ pub unsafe extern "C" fn formica_decide_id(
             h,
             values_len,
         )
-    } {
-        Ok(s) => s,
-        Err(s) => s,
     }
+    .unwrap_or_else(|s| s)
 }
 
-/// [`formica_decide`] after the arena check. Inlined into each entry point, whose `id` is a
+/// [`formica_decide`] and [`formica_decide_id`] (`id`): the arena and every argument checked,
+/// then the decision. Inlined into each entry point, whose `id` is a
 /// constant: a firmware that calls one of them keeps that path alone, and its frame holds
 /// that path's locals alone.
 ///
@@ -757,9 +742,8 @@ pub unsafe extern "C" fn formica_decide_id(
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 unsafe fn decide_checked(
-    ctx: &mut Context,
-    id: Option<u32>,
     arena: *mut c_void,
+    id: Option<u32>,
     world: *const FormicaWorld,
     robot: *const FormicaRobot,
     tasks: *const FormicaTask,
@@ -773,6 +757,8 @@ unsafe fn decide_checked(
     h: *mut f32,
     values_len: u32,
 ) -> Result<FormicaStatus, FormicaStatus> {
+    // SAFETY: forwarded contract.
+    let ctx = unsafe { context(arena) }?;
     check_ptr(world)?;
     check_ptr(robot)?;
     check_ptr(chosen_count)?;
